@@ -1,0 +1,23 @@
+site_name: pda-neurocontrol
+site_description: The PDA neurocontroller and SDS control in PyTorch
+repo_url: ""
+theme:
+  name: material
+nav:
+  - Home: index.md
+  - Quickstart: quickstart.md
+  - Architecture: architecture.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            show_source: false
+            members_order: source
+markdown_extensions:
+  - admonition
+  - pymdownx.superfences
+  - tables

@@ -1,0 +1,28 @@
+"""PDA neurocontroller (position-and-direction to action), in PyTorch.
+
+Layers, in data-flow order (SPEC §4): :class:`Retina` → :class:`GeometryLayer` (with its
+:class:`LateralGraph`) → :class:`DiffusionPlanner` → :class:`Interneurons` →
+:class:`ControlLayer`, assembled in :class:`PDAController`.
+"""
+
+from pda.control import ControlLayer
+from pda.controller import PDAController
+from pda.geometry import GeometryLayer
+from pda.graph import LateralGraph
+from pda.interneurons import Interneurons
+from pda.planner import DiffusionPlanner, Plan, PlanStatus, steepest_descent
+from pda.retina import Retina
+
+__all__ = [
+    "ControlLayer",
+    "DiffusionPlanner",
+    "GeometryLayer",
+    "Interneurons",
+    "LateralGraph",
+    "PDAController",
+    "Plan",
+    "PlanStatus",
+    "Retina",
+    "steepest_descent",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,210 @@
+"""The assembled PDA neurocontroller: retina → geometry layer → planner → interneurons → control.
+
+SPEC §4 (000 §5, 002 §4). The network offers the two uses of one inverse model that SDS needs
+(SPEC §2): ``Φ(q, v)`` for the planned speed and ``Φ(q, q̇)`` for the experienced speed.
+
+* :meth:`PDAController.direction_command` — ``Φ(q, v)`` with the planner off (000 Fig. 4a/b):
+  interneurons preset from the direction ``v``; linear in ``v``.
+* :meth:`PDAController.plan_command` — ``Φ(q, v)`` with the planner on: the plant's occupancy is
+  the source, the goal's the sink, obstacles block nodes; the firing pattern is scaled so that
+  its readout speed is the requested ``speed``.
+* :meth:`PDAController.displacement_command` — ``Φ(q, q̇)``: the same planner pathway with
+  "plant" at ``q`` and "goal" at ``q + q̇ Δt`` (the pathway Hebbian learning uses), scaled to
+  the speed ``‖q̇‖``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from pda import _checks
+from pda.control import ControlLayer
+from pda.geometry import GeometryLayer
+from pda.interneurons import Interneurons
+from pda.planner import DiffusionPlanner, Plan
+from pda.retina import Retina
+
+
+class PDAController(nn.Module):
+    """The PDA network: position and direction to action.
+
+    Args:
+        retina: the sensory layer.
+        geometry: the geometry-discretising layer; its graph is the lateral graph.
+        planner: the diffusion planner on ``geometry.graph``.
+        interneurons: the interneuron layer on ``geometry.graph``.
+        control: the control layer, one command per interneuron.
+    """
+
+    def __init__(
+        self,
+        retina: Retina,
+        geometry: GeometryLayer,
+        planner: DiffusionPlanner,
+        interneurons: Interneurons,
+        control: ControlLayer,
+    ):
+        super().__init__()
+        if planner.graph is not geometry.graph or interneurons.graph is not geometry.graph:
+            raise ValueError("planner and interneurons must be built on the geometry layer's graph")
+        if geometry.filters.shape[1] != retina.size**2:
+            raise ValueError(
+                f"geometry filters read {geometry.filters.shape[1]} pixels, the retina has {retina.size**2}"
+            )
+        if control.commands.shape[0] != interneurons.num_interneurons:
+            raise ValueError(
+                f"control layer has {control.commands.shape[0]} commands for "
+                f"{interneurons.num_interneurons} interneurons"
+            )
+        self.retina, self.geometry, self.planner = retina, geometry, planner
+        self.interneurons, self.control = interneurons, control
+
+    @classmethod
+    def prewired(cls, size: int = 20, method: str = "direct", width: float = 0.5, **planner_options) -> PDAController:
+        """The ideal pre-wired network of Fig. 4 (000 §5.2) on a ``size × size`` retina.
+
+        Gaussian filters on the pixels, the 8-neighbour grid, and commands along each connection
+        for the plant ``q̇ = u``, calibrated (least squares over interior positions and
+        directions) so that ``Φ(q, v) ≈ v`` in the interior.
+        """
+        retina = Retina(size)
+        geometry = GeometryLayer.prewired(retina, width)
+        graph = geometry.graph
+        net = cls(
+            retina,
+            geometry,
+            DiffusionPlanner(graph, method, **planner_options),
+            Interneurons(graph),
+            ControlLayer.prewired(graph),
+        )
+        net.control.commands.mul_(net._interior_gain())
+        return net
+
+    def _interior_gain(self) -> float:
+        """Least-squares ``κ`` with ``κ · Φ(q, v) ≈ v`` over interior positions and unit directions."""
+        margin = self.retina.low + 3.5 * self.retina.spacing, self.retina.high - 3.5 * self.retina.spacing
+        t = torch.linspace(*margin, 7, dtype=self.retina.centres.dtype)
+        q = torch.cartesian_prod(t, t)
+        angles = torch.linspace(0, 2 * torch.pi, 17, dtype=q.dtype)[:-1]
+        v = torch.stack([angles.cos(), angles.sin()], 1)
+        q, v = q.repeat_interleave(len(v), 0), v.repeat(len(t) ** 2, 1)
+        u = self.direction_command(q, v)
+        return float((u * v).sum() / (u * u).sum())
+
+    # ----------------------------------------------------------------------- sensing
+    def _positions(self, name: str, x: Tensor) -> Tensor:
+        _checks.in_box(name, x, self.retina.low, self.retina.high, 2)
+        return x.to(self.retina.centres.dtype)
+
+    def occupancy(self, positions: Tensor) -> Tensor:
+        """Occupancy ``(B, K)`` of the discretisation points by point objects at ``positions (B, 2)``."""
+        return self.geometry.occupancy(self.retina(positions))
+
+    def gate(self, positions: Tensor) -> Tensor:
+        """The plant's normalised occupancy ``(B, K)`` (sums to 1) that gates the interneurons."""
+        occ = self.occupancy(positions)
+        return occ / occ.sum(1, keepdim=True)
+
+    def blocked(self, obstacles: Tensor, clearance: int = 0, threshold: float = 0.5) -> Tensor:
+        """Blocked nodes ``(B, K)`` from obstacle occupancy images ``(B, H, W)`` (``H, W >= R``).
+
+        Args:
+            clearance: grow the obstacles by this many retina pixels first (a safety margin that
+                keeps planned paths away from walls and corners).
+        """
+        image = self.retina.resample(obstacles)
+        if clearance < 0:
+            raise ValueError(f"clearance must be a non-negative number of pixels, got {clearance}")
+        if clearance:
+            image = torch.nn.functional.max_pool2d(image[:, None], 2 * clearance + 1, 1, clearance)[:, 0]
+        return self.geometry.blocked(image, threshold)
+
+    # ------------------------------------------------------------------------ planning
+    def plan(
+        self,
+        plant: Tensor,
+        goal: Tensor,
+        obstacles: Tensor | None = None,
+        initial: Tensor | None = None,
+        clearance: int = 0,
+    ) -> Plan:
+        """Plan from plant positions ``(B, 2)`` to goal positions ``(B, 2)`` around obstacles.
+
+        Args:
+            obstacles: ``(B, H, W)`` or ``(1, H, W)`` occupancy images (1 = obstacle).
+            initial: ``(B, K)`` previous activity map, to warm-start ``"spreading"``.
+            clearance: safety margin in pixels around obstacles (see :meth:`blocked`); plant and
+                goal are checked against the obstacles themselves.
+
+        Raises:
+            ValueError: positions outside the state space or inside an obstacle, bad shapes.
+        """
+        plant, goal = self._positions("plant position", plant), self._positions("goal position", goal)
+        if goal.shape[0] != plant.shape[0]:
+            raise ValueError(f"plant and goal batch sizes differ ({plant.shape[0]} and {goal.shape[0]})")
+        blocked = None
+        if obstacles is not None:
+            solid = self.blocked(obstacles).expand(plant.shape[0], -1)
+            blocked = self.blocked(obstacles, clearance).expand(plant.shape[0], -1) if clearance else solid
+            graph = self.geometry.graph
+            for name, where in (("plant", plant), ("goal", goal)):
+                inside = solid.gather(1, graph.nearest_node(where)[:, None])[:, 0]
+                if bool(inside.any()):
+                    row = int(inside.nonzero()[0])
+                    raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
+        return self.planner(self.occupancy(plant), self.occupancy(goal), blocked, initial)
+
+    def command_from_plan(self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0) -> Tensor:
+        """Control ``(B, m)`` that follows a plan's descent at ``speed`` (scalar or ``(B,)``).
+
+        The firing pattern is scaled so that its readout speed equals ``speed``; a plan with no
+        flow at the plant (unreachable, or plant on the goal) gives ``u = 0``.
+        """
+        firing = self.interneurons.from_potential(plan.potential, gate)
+        encoded = self.interneurons.readout(firing).norm(dim=1, keepdim=True)
+        speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device).reshape(-1, 1)
+        scale = torch.where(encoded > 0, speed / encoded.clamp_min(torch.finfo(firing.dtype).tiny), 0.0)
+        return self.control(firing * scale)
+
+    def plan_command(
+        self,
+        plant: Tensor,
+        goal: Tensor,
+        speed: Tensor | float = 1.0,
+        obstacles: Tensor | None = None,
+        initial: Tensor | None = None,
+        clearance: int = 0,
+    ) -> tuple[Tensor, Plan]:
+        """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards ``goal (B, 2)``, and the plan."""
+        plan = self.plan(plant, goal, obstacles, initial, clearance)
+        return self.command_from_plan(plan, self.gate(plant), speed), plan
+
+    # ----------------------------------------------------------------- the two uses of Φ
+    def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
+        """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``(B, 2)``."""
+        plant = self._positions("plant position", plant)
+        velocity = _checks.as_batch("velocity", velocity, 2)
+        if velocity.shape[0] != plant.shape[0]:
+            raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
+        return self.control(self.interneurons.from_direction(velocity, self.gate(plant)))
+
+    def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float) -> Tensor:
+        """``Φ(q, q̇)`` from an experienced displacement: "goal" at ``q + q̇ Δt`` (clipped to the box).
+
+        Args:
+            plant: ``(B, 2)`` positions ``q``.
+            velocity: ``(B, 2)`` experienced velocities ``q̇``.
+            dt: the time ``Δt`` over which the displacement was seen.
+        """
+        plant = self._positions("plant position", plant)
+        velocity = _checks.as_batch("velocity", velocity, 2).to(plant.dtype)
+        if not dt > 0:
+            raise ValueError(f"dt must be positive, got {dt}")
+        goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
+        u, _ = self.plan_command(plant, goal, velocity.norm(dim=1))
+        return u
+
+    def forward(self, plant: Tensor, velocity: Tensor) -> Tensor:
+        """Same as :meth:`direction_command`."""
+        return self.direction_command(plant, velocity)

@@ -1,0 +1,353 @@
+"""The diffusion path planner: the equilibrium activity map of unit spreading on the lateral graph.
+
+SPEC §4 (000 §5.1): unit total inflow enters at the nodes the plant occupies, unit total outflow
+leaves at the nodes the goal occupies, and connections of blocked nodes carry nothing (a no-flux,
+Neumann boundary). The settled activity ``φ`` solves the graph Poisson problem on the free
+subgraph::
+
+    L φ = s,     s = s_plant − s_goal,     Σ s_plant = Σ s_goal = 1
+
+grounded at one node per connected component (``φ = 0`` there). ``φ`` is harmonic away from
+source and sink, so its only maximum is at the plant and its only minimum at the goal: steepest
+descent cannot get stuck. The flow along a directed edge ``a → b`` is ``w_ab (φ_a − φ_b)``.
+
+Two solvers give the same map:
+
+* ``"direct"``: an exact solve of the grounded system ``A = L_free + Σ_g e_g e_gᵀ``. The
+  factorisation (a dense inverse for small graphs, a sparse LU for large ones) is cached per
+  blocked set and reused for every right-hand side while graph and obstacles stay the same.
+* ``"spreading"``: the papers' iterative activity spreading, damped Jacobi sweeps
+  ``φ ← φ + ω D⁻¹ (s − L φ)``, warm-started from a previous map for on-line replanning.
+
+The plant's component is the one holding its most strongly occupied free node. A goal with no
+occupancy in that component is **unreachable**: a status, with ``φ = 0`` and no flow.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+import torch
+from torch import Tensor, nn
+
+from pda import _checks
+from pda.graph import LateralGraph
+
+
+class PlanStatus(enum.IntEnum):
+    """Outcome of one plan."""
+
+    OK = 0  #: the map converged and the goal is reachable
+    UNREACHABLE = 1  #: no path through free nodes joins plant and goal
+    NOT_CONVERGED = 2  #: spreading stopped at ``max_sweeps`` above the tolerance
+
+
+@dataclass
+class Plan:
+    """The planner's answer for a batch of ``B`` plans on ``K`` nodes and ``E`` edges.
+
+    Attributes:
+        potential: ``(B, K)`` equilibrium activity ``φ`` (zero at each component's ground node
+            and on components without plant).
+        source: ``(B, K)`` the plant's inflow actually used (free nodes of its component, sums to 1).
+        sink: ``(B, K)`` the goal's outflow actually used (sums to 1, or 0 when unreachable).
+        blocked: ``(B, K)`` the blocked nodes.
+        status: ``(B,)`` :class:`PlanStatus` codes.
+        iterations: ``(B,)`` spreading sweeps until convergence (0 for the direct solver).
+        graph: the lateral graph planned on.
+        weight: ``(B, E)`` or ``(1, E)`` conductance of every edge, zero where a node is blocked.
+    """
+
+    potential: Tensor
+    source: Tensor
+    sink: Tensor
+    blocked: Tensor
+    status: Tensor
+    iterations: Tensor
+    graph: LateralGraph
+    weight: Tensor
+
+    @functools.cached_property
+    def flow(self) -> Tensor:
+        """``(B, E)`` flow ``w_ab (φ_a − φ_b)`` along every directed edge (computed on first use)."""
+        return self.graph.difference(self.potential).mul_(self.weight)
+
+    @functools.cached_property
+    def residual(self) -> Tensor:
+        """``(B,)`` ``max |s − L φ|`` over the nodes (computed on first use)."""
+        rhs = (self.source - self.sink) * self.reachable[:, None]
+        return (rhs - self.graph.divergence(self.flow)).abs().amax(1)
+
+    @property
+    def reachable(self) -> Tensor:
+        """``(B,)`` bool: the goal can be reached."""
+        return self.status != PlanStatus.UNREACHABLE
+
+    def status_names(self) -> list[str]:
+        """The status of every plan as a lower-case name."""
+        return [PlanStatus(int(s)).name.lower() for s in self.status]
+
+
+@dataclass
+class _Factor:
+    """What one blocked set fixes: components, ground nodes and the factorised grounded system."""
+
+    labels: Tensor  # (K,) component label per node
+    ground_of: Tensor  # (K,) ground node of each node's component
+    connected: bool  # the free nodes form a single component
+    weight: Tensor  # (E,) conductance of every edge, zero where a node is blocked
+    inverse: Tensor | None  # (K, K) dense A⁻¹, or None
+    lu: spla.SuperLU | None  # sparse LU of A, or None
+
+
+def steepest_descent(graph: LateralGraph, potential: Tensor, start: int, blocked: Tensor | None = None) -> list[int]:
+    """Follow the steepest descent of ``φ`` along free edges from node ``start``.
+
+    Each step moves to the free neighbour with the largest drop ``(φ_a − φ_b) / ℓ_ab``; the walk
+    ends at a node with no strictly lower free neighbour (the goal, for a converged map).
+
+    Args:
+        potential: ``(K,)`` activity map.
+        blocked: ``(K,)`` bool blocked nodes (default none).
+
+    Returns:
+        The visited node indices, ``start`` first.
+    """
+    phi = potential.detach().double().cpu().numpy()
+    free = np.ones(graph.num_nodes, bool) if blocked is None else ~blocked.cpu().numpy()
+    length = graph.lengths().detach().double().cpu().numpy()
+    target = graph.target.cpu().numpy()
+    out = graph.neighbours()
+    path = [int(start)]
+    for _ in range(graph.num_nodes):
+        a = path[-1]
+        edges = out[a][free[target[out[a]]]]
+        if edges.size == 0:
+            break
+        drop = (phi[a] - phi[target[edges]]) / length[edges]
+        best = int(np.argmax(drop))
+        if drop[best] <= 0:
+            break
+        path.append(int(target[edges[best]]))
+    return path
+
+
+class DiffusionPlanner(nn.Module):
+    """Batched diffusion planner on a lateral graph.
+
+    Args:
+        graph: the lateral graph (``K`` nodes, ``E`` directed edges).
+        method: ``"direct"`` (exact, cached factorisation) or ``"spreading"`` (iterative).
+        backend: for ``"direct"``: ``"dense"`` (cached ``A⁻¹``, one matrix product per batch, any
+            device), ``"sparse"`` (cached scipy SuperLU, CPU) or ``"auto"`` (dense up to
+            ``dense_limit`` nodes).
+        tol: convergence tolerance on ``max |s − L φ|`` for spreading (default
+            ``max(1e-9, 1000 eps)`` of the dtype: 1.2e-4 in float32, 1e-9 in float64).
+        max_sweeps: spreading stops here with status ``NOT_CONVERGED``.
+        relaxation: Jacobi damping ``ω`` in (0, 1].
+        cache_size: how many blocked sets keep their factorisation.
+    """
+
+    METHODS = ("direct", "spreading")
+    BACKENDS = ("auto", "dense", "sparse")
+
+    def __init__(
+        self,
+        graph: LateralGraph,
+        method: str = "direct",
+        backend: str = "auto",
+        tol: float | None = None,
+        max_sweeps: int = 100_000,
+        relaxation: float = 0.9,
+        dense_limit: int = 2500,
+        cache_size: int = 32,
+    ):
+        super().__init__()
+        self.graph = graph
+        self.method = _checks.choice("method", method, self.METHODS)
+        self.backend = _checks.choice("backend", backend, self.BACKENDS)
+        if not 0 < relaxation <= 1:
+            raise ValueError(f"relaxation must lie in (0, 1], got {relaxation}")
+        if max_sweeps < 1:
+            raise ValueError(f"max_sweeps must be positive, got {max_sweeps}")
+        self.tol, self.max_sweeps, self.relaxation = tol, int(max_sweeps), float(relaxation)
+        self.dense_limit, self.cache_size = int(dense_limit), int(cache_size)
+        self._cache: OrderedDict[tuple, _Factor] = OrderedDict()
+
+    def _apply(self, fn, recurse=True):  # buffers move or change dtype: factorisations are stale
+        self._cache.clear()
+        return super()._apply(fn, recurse)
+
+    @property
+    def dense(self) -> bool:
+        """Whether the direct solver uses the dense inverse."""
+        return self.backend == "dense" or (self.backend == "auto" and self.graph.num_nodes <= self.dense_limit)
+
+    # ------------------------------------------------------------------ factorisation
+    def factor(self, blocked: Tensor) -> _Factor:
+        """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
+        g = self.graph
+        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, g.positions.dtype, g.positions.device)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        labels = g.components(blocked)
+        _, first = np.unique(labels, return_index=True)
+        ground = np.zeros(g.num_nodes)
+        ground[first] = 1.0
+        inverse = lu = None
+        if self.method == "direct":
+            a = (g.laplacian(blocked) + sp.diags(ground)).tocsc()
+            if self.dense:
+                a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
+                inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)
+            else:
+                lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        device = g.positions.device
+        entry = _Factor(
+            labels=torch.as_tensor(labels, device=device),
+            ground_of=torch.as_tensor(first[labels], device=device),
+            connected=len(np.unique(labels[~blocked.cpu().numpy()])) <= 1,
+            weight=g.conductance * g.free_edges(blocked.to(device)),
+            inverse=inverse,
+            lu=lu,
+        )
+        self._cache[key] = entry
+        if len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return entry
+
+    # ------------------------------------------------------------------------ solving
+    def forward(
+        self, source: Tensor, sink: Tensor, blocked: Tensor | None = None, initial: Tensor | None = None
+    ) -> Plan:
+        """Plan from plant occupancy to goal occupancy.
+
+        Args:
+            source: ``(B, K)`` non-negative plant occupancy (normalised here to unit inflow).
+            sink: ``(B, K)`` non-negative goal occupancy (normalised to unit outflow).
+            blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes (default none).
+            initial: ``(B, K)`` warm start for ``"spreading"`` (e.g. the previous map).
+
+        Raises:
+            ValueError: wrong shapes, NaN or negative occupancies, a plant or goal whose
+                occupancy falls only on blocked nodes.
+        """
+        g = self.graph
+        k, dtype, device = g.num_nodes, g.positions.dtype, g.positions.device
+        source = _checks.as_batch("source", source, k).to(dtype)
+        sink = _checks.as_batch("sink", sink, k).to(dtype)
+        b = source.shape[0]
+        if sink.shape[0] != b:
+            raise ValueError(f"source and sink batch sizes differ ({b} and {sink.shape[0]})")
+        if float(source.amin()) < 0 or float(sink.amin()) < 0:
+            raise ValueError("occupancies must be non-negative")
+        if blocked is None:
+            blocked = torch.zeros(k, dtype=torch.bool, device=device)
+        if blocked.dtype != torch.bool or blocked.shape not in ((k,), (b, k)):
+            raise ValueError(
+                f"blocked must be a bool tensor of shape ({k},) or ({b}, {k}), "
+                f"got {blocked.dtype} {tuple(blocked.shape)}"
+            )
+        blocked = blocked.to(device)
+        if blocked.ndim == 2 and bool((blocked == blocked[0]).all()):
+            blocked = blocked[0]
+        if blocked.ndim == 1:  # one blocked set for the whole batch: one factorisation
+            masks, which = blocked[None], torch.zeros(b, dtype=torch.long, device=device)
+        else:
+            masks, which = torch.unique(blocked, dim=0, return_inverse=True)
+        factors = [self.factor(m) for m in masks]
+        free = ~masks[which] if len(factors) > 1 else ~masks  # (B, K) or (1, K)
+        if not bool(free.all()):
+            source, sink = source * free, sink * free
+        for name, occ in (("plant", source), ("goal", sink)):
+            empty = occ.sum(1) <= 0
+            if bool(empty.any()):
+                raise ValueError(
+                    f"plan {int(empty.nonzero()[0])}: the {name} occupies only blocked nodes "
+                    "(it lies inside an obstacle)"
+                )
+        if len(factors) > 1 or not factors[0].connected:  # keep the plant's component only
+            labels = torch.stack([f.labels for f in factors])
+            labels = labels[which] if len(factors) > 1 else labels
+            same = labels == labels.expand(b, k).gather(1, source.argmax(1, keepdim=True))
+            source, sink = source * same, sink * same
+        reachable = sink.sum(1) > 0
+        source = source / source.sum(1, keepdim=True)
+        sink = sink / sink.sum(1, keepdim=True).clamp_min(1e-300)
+        rhs = (source - sink) * reachable[:, None] if not bool(reachable.all()) else source - sink
+        weight = torch.stack([f.weight for f in factors])
+        weight = weight[which] if len(factors) > 1 else weight  # (B, E) or (1, E)
+
+        status = torch.full((b,), int(PlanStatus.OK), dtype=torch.long, device=device)
+        if self.method == "direct":
+            potential = self._solve(rhs, factors, which)
+            iterations = torch.zeros(b, dtype=torch.long, device=device)
+        else:
+            ground_of = torch.stack([f.ground_of for f in factors])
+            ground_of = ground_of[which] if len(factors) > 1 else ground_of.expand(b, k)
+            potential, iterations, converged = self._spread(rhs, weight, ground_of, initial)
+            status[~converged] = int(PlanStatus.NOT_CONVERGED)
+        status[~reachable] = int(PlanStatus.UNREACHABLE)
+        return Plan(potential, source, sink, blocked.expand(b, k), status, iterations, g, weight)
+
+    def _solve(self, rhs: Tensor, factors: list[_Factor], which: Tensor) -> Tensor:
+        """Exact solve ``A φ = s`` with the cached factorisation of each blocked set."""
+        if len(factors) == 1:
+            return self._solve_one(rhs, factors[0])
+        potential = torch.empty_like(rhs)
+        for m, f in enumerate(factors):
+            rows = (which == m).nonzero().squeeze(1)
+            potential[rows] = self._solve_one(rhs[rows], f)
+        return potential
+
+    @staticmethod
+    def _solve_one(rhs: Tensor, f: _Factor) -> Tensor:
+        if f.inverse is not None:
+            return (f.inverse @ rhs.T).T  # nodes-first layout, fast for edge gathers (A⁻¹ symmetric)
+        solved = f.lu.solve(rhs.detach().double().cpu().numpy().T).T
+        return torch.as_tensor(solved, dtype=rhs.dtype, device=rhs.device)
+
+    def _tolerance(self, dtype: torch.dtype) -> float:
+        return self.tol if self.tol is not None else max(1e-9, 1000 * float(torch.finfo(dtype).eps))
+
+    def _spread(
+        self, rhs: Tensor, weight: Tensor, ground_of: Tensor, initial: Tensor | None
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Damped Jacobi spreading ``φ ← φ + ω D⁻¹ (s − L φ)``, checked every 8 sweeps.
+
+        Returns the grounded map ``(B, K)``, the sweeps per plan ``(B,)`` and whether each
+        plan converged ``(B,)``.
+        """
+        g = self.graph
+        b, k = rhs.shape
+        degree = g.divergence(weight.expand(b, -1))
+        step = self.relaxation / degree.clamp_min(torch.finfo(rhs.dtype).tiny) * (degree > 0)
+        if initial is None:
+            phi = torch.zeros_like(rhs)
+        else:
+            phi = _checks.as_batch("initial", initial, k).to(rhs.dtype).expand(b, k).clone()
+        tol = self._tolerance(rhs.dtype)
+        iterations = torch.zeros(b, dtype=torch.long, device=rhs.device)
+        done = torch.zeros(b, dtype=torch.bool, device=rhs.device)
+        sweeps = 0
+        while sweeps < self.max_sweeps and not bool(done.all()):
+            for _ in range(8):
+                # φ ← φ + ω D⁻¹ (s − L φ)       (000 §5.1: activity spreads along free connections)
+                phi = phi + step * (rhs - g.divergence(g.difference(phi) * weight))
+            sweeps += 8
+            now = ((rhs - g.divergence(g.difference(phi) * weight)).abs().amax(1) <= tol) & ~done
+            iterations[now] = sweeps
+            done |= now
+        iterations[~done] = sweeps
+        return phi - phi.gather(1, ground_of), iterations, done
+
+    def extra_repr(self) -> str:
+        backend = ("dense" if self.dense else "sparse") if self.method == "direct" else "-"
+        return f"method={self.method}, backend={backend}"

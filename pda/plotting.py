@@ -1,0 +1,91 @@
+"""Pictures of plans: the activity map, the flow field, obstacles and paths (headless matplotlib)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from torch import Tensor
+
+from pda.graph import LateralGraph
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+
+def node_flow(graph: LateralGraph, flow: Tensor) -> Tensor:
+    """Net flow vector ``(K, d)`` at every node: ``Σ_{a→b} [f_ab]₊ ê_ab``."""
+    vec = flow.clamp_min(0)[:, None] * graph.directions()  # (E, d)
+    return graph.divergence(vec.T).T
+
+
+def plot_plan(
+    ax: Axes,
+    graph: LateralGraph,
+    potential: Tensor,
+    flow: Tensor,
+    blocked: Tensor | None = None,
+    path: np.ndarray | None = None,
+    trajectory: np.ndarray | None = None,
+    start: Sequence[float] | None = None,
+    goal: Sequence[float] | None = None,
+    title: str | None = None,
+    solid: Tensor | None = None,
+) -> None:
+    """Draw one plan of a 2-D graph on a matplotlib axis.
+
+    Args:
+        potential: ``(K,)`` activity map (colour, clipped to its 2nd–98th percentile).
+        flow: ``(E,)`` edge flows (arrows: direction of the net outflow at each node).
+        blocked: ``(K,)`` bool nodes the planner treated as blocked (grey).
+        solid: ``(K,)`` bool obstacle nodes (black; default ``blocked``).
+        path: ``(n, 2)`` positions of a node path (white line).
+        trajectory: ``(n, 2)`` positions of a plant trajectory (red line).
+        start: the plant's position, marked with a circle.
+        goal: the goal's position, marked with a star.
+    """
+    pos = graph.positions.detach().cpu().double().numpy()
+    phi = potential.detach().cpu().double().numpy()
+    blocked = np.zeros(len(pos), bool) if blocked is None else blocked.detach().cpu().numpy()
+    solid = blocked if solid is None else solid.detach().cpu().numpy()
+    spacing = float(graph.lengths().min())
+    free = ~blocked
+    low, high = np.percentile(phi[free], [2, 98])
+    size = (72 * spacing * ax.figure.get_figwidth() / 2.6) ** 2 / 2.0
+    art = ax.scatter(
+        pos[free, 0], pos[free, 1], c=phi[free], s=size, marker="s", cmap="viridis", vmin=low, vmax=high, linewidths=0
+    )
+    margin = blocked & ~solid
+    if margin.any():
+        ax.scatter(pos[margin, 0], pos[margin, 1], c="0.45", s=size, marker="s", linewidths=0, label="clearance")
+    ax.scatter(pos[solid, 0], pos[solid, 1], c="black", s=size, marker="s", linewidths=0, label="obstacle")
+    vec = node_flow(graph, flow).detach().cpu().double().numpy()
+    norm = np.linalg.norm(vec, axis=1)
+    show = free & (norm > 0)
+    unit = vec[show] / norm[show, None]
+    ax.quiver(
+        pos[show, 0],
+        pos[show, 1],
+        unit[:, 0],
+        unit[:, 1],
+        color="white",
+        alpha=0.7,
+        scale=1.6 / spacing,
+        width=0.004,
+        pivot="middle",
+    )
+    if path is not None:
+        ax.plot(path[:, 0], path[:, 1], color="orange", lw=2, label="steepest descent of φ")
+    if trajectory is not None:
+        ax.plot(trajectory[:, 0], trajectory[:, 1], color="red", lw=2, label="plant steered by the network")
+    if start is not None:
+        ax.plot(*start, "o", color="red", ms=10, mec="white", label="plant")
+    if goal is not None:
+        ax.plot(*goal, "*", color="gold", ms=16, mec="black", label="goal")
+    ax.set_aspect("equal")
+    ax.set_xlim(pos[:, 0].min() - spacing / 2, pos[:, 0].max() + spacing / 2)
+    ax.set_ylim(pos[:, 1].min() - spacing / 2, pos[:, 1].max() + spacing / 2)
+    ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label="activity φ")
+    if title:
+        ax.set_title(title)

@@ -1,0 +1,28 @@
+"""The ``pda`` command line: ``pda <command> [options]``; each command is a module with ``main(argv)``."""
+
+from __future__ import annotations
+
+import sys
+
+from sensorimotor.cli import demo
+
+COMMANDS = {"demo": demo}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``argv`` (default ``sys.argv[1:]``) to a command; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print("usage: pda <command> [options]\n\ncommands:")
+        for name, module in COMMANDS.items():
+            print(f"  {name:10s} {module.__doc__.strip().splitlines()[0]}")
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"pda: error: unknown command {name!r}; choose one of {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    return COMMANDS[name].main(rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

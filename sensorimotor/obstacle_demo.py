@@ -1,0 +1,138 @@
+"""The main demo: plan around obstacles on the pre-wired 20×20 PDA network and steer a plant.
+
+The plant is the ideal point plant ``q̇ = u`` driven by ``u = Φ(q, v)`` with the planner on; the
+network re-plans from the plant's position every step (the factorisation of the fixed obstacle
+map is reused, so each re-plan is one matrix product).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pda import PDAController, PlanStatus, steepest_descent
+
+
+def wall_and_shelf(size: int = 20) -> torch.Tensor:
+    """The built-in obstacle map ``(1, size, size)``: a wall hanging from the top edge between
+    plant and goal (the straight line is blocked), and a shelf under the goal."""
+    img = torch.zeros(1, size, size)
+    c = size // 2
+    img[0, : (7 * size) // 10, c - 1 : c + 1] = 1.0  # the wall; the way round is at the bottom
+    img[0, (7 * size) // 20, c + 3 : c + 7] = 1.0  # the shelf
+    return img
+
+
+@dataclass
+class DemoConfig:
+    """Resolved settings of the demo (saved beside its outputs)."""
+
+    start: list[float] = field(default_factory=lambda: [-0.6, 0.6])
+    goal: list[float] = field(default_factory=lambda: [0.6, 0.6])
+    size: int = 20
+    method: str = "direct"
+    speed: float = 1.0
+    dt: float = 0.02
+    max_steps: int = 1000
+    clearance: int = 1
+
+
+def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
+    """Plan, follow the plan with the network's commands, save ``plan.png`` and ``plan.json``.
+
+    Returns:
+        The summary written to ``plan.json``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pda.plotting import plot_plan
+    from sensorimotor.io import atomic_write, write_json
+
+    net = PDAController.prewired(config.size, method=config.method)
+    obstacles = wall_and_shelf(config.size)
+    start, goal = torch.tensor([config.start]), torch.tensor([config.goal])
+    graph = net.geometry.graph
+    solid = net.blocked(obstacles)
+
+    t0 = time.perf_counter()
+    plan = net.plan(start, goal, obstacles, clearance=config.clearance)
+    plan_seconds = time.perf_counter() - t0
+    status = plan.status_names()[0]
+    nodes = steepest_descent(graph, plan.potential[0], int(plan.source[0].argmax()), plan.blocked[0])
+    path = graph.positions[nodes].double().numpy()
+    path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    reached_node = bool(plan.sink[0, nodes[-1]] > 0)
+
+    q, trajectory, previous, sweeps = start.clone(), [start[0].numpy().copy()], plan.potential, []
+    tol = net.retina.spacing / 2
+    outcome = "unreachable" if status == "unreachable" else "out of time"
+    t0 = time.perf_counter()
+    steps = tqdm(range(config.max_steps), desc="steering", unit="step", disable=not progress or status == "unreachable")
+    for _ in steps:
+        if status == "unreachable":
+            break
+        if float((q - goal).norm()) < tol:
+            outcome = "reached goal"
+            break
+        if bool(solid[0, graph.nearest_node(q)[0]]):
+            outcome = "collision"
+            break
+        # re-plan from where the plant is, warm-started from the last map (used by "spreading")
+        u, step_plan = net.plan_command(q, goal, config.speed, obstacles, previous, config.clearance)
+        previous = step_plan.potential
+        sweeps.append(int(step_plan.iterations[0]))
+        if int(step_plan.status[0]) != PlanStatus.OK:
+            outcome = step_plan.status_names()[0]
+            break
+        q = (q + config.dt * u).clamp(net.retina.low, net.retina.high)  # Euler step of q̇ = u
+        trajectory.append(q[0].numpy().copy())
+    steer_seconds = time.perf_counter() - t0
+    trajectory = np.array(trajectory)
+
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), layout="constrained")
+    plot_plan(
+        ax,
+        graph,
+        plan.potential[0],
+        plan.flow[0],
+        plan.blocked[0],
+        path,
+        trajectory,
+        config.start,
+        config.goal,
+        solid=solid[0],
+        title=f"PDA network {config.size}×{config.size}: activity map, flow and path",
+    )
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+
+    summary = {
+        "config": asdict(config),
+        "plan": {
+            "status": status,
+            "descent_reaches_goal": reached_node,
+            "path_nodes": len(nodes),
+            "path_length": path_length,
+            "residual": float(plan.residual[0]),
+            "seconds": plan_seconds,
+        },
+        "steering": {
+            "outcome": outcome,
+            "steps": len(trajectory) - 1,
+            "final_distance": float(np.linalg.norm(trajectory[-1] - np.array(config.goal))),
+            "trajectory_length": float(np.linalg.norm(np.diff(trajectory, axis=0), axis=1).sum()),
+            "mean_sweeps_per_step": float(np.mean(sweeps)) if sweeps else 0.0,
+            "seconds": steer_seconds,
+        },
+    }
+    write_json(out / "plan.json", summary)
+    return summary

@@ -1,0 +1,42 @@
+import json
+
+import numpy as np
+
+from sensorimotor.cli import main
+
+
+def test_demo_plans_around_the_obstacles_and_reaches_the_goal(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "plan.json").read_text())
+    assert summary["plan"]["status"] == "ok" and summary["plan"]["descent_reaches_goal"]
+    assert summary["steering"]["outcome"] == "reached goal"
+    # the wall blocks the straight line: the path must be far longer than the 1.2 between the points
+    assert summary["plan"]["path_length"] > 2.0
+    assert summary["steering"]["final_distance"] < 0.05
+    png = (tmp_path / "plan.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "reached goal" in capsys.readouterr().out
+
+
+def test_demo_with_spreading_solver_matches(tmp_path):
+    assert main(["demo", "--out", str(tmp_path / "a"), "--no-progress", "--max-steps", "3"]) == 0
+    assert (
+        main(["demo", "--out", str(tmp_path / "b"), "--no-progress", "--max-steps", "3", "--method", "spreading"]) == 0
+    )
+    a, b = (json.loads((tmp_path / d / "plan.json").read_text()) for d in "ab")
+    assert a["plan"]["path_nodes"] == b["plan"]["path_nodes"]
+    assert np.isclose(a["plan"]["path_length"], b["plan"]["path_length"])
+    assert b["steering"]["mean_sweeps_per_step"] > 0 and a["steering"]["mean_sweeps_per_step"] == 0
+
+
+def test_goal_inside_an_obstacle_is_a_clear_error_and_writes_nothing(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--goal", "0.0", "0.5", "--no-progress"]) == 2
+    assert "inside an obstacle" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_command_and_help(capsys):
+    assert main(["fly"]) == 2
+    assert "unknown command 'fly'" in capsys.readouterr().err
+    assert main(["--help"]) == 0
+    assert "demo" in capsys.readouterr().out

@@ -1,0 +1,144 @@
+"""Interneurons, control layer and the assembled PDA controller."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pda import ControlLayer, Interneurons, LateralGraph, PDAController
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.set_default_dtype(torch.float64)
+    try:
+        return PDAController.prewired()
+    finally:
+        torch.set_default_dtype(torch.float32)
+
+
+def interior_points(n: int, seed: int, margin: float = 0.65) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return (torch.rand(n, 2, generator=g, dtype=torch.float64) * 2 - 1) * margin
+
+
+def unit_vectors(n: int, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    a = torch.rand(n, generator=g, dtype=torch.float64) * 2 * math.pi
+    return torch.stack([a.cos(), a.sin()], 1)
+
+
+def test_firing_matches_a_plain_loop():
+    rng = np.random.default_rng(0)
+    graph = LateralGraph.lattice((4, 5))
+    layer = Interneurons(graph)
+    phi, gate, v = (
+        torch.tensor(rng.random((2, 20))),
+        torch.tensor(rng.random((2, 20))),
+        torch.tensor(rng.random((2, 2))),
+    )
+    x_plan, x_dir = layer.from_potential(phi, gate), layer.from_direction(v, gate)
+    pos = graph.positions.numpy()
+    for bi in range(2):
+        for e, (a, b) in enumerate(graph.edges.tolist()):
+            d = pos[b] - pos[a]
+            want_plan = gate[bi, a].item() * max(phi[bi, a].item() - phi[bi, b].item(), 0.0) / np.linalg.norm(d)
+            want_dir = gate[bi, a].item() * max(float(v[bi].numpy() @ d / np.linalg.norm(d)), 0.0)
+            assert x_plan[bi, e].item() == pytest.approx(want_plan, abs=1e-14)
+            assert x_dir[bi, e].item() == pytest.approx(want_dir, abs=1e-14)
+    commands = torch.tensor(rng.random((graph.num_edges, 3)))
+    u = ControlLayer(commands)(x_plan)
+    np.testing.assert_allclose(
+        u.numpy(), sum(x_plan[:, e, None].numpy() * commands[e].numpy() for e in range(graph.num_edges))
+    )
+
+
+def test_readout_recovers_a_preset_direction_at_an_interior_node():
+    graph = LateralGraph.image_grid(5)
+    layer = Interneurons(graph)
+    gate = torch.zeros(1, 25)
+    gate[0, 12] = 1.0
+    v = torch.tensor([[0.3, -1.7]])
+    np.testing.assert_allclose(layer.readout(layer.from_direction(v, gate)).numpy(), v.numpy(), atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-0.65, 0.65), st.floats(-0.65, 0.65), st.floats(0, 2 * math.pi), st.floats(0.05, 3.0))
+def test_prewired_direction_command_is_the_identity_in_the_interior(net, x, y, angle, speed):
+    d = torch.tensor([[math.cos(angle), math.sin(angle)]]) * speed
+    u = net.direction_command(torch.tensor([[x, y]]), d)
+    cos = float((u * d).sum() / (u.norm() * d.norm()))
+    assert cos >= 0.99
+    assert float(u.norm() / d.norm()) == pytest.approx(1.0, abs=0.05)
+
+
+def test_direction_command_degrades_only_at_the_border(net):
+    q = torch.tensor([[0.97, 0.0]])
+    outward, inward = (
+        net.direction_command(q, torch.tensor([[1.0, 0.0]])),
+        net.direction_command(q, torch.tensor([[-1.0, 0.0]])),
+    )
+    assert outward.norm() < 0.9 * inward.norm()  # fewer connections point outwards from the edge
+
+
+def test_plan_command_heads_for_the_goal_in_free_space(net):
+    q = interior_points(64, 1, 0.4)
+    goal = q + 0.3 * unit_vectors(64, 2)
+    u, plan = net.plan_command(q, goal, speed=0.7)
+    cos = (u * (goal - q)).sum(1) / (u.norm(dim=1) * (goal - q).norm(dim=1))
+    assert plan.status_names() == ["ok"] * 64
+    assert cos.min() > 0.9 and cos.mean() > 0.98
+    np.testing.assert_allclose(u.norm(dim=1).numpy(), 0.7, rtol=0.05)
+
+
+def test_plan_command_goes_around_a_wall(net):
+    wall = torch.zeros(1, 20, 20)
+    wall[0, 2:, 10] = 1.0  # from near the top edge to the bottom: the way is round the top
+    q, goal = torch.tensor([[-0.45, -0.5]]), torch.tensor([[0.45, -0.5]])
+    u, plan = net.plan_command(q, goal, 1.0, wall)
+    assert u[0, 1] > 0.5 * u.norm()  # heads north, towards the gap, not east into the wall
+
+
+def test_displacement_command_follows_the_experienced_velocity(net):
+    q = interior_points(300, 3)
+    v = unit_vectors(300, 4) * 0.5
+    u = net.displacement_command(q, v, dt=0.6)  # a displacement of three pixels
+    cos = ((u * v).sum(1) / (u.norm(dim=1) * v.norm(dim=1))).clamp(-1, 1)
+    error = torch.rad2deg(torch.acos(cos))
+    # the coarse code quantises positions to about a quarter pixel: a few degrees on average
+    assert error.mean() < 6.0 and error.max() < 20.0
+    np.testing.assert_allclose(u.norm(dim=1).numpy(), 0.5, rtol=0.05)
+    assert net.displacement_command(q[:1], torch.zeros(1, 2), dt=0.1).abs().max() == 0
+
+
+def test_unreachable_plan_gives_zero_command(net):
+    wall = torch.zeros(1, 20, 20)
+    wall[0, :, 10] = 1.0
+    u, plan = net.plan_command(torch.tensor([[-0.5, 0.0]]), torch.tensor([[0.5, 0.0]]), 1.0, wall)
+    assert plan.status_names() == ["unreachable"] and u.abs().max() == 0
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (
+            lambda n: n.plan(
+                torch.tensor([[0.0, 0.0]]),
+                torch.tensor([[0.05, 0.05]]),
+                torch.ones(1, 20, 20) * (torch.arange(20) >= 10),
+            ),
+            "goal position .* inside an obstacle",
+        ),
+        (lambda n: n.plan(torch.tensor([[0.0, 1.2]]), torch.tensor([[0.5, 0.5]])), "outside the state space"),
+        (lambda n: n.direction_command(torch.tensor([[0.0, 0.0]]), torch.tensor([[float("nan"), 0.0]])), "NaN"),
+        (lambda n: n.direction_command(torch.zeros(2, 2), torch.zeros(3, 2)), "batch sizes differ"),
+        (lambda n: n.displacement_command(torch.zeros(1, 2), torch.zeros(1, 2), dt=0.0), "dt must be positive"),
+        (lambda n: n.plan(torch.zeros(1, 2), torch.ones(1, 2) * 0.5, torch.zeros(1, 5, 5)), "smaller than the retina"),
+    ],
+)
+def test_bad_input_gives_a_clear_error(net, call, message):
+    with pytest.raises(ValueError, match=message):
+        call(net)
