@@ -110,7 +110,8 @@ def steepest_descent(graph: LateralGraph, potential: Tensor, start: int, blocked
     """Follow the steepest descent of ``φ`` along free edges from node ``start``.
 
     Each step moves to the free neighbour with the largest drop ``(φ_a − φ_b) / ℓ_ab``; the walk
-    ends at a node with no strictly lower free neighbour (the goal, for a converged map).
+    ends at a node with no neighbour lower by more than ``1e-9`` of the map's range (the goal, for
+    a converged map: flow-free dead ends beside it hold its value up to rounding).
 
     Args:
         potential: ``(K,)`` activity map.
@@ -125,6 +126,7 @@ def steepest_descent(graph: LateralGraph, potential: Tensor, start: int, blocked
     target = graph.target.cpu().numpy()
     out = graph.neighbours()
     path = [int(start)]
+    tol = 1e-9 * float(phi.max() - phi.min())
     for _ in range(graph.num_nodes):
         a = path[-1]
         edges = out[a][free[target[out[a]]]]
@@ -132,7 +134,7 @@ def steepest_descent(graph: LateralGraph, potential: Tensor, start: int, blocked
             break
         drop = (phi[a] - phi[target[edges]]) / length[edges]
         best = int(np.argmax(drop))
-        if drop[best] <= 0:
+        if drop[best] * length[edges[best]] <= tol:
             break
         path.append(int(target[edges[best]]))
     return path

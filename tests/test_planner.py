@@ -76,16 +76,24 @@ def test_direct_solver_matches_scipy_on_random_graphs(seed, backend):
     np.testing.assert_allclose(plan.flow[0].numpy(), flow, atol=1e-10)
 
 
+def random_point_plan(seed: int, size: int, density: float):
+    """A random obstacle grid, two distinct free nodes ``a, b`` and the plan ``a → b`` (None: < 2 free)."""
+    rng = np.random.default_rng(seed)
+    graph, blocked = random_obstacle_grid(rng, size, density)
+    free = np.flatnonzero(~blocked.numpy())
+    if len(free) < 2:
+        return None
+    a, b = (int(x) for x in rng.choice(free, 2, replace=False))
+    return graph, blocked, a, b, DiffusionPlanner(graph)(one_hot(size * size, a), one_hot(size * size, b), blocked)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.4))
 def test_flow_conservation_and_maximum_principle(seed, density):
-    rng = np.random.default_rng(seed)
-    graph, blocked = random_obstacle_grid(rng, 10, density)
-    free = np.flatnonzero(~blocked.numpy())
-    if len(free) < 2:
+    problem = random_point_plan(seed, 10, density)
+    if problem is None:
         return
-    a, b = rng.choice(free, 2, replace=False)
-    plan = DiffusionPlanner(graph)(one_hot(100, int(a)), one_hot(100, int(b)), blocked)
+    graph, blocked, a, b, plan = problem
     if plan.status.item() == PlanStatus.UNREACHABLE:
         assert plan.potential.abs().max() == 0 and plan.flow.abs().max() == 0
         return
@@ -101,7 +109,7 @@ def test_flow_conservation_and_maximum_principle(seed, density):
     phi = plan.potential[0].numpy()
     dst = graph.target.numpy()
     live = graph.free_edges(blocked).numpy()
-    for n in free:
+    for n in np.flatnonzero(~blocked.numpy()):
         if n in (a, b):
             continue
         nb = phi[dst[(src == n) & live]]
@@ -112,13 +120,10 @@ def test_flow_conservation_and_maximum_principle(seed, density):
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.45))
 def test_steepest_descent_reaches_the_goal_or_reports_unreachable(seed, density):
-    rng = np.random.default_rng(seed)
-    graph, blocked = random_obstacle_grid(rng, 12, density)
-    free = np.flatnonzero(~blocked.numpy())
-    if len(free) < 2:
+    problem = random_point_plan(seed, 12, density)
+    if problem is None:
         return
-    a, b = (int(x) for x in rng.choice(free, 2, replace=False))
-    plan = DiffusionPlanner(graph)(one_hot(144, a), one_hot(144, b), blocked)
+    graph, blocked, a, b, plan = problem
     labels = graph.components(blocked)
     if labels[a] != labels[b]:
         assert plan.status.item() == PlanStatus.UNREACHABLE
