@@ -148,7 +148,8 @@ class DiffusionPlanner(nn.Module):
         method: ``"direct"`` (exact, cached factorisation) or ``"spreading"`` (iterative).
         backend: for ``"direct"``: ``"dense"`` (cached ``A⁻¹``, one matrix product per batch, any
             device), ``"sparse"`` (cached scipy SuperLU, CPU) or ``"auto"`` (dense up to
-            ``dense_limit`` nodes).
+            ``dense_limit`` nodes). Dense pays off when one blocked set serves many plans; for a
+            new obstacle map at every call, sparse factorises faster.
         tol: convergence tolerance on ``max |s − L φ|`` for spreading (default
             ``max(1e-9, 1000 eps)`` of the dtype: 1.2e-4 in float32, 1e-9 in float64).
         max_sweeps: spreading stops here with status ``NOT_CONVERGED``.

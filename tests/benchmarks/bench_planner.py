@@ -96,7 +96,7 @@ def new_map_each_call(rng) -> None:
         planner = DiffusionPlanner(graph, backend=backend, cache_size=1)
         t0 = time.perf_counter()
         for m, (s, g) in zip(maps, problems):
-            planner(s, g, m)
+            planner(s, g, m).flow  # noqa: B018 -- materialise the edge flows too
         results[backend] = len(maps) / (time.perf_counter() - t0)
     t0 = time.perf_counter()
     for m, (s, g) in zip(maps, problems):
@@ -112,7 +112,7 @@ def new_map_each_call(rng) -> None:
 
 
 def scaling(rng) -> None:
-    print("\n3. scaling: one plan on an n×n grid with 10% obstacles (float64, sparse LU)")
+    print("\n3. scaling: one plan (φ and status) on an n×n grid with 10% obstacles (float64, sparse LU)")
     print(
         f"   {'grid':>8s} {'ours 1st':>10s} {'ours cached':>12s} {'spsolve':>10s} "
         f"{'scipy splu.solve':>17s} {'ratio':>7s}"
