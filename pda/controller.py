@@ -145,6 +145,10 @@ class PDAController(nn.Module):
             raise ValueError(f"plant and goal batch sizes differ ({plant.shape[0]} and {goal.shape[0]})")
         blocked = None
         if obstacles is not None:
+            if isinstance(obstacles, Tensor) and obstacles.ndim == 3 and obstacles.shape[0] not in (1, plant.shape[0]):
+                raise ValueError(
+                    f"obstacles hold {obstacles.shape[0]} images for {plant.shape[0]} plans; give 1 or one per plan"
+                )
             solid = self.blocked(obstacles).expand(plant.shape[0], -1)
             blocked = self.blocked(obstacles, clearance).expand(plant.shape[0], -1) if clearance else solid
             graph = self.geometry.graph
@@ -164,6 +168,8 @@ class PDAController(nn.Module):
         firing = self.interneurons.from_potential(plan.potential, gate)
         encoded = self.interneurons.readout(firing).norm(dim=1, keepdim=True)
         speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device).reshape(-1, 1)
+        if not bool(torch.isfinite(speed).all()) or bool((speed < 0).any()):
+            raise ValueError("speed must be finite and non-negative")
         scale = torch.where(encoded > 0, speed / encoded.clamp_min(torch.finfo(firing.dtype).tiny), 0.0)
         return self.control(firing * scale)
 

@@ -137,6 +137,8 @@ def test_unreachable_plan_gives_zero_command(net):
         (lambda n: n.direction_command(torch.zeros(2, 2), torch.zeros(3, 2)), "batch sizes differ"),
         (lambda n: n.displacement_command(torch.zeros(1, 2), torch.zeros(1, 2), dt=0.0), "dt must be positive"),
         (lambda n: n.plan(torch.zeros(1, 2), torch.ones(1, 2) * 0.5, torch.zeros(1, 5, 5)), "smaller than the retina"),
+        (lambda n: n.plan(torch.zeros(2, 2), torch.ones(2, 2) * 0.5, torch.zeros(3, 20, 20)), "3 images for 2 plans"),
+        (lambda n: n.plan_command(torch.zeros(1, 2), torch.ones(1, 2) * 0.5, -1.0), "non-negative"),
     ],
 )
 def test_bad_input_gives_a_clear_error(net, call, message):
