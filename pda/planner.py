@@ -31,7 +31,6 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
 from torch import Tensor, nn
@@ -200,13 +199,9 @@ class DiffusionPlanner(nn.Module):
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        labels = g.components(blocked)
-        _, first = np.unique(labels, return_index=True)
-        ground = np.zeros(g.num_nodes)
-        ground[first] = 1.0
+        a, labels, first = g.grounded_laplacian(blocked)
         inverse = lu = None
         if self.method == "direct":
-            a = (g.laplacian(blocked) + sp.diags(ground)).tocsc()
             if self.dense:
                 a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
                 inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)
@@ -266,7 +261,11 @@ class DiffusionPlanner(nn.Module):
         else:
             masks, which = torch.unique(blocked, dim=0, return_inverse=True)
         factors = [self.factor(m) for m in masks]
-        free = ~masks[which] if len(factors) > 1 else ~masks  # (B, K) or (1, K)
+
+        def per_plan(rows: Tensor) -> Tensor:  # one row per blocked set → (B, ·), or (1, ·) if shared
+            return rows[which] if len(factors) > 1 else rows
+
+        free = ~per_plan(masks)  # (B, K) or (1, K)
         if not bool(free.all()):
             source, sink = source * free, sink * free
         for name, occ in (("plant", source), ("goal", sink)):
@@ -277,24 +276,21 @@ class DiffusionPlanner(nn.Module):
                     "(it lies inside an obstacle)"
                 )
         if len(factors) > 1 or not factors[0].connected:  # keep the plant's component only
-            labels = torch.stack([f.labels for f in factors])
-            labels = labels[which] if len(factors) > 1 else labels
+            labels = per_plan(torch.stack([f.labels for f in factors]))
             same = labels == labels.expand(b, k).gather(1, source.argmax(1, keepdim=True))
             source, sink = source * same, sink * same
         reachable = sink.sum(1) > 0
         source = source / source.sum(1, keepdim=True)
         sink = sink / sink.sum(1, keepdim=True).clamp_min(1e-300)
         rhs = (source - sink) * reachable[:, None] if not bool(reachable.all()) else source - sink
-        weight = torch.stack([f.weight for f in factors])
-        weight = weight[which] if len(factors) > 1 else weight  # (B, E) or (1, E)
+        weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
 
         status = torch.full((b,), int(PlanStatus.OK), dtype=torch.long, device=device)
         if self.method == "direct":
             potential = self._solve(rhs, factors, which)
             iterations = torch.zeros(b, dtype=torch.long, device=device)
         else:
-            ground_of = torch.stack([f.ground_of for f in factors])
-            ground_of = ground_of[which] if len(factors) > 1 else ground_of.expand(b, k)
+            ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)
             potential, iterations, converged = self._spread(rhs, weight, ground_of, initial)
             status[~converged] = int(PlanStatus.NOT_CONVERGED)
         status[~reachable] = int(PlanStatus.UNREACHABLE)

@@ -74,11 +74,9 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     q, trajectory, previous, sweeps = start.clone(), [start[0].numpy().copy()], plan.potential, []
     tol = net.retina.spacing / 2
     outcome = "unreachable" if status == "unreachable" else "out of time"
+    steps = 0 if status == "unreachable" else config.max_steps
     t0 = time.perf_counter()
-    steps = tqdm(range(config.max_steps), desc="steering", unit="step", disable=not progress or status == "unreachable")
-    for _ in steps:
-        if status == "unreachable":
-            break
+    for _ in tqdm(range(steps), desc="steering", unit="step", disable=not progress):
         if float((q - goal).norm()) < tol:
             outcome = "reached goal"
             break

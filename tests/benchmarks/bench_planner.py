@@ -35,12 +35,8 @@ def best_of(fn, repeat: int = 5) -> float:
 
 
 def grounded(graph: LateralGraph, blocked: torch.Tensor) -> sp.csc_matrix:
-    """The grounded system scipy solves: free Laplacian plus one unit diagonal per component."""
-    labels = graph.components(blocked)
-    _, first = np.unique(labels, return_index=True)
-    ground = np.zeros(graph.num_nodes)
-    ground[first] = 1.0
-    return (graph.laplacian(blocked) + sp.diags(ground)).tocsc()
+    """The grounded system scipy solves (the same system our exact solver factorises)."""
+    return graph.grounded_laplacian(blocked)[0]
 
 
 def random_blocked(rng: np.random.Generator, size: int, density: float) -> torch.Tensor:
