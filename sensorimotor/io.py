@@ -1,27 +1,13 @@
-"""Output files that are either complete or absent: write to a temporary file, then rename."""
+"""Output files that are either complete or absent (see :func:`pda._files.atomic_write`)."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
+from pda._files import atomic_write
 
-def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)``, then move the finished file to ``path`` (no half-written file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
+__all__ = ["atomic_write", "write_json"]
 
 
 def write_json(path: str | Path, data) -> Path:

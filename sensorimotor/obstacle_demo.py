@@ -1,6 +1,7 @@
 """The main demo: plan around obstacles on the pre-wired 20×20 PDA network and steer a plant.
 
-The plant is the ideal point plant ``q̇ = u`` driven by ``u = Φ(q, v)`` with the planner on; the
+The plant is the ideal point plant ``q̇ = u`` driven by the feedforward controller
+``u = Φ(q, v)`` with the planner on (:func:`sensorimotor.loop.simulate` with ``λ = 0``); the
 network re-plans from the plant's position every step (the factorisation of the fixed obstacle
 map is reused, so each re-plan is one matrix product).
 """
@@ -13,9 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from pda import PDAController, PlanStatus, steepest_descent
+from pda import PDAController, steepest_descent
+from sensorimotor.loop import simulate
+from sensorimotor.models import PDAModel
+from sensorimotor.plants import PointPlant
+from sensorimotor.sds import SDS
+from sensorimotor.tasks import Task
 
 
 def wall_and_shelf(size: int = 20) -> torch.Tensor:
@@ -71,29 +76,17 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     reached_node = bool(plan.sink[0, nodes[-1]] > 0)
 
-    q, trajectory, previous, sweeps = start.clone(), [start[0].numpy().copy()], plan.potential, []
-    tol = net.retina.spacing / 2
-    outcome = "unreachable" if status == "unreachable" else "out of time"
-    steps = 0 if status == "unreachable" else config.max_steps
+    model = PDAModel(net)
+    tolerance = net.retina.spacing / 2
+    task = Task.reach(goal[0], config.speed, tolerance, obstacles=obstacles, clearance=config.clearance)
     t0 = time.perf_counter()
-    for _ in tqdm(range(steps), desc="steering", unit="step", disable=not progress):
-        if float((q - goal).norm()) < tol:
-            outcome = "reached goal"
-            break
-        if bool(solid[0, graph.nearest_node(q)[0]]):
-            outcome = "collision"
-            break
-        # re-plan from where the plant is, warm-started from the last map (used by "spreading")
-        u, step_plan = net.plan_command(q, goal, config.speed, obstacles, previous, config.clearance)
-        previous = step_plan.potential
-        sweeps.append(int(step_plan.iterations[0]))
-        if int(step_plan.status[0]) != PlanStatus.OK:
-            outcome = step_plan.status_names()[0]
-            break
-        q = (q + config.dt * u).clamp(net.retina.low, net.retina.high)  # Euler step of q̇ = u
-        trajectory.append(q[0].numpy().copy())
+    run = simulate(
+        PointPlant(), SDS(model, gain=0.0), task, start, config.max_steps * config.dt, config.dt, substeps=1,
+        progress=progress, desc="steering",
+    )[0]  # fmt: skip
     steer_seconds = time.perf_counter() - t0
-    trajectory = np.array(trajectory)
+    trajectory = run.q[:, 0].double().numpy()
+    outcome = run.status[0]
 
     fig, ax = plt.subplots(figsize=(7.5, 6.5), layout="constrained")
     plot_plan(
@@ -128,7 +121,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
             "steps": len(trajectory) - 1,
             "final_distance": float(np.linalg.norm(trajectory[-1] - np.array(config.goal))),
             "trajectory_length": float(np.linalg.norm(np.diff(trajectory, axis=0), axis=1).sum()),
-            "mean_sweeps_per_step": float(np.mean(sweeps)) if sweeps else 0.0,
+            "mean_sweeps_per_step": model.sweeps / max(model.plans, 1),
             "seconds": steer_seconds,
         },
     }

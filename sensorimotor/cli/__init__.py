@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from sensorimotor.cli import demo
+from sensorimotor.cli import demo, reproduce
 
-COMMANDS = {"demo": demo}
+COMMANDS = {"demo": demo, "reproduce": reproduce}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,7 +21,10 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"pda: error: unknown command {name!r}; choose one of {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
-    return COMMANDS[name].main(rest)
+    try:
+        return COMMANDS[name].main(rest)
+    except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
+        return stop.code if isinstance(stop.code, int) else 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,98 @@
+"""Save and load a PDA network: every learnt table and the settings needed to rebuild it.
+
+A checkpoint is a ``torch.save`` file of plain dicts, numbers, strings and tensors, read back with
+``torch.load(weights_only=True)``, so loading never executes code. It holds the retina settings,
+the planner settings, and the tensors of the layers that learning changes: the geometry layer's
+filters ``(K, P)``, the lateral graph (node positions ``(K, 2)``, connections ``(U, 2)``,
+conductances ``(U,)``) and the control layer's commands ``(E, m)``.
+
+Example:
+    >>> import tempfile, pathlib
+    >>> net = PDAController.prewired(8)
+    >>> path = save(net, pathlib.Path(tempfile.mkdtemp()) / "net.pt")
+    >>> bool((load(path).control.commands == net.control.commands).all())
+    True
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import torch
+
+from pda._files import atomic_write
+from pda.control import ControlLayer
+from pda.controller import PDAController
+from pda.geometry import GeometryLayer
+from pda.graph import LateralGraph
+from pda.interneurons import Interneurons
+from pda.planner import DiffusionPlanner
+from pda.retina import Retina
+
+FORMAT = "pda-checkpoint"
+VERSION = 1
+_TENSORS = ("filters", "positions", "pairs", "conductance", "commands")
+_PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size")
+
+
+def save(net: PDAController, path: str | Path, metadata: dict | None = None) -> Path:
+    """Write ``net`` to ``path`` atomically; ``metadata`` (plain JSON-like values) is stored too."""
+    graph, retina, planner = net.geometry.graph, net.retina, net.planner
+    u = graph.num_edges // 2
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "retina": {"size": retina.size, "low": retina.low, "high": retina.high, "radius": retina.radius},
+        "planner": {name: getattr(planner, name) for name in _PLANNER},
+        "tensors": {
+            "filters": net.geometry.filters.detach().cpu(),
+            "positions": graph.positions.detach().cpu(),
+            "pairs": graph.edges[:u].detach().cpu(),
+            "conductance": graph.conductance[:u].detach().cpu(),
+            "commands": net.control.commands.detach().cpu(),
+        },
+        "metadata": dict(metadata or {}),
+    }
+    return atomic_write(path, lambda tmp: torch.save(data, tmp))
+
+
+def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAController:
+    """Rebuild the network saved at ``path``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: the file is not a PDA checkpoint, has another version, misses or has
+            malformed entries (shapes, NaN commands, bad settings).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as err:
+        raise ValueError(f"{path} is not a readable PDA checkpoint ({type(err).__name__}: {err})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a PDA checkpoint (no format tag {FORMAT!r})")
+    if data.get("version") != VERSION:
+        raise ValueError(f"{path} has checkpoint version {data.get('version')!r}; this library reads {VERSION}")
+    for key in ("retina", "planner", "tensors"):
+        if not isinstance(data.get(key), dict):
+            raise ValueError(f"{path}: checkpoint entry {key!r} is missing or not a mapping")
+    tensors = data["tensors"]
+    missing = [name for name in _TENSORS if not isinstance(tensors.get(name), torch.Tensor)]
+    if missing:
+        raise ValueError(f"{path}: checkpoint lacks the tensors {', '.join(missing)}")
+    commands = tensors["commands"]
+    if not commands.is_floating_point() or not bool(torch.isfinite(commands).all()):
+        raise ValueError(f"{path}: the control commands must be finite floating-point values")
+    try:
+        retina = Retina(**data["retina"])
+        graph = LateralGraph(tensors["positions"], tensors["pairs"], tensors["conductance"])
+        geometry = GeometryLayer(tensors["filters"].to(graph.positions.dtype), graph)
+        planner = DiffusionPlanner(graph, **{k: v for k, v in data["planner"].items() if k in _PLANNER})
+        net = PDAController(retina.to(graph.positions.dtype), geometry, planner, Interneurons(graph),
+                            ControlLayer(commands.to(graph.positions.dtype)))  # fmt: skip
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: malformed checkpoint: {err}") from None
+    return net

@@ -1,0 +1,208 @@
+"""Closed loops: a plant, an SDS controller and a task, in sampled time (SPEC §2, §5.1).
+
+The plant is integrated at ``dt = period / substeps`` (Runge–Kutta); the controller runs every
+control ``period`` on the sensed positions (zero-order hold in between). With the PDA network as
+model, sensing goes through its retina and geometry layer, and the planner is re-run every
+control step when the task has a goal. :func:`simulate` returns a :class:`Run`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+from tqdm import tqdm
+
+from pda import PlanStatus
+from sensorimotor.io import write_json
+from sensorimotor.plants import Plant
+from sensorimotor.sds import SDS
+from sensorimotor.tasks import Task
+
+STATUSES = (
+    "running",
+    "reached goal",
+    "left the state space",
+    "collision",
+    "out of time",
+    "unreachable",
+    "planner did not converge",
+)
+_RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGED = range(len(STATUSES))
+
+
+@dataclass
+class Run:
+    """The samples of a closed-loop run of ``B`` plants, one per control instant.
+
+    Attributes:
+        t: ``(S,)`` sample times.
+        q: ``(S, B, n)`` true plant states at the samples.
+        u: ``(S, B, m)`` controls applied from each sample on.
+        w: ``(S, B, m)`` compensation signal at each sample.
+        plan_status: ``(S, B)`` planner status (:class:`pda.PlanStatus`) at each sample.
+        status: ``B`` termination statuses (see ``STATUSES``).
+        length: ``(B,)`` valid samples per plant: plant ``b`` ended at sample ``length[b] − 1``
+            (later samples repeat it).
+        low: ``(n,)`` lower corner of the plant's state space.
+        high: ``(n,)`` upper corner of the plant's state space.
+    """
+
+    t: Tensor
+    q: Tensor
+    u: Tensor
+    w: Tensor
+    plan_status: Tensor
+    status: list[str]
+    length: Tensor
+    low: Tensor
+    high: Tensor
+
+    @property
+    def batch(self) -> int:
+        return self.q.shape[1]
+
+    def __getitem__(self, b: int) -> Run:
+        """Plant ``b`` alone, cut at its last valid sample."""
+        n = int(self.length[b])
+        return Run(
+            self.t[:n],
+            self.q[:n, b : b + 1],
+            self.u[:n, b : b + 1],
+            self.w[:n, b : b + 1],
+            self.plan_status[:n, b : b + 1],
+            [self.status[b]],
+            self.length[b : b + 1].clone(),
+            self.low,
+            self.high,
+        )
+
+    def velocity(self) -> Tensor:
+        """``(S − 1, B, n)`` mean velocity over each control period, from the sampled states."""
+        return self.q.diff(dim=0) / self.t.diff()[:, None, None]
+
+    def to_dict(self) -> dict:
+        """JSON-ready ``{"t", "q", "u", "w", "plan_status", "status"}`` of a single-plant run."""
+        if self.batch != 1:
+            raise ValueError(f"to_dict needs a single-plant run; this one has {self.batch}: use run[b]")
+        names = PlanStatus.__members__
+        lookup = {int(v): k.lower().replace("_", " ") for k, v in names.items()}
+        return {
+            "t": self.t.tolist(),
+            "q": self.q[:, 0].tolist(),
+            "u": self.u[:, 0].tolist(),
+            "w": self.w[:, 0].tolist(),
+            "plan_status": [lookup[int(s)] for s in self.plan_status[:, 0]],
+            "status": self.status[0],
+        }
+
+    def save_json(self, path) -> None:
+        """Write :meth:`to_dict` of every plant (a list if ``B > 1``) to ``path``, atomically."""
+        runs = [self[b].to_dict() for b in range(self.batch)]
+        write_json(path, runs[0] if self.batch == 1 else runs)
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict())
+
+    def grid(self, size: int = 20) -> Tensor:
+        """States ``(S, B, n)`` in grid units ``0 … size`` of a ``size × size`` retina (y up)."""
+        return (self.q - self.low) / (self.high - self.low) * size
+
+    def plot(self, ax=None, size: int = 20, **style):
+        """Draw every plant's trajectory in grid units on ``ax`` (a new figure if None); returns ``ax``."""
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            ax = plt.subplots(figsize=(5, 5))[1]
+        g = self.grid(size).cpu()
+        for b in range(self.batch):
+            n = int(self.length[b])
+            ax.plot(g[:n, b, 0], g[:n, b, 1], **style)
+            style.pop("label", None)
+        ax.set(xlim=(0, size), ylim=(0, size), aspect="equal")
+        return ax
+
+
+def simulate(
+    plant: Plant,
+    controller: SDS,
+    task: Task,
+    q0: Tensor,
+    duration: float,
+    period: float = 0.02,
+    substeps: int = 4,
+    sensor_noise: float = 0.0,
+    seed: int = 0,
+    progress: bool = False,
+    desc: str = "closed loop",
+) -> Run:
+    """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``duration`` seconds at most.
+
+    Args:
+        period: the control period ``T`` (zero-order hold).
+        substeps: plant integration steps per control period.
+        sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
+            drawn from a generator seeded with ``seed``.
+        progress: show a progress bar.
+
+    A plant ends when it reaches the goal, leaves the state space, hits an obstacle, when the
+    planner reports its goal unreachable (or fails to converge), or when time runs out.
+    """
+    q = plant.check_state("initial state q0", q0).clone()
+    if not (duration > 0 and period > 0 and substeps >= 1 and sensor_noise >= 0):
+        raise ValueError(
+            f"need duration > 0, period > 0, substeps >= 1 and sensor_noise >= 0; "
+            f"got {duration}, {period}, {substeps}, {sensor_noise}"
+        )
+    low, high = plant.low.to(q), plant.high.to(q)
+    generator = torch.Generator(device=q.device).manual_seed(seed)
+    steps, dt = math.ceil(duration / period - 1e-9), period / substeps
+    status = torch.full((q.shape[0],), _RUNNING, dtype=torch.long, device=q.device)
+    length = torch.zeros_like(status)
+    controller.reset()
+    u = w = q.new_zeros(q.shape[0], plant.control_dim)
+    plan_status = torch.full_like(status, int(PlanStatus.OK))
+    rows: list[tuple[Tensor, ...]] = []
+    for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
+        t = k * period
+        status[(status == _RUNNING) & task.reached(q)] = _REACHED
+        status[(status == _RUNNING) & task.collides(q, low, high)] = _COLLISION
+        running = status == _RUNNING
+        if bool(running.any()):
+            sensed = q + sensor_noise * torch.randn(q.shape, generator=generator, device=q.device)
+            out = controller(torch.minimum(torch.maximum(sensed, low), high), period, task)
+            status[running & (out.status == PlanStatus.UNREACHABLE)] = _UNREACHABLE
+            status[running & (out.status == PlanStatus.NOT_CONVERGED)] = _NOT_CONVERGED
+            if k == steps:
+                status[status == _RUNNING] = _OUT_OF_TIME
+            w = torch.where(running[:, None], out.w, w)  # updated at a plant's last sample too
+            plan_status = torch.where(running, out.status, plan_status)
+            running = status == _RUNNING
+            u = torch.where(running[:, None], out.u, 0.0)
+        else:
+            u = torch.zeros_like(u)
+        length[(status != _RUNNING) & (length == 0)] = k + 1
+        rows.append((q, u, w, plan_status))
+        if not bool(running.any()):
+            break
+        for s in range(substeps):
+            q = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt), q)
+            left = running & ~plant.contains(q)
+            status[left] = _LEFT
+            running = running & ~left
+    q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
+    return Run(
+        t=torch.arange(len(rows), dtype=q.dtype, device=q.device) * period,
+        q=q_s,
+        u=u_s,
+        w=w_s,
+        plan_status=p_s,
+        status=[STATUSES[int(s)] for s in status],
+        length=length,
+        low=low,
+        high=high,
+    )

@@ -1,0 +1,89 @@
+"""Inverse models that SDS uses twice (SPEC §2): ``Φ(q, v(q))`` and ``Φ(q, q̇)``.
+
+Any object with the two methods of :class:`InverseModel` works. Two are provided:
+
+* :class:`AnalyticModel` — the exact inverse of a (nominal) plant, ``u = Φ*(q, q̇)``.
+* :class:`PDAModel` — the PDA network. The planned use is the planner's descent to the task's
+  goal (planner on) or the interneurons preset from ``v(q)`` (planner off, 000 §5.3–5.4). The
+  experienced use senses the plant through the retina twice, at the start and end of the last
+  control period, and plans from the first image to the second (the pathway of 000 §5.1).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import torch
+from torch import Tensor
+
+from pda import PDAController, PlanStatus
+from sensorimotor.plants import Plant
+from sensorimotor.tasks import Task
+
+
+class InverseModel(Protocol):
+    """The interface SDS needs from an inverse model."""
+
+    def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
+        """``Φ(q, v(q))``: controls ``(B, m)`` for the task's speed field at ``q (B, n)``, and the
+        planner status ``(B,)`` (:class:`pda.PlanStatus`)."""
+        ...
+
+    def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
+        """``Φ(q, q̇)`` at ``q = before (B, n)`` for the velocity ``q̇ = (after − before) / period``."""
+        ...
+
+    def reset(self) -> None:
+        """Forget any state kept between calls."""
+        ...
+
+
+def _ok(q: Tensor) -> Tensor:
+    return torch.full((q.shape[0],), int(PlanStatus.OK), dtype=torch.long, device=q.device)
+
+
+class AnalyticModel:
+    """The exact inverse model of ``plant`` (usually the nominal, unperturbed plant)."""
+
+    def __init__(self, plant: Plant):
+        self.plant = plant
+
+    def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
+        return self.plant.inverse(q, task.velocity(q)), _ok(q)
+
+    def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
+        return self.plant.inverse(before, (after - before) / period)
+
+    def reset(self) -> None:
+        pass
+
+
+class PDAModel:
+    """The PDA network as an inverse model of a 2-D plant.
+
+    Args:
+        net: the network.
+        plan: with a goal task, plan the field with the diffusion planner (re-run every call);
+            if False, or for a speed-field task, preset the interneurons from ``v(q)``.
+    """
+
+    def __init__(self, net: PDAController, plan: bool = True):
+        self.net, self.plan = net, plan
+        self.reset()
+
+    def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
+        if task.goal is None or not self.plan:
+            return self.net.direction_command(q, task.velocity(q)).to(q.dtype), _ok(q)
+        goal = task.goal.to(q).expand_as(q)
+        initial = self._potential if self._potential is not None and len(self._potential) == len(q) else None
+        u, plan = self.net.plan_command(q, goal, task.speed, task.obstacles, initial, task.clearance)
+        self._potential = plan.potential
+        self.plans, self.sweeps = self.plans + len(q), self.sweeps + int(plan.iterations.sum())
+        return u.to(q.dtype), plan.status
+
+    def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
+        return self.net.displacement_command(before, (after - before) / period, period).to(before.dtype)
+
+    def reset(self) -> None:
+        self._potential: Tensor | None = None  # the last activity map, to warm-start "spreading"
+        self.plans = self.sweeps = 0  # planned commands so far, and the spreading sweeps they took

@@ -1,0 +1,72 @@
+"""The plant interface shared by every plant (SPEC §1).
+
+A plant is a first-order system ``q̇ = f(t, q, u, params)`` on a box ``[low, high]`` of states.
+Following python-control, dynamics take ``(t, q, u, params)`` and are pure: a plant object only
+holds its default ``params``. Every plant also offers its exact inverse model
+``u = Φ*(q, q̇)`` (the main value of the inverse dynamics, SPEC §1), so SDS can be run with the
+analytic model as well as with the PDA network.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from pda import _checks
+
+
+class Plant(ABC):
+    """A batched first-order plant.
+
+    Attributes:
+        state_dim: ``n``, the length of ``q``.
+        control_dim: ``m``, the length of ``u``.
+        low: ``(n,)`` lower corner of the state space.
+        high: ``(n,)`` upper corner of the state space.
+        params: the default parameters passed to :meth:`dynamics` and :meth:`inverse`.
+    """
+
+    state_dim: int
+    control_dim: int
+    low: Tensor
+    high: Tensor
+    params: Any
+
+    @abstractmethod
+    def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
+        """``q̇ (B, n)`` at time ``t`` for states ``q (B, n)`` and controls ``u (B, m)``."""
+
+    @abstractmethod
+    def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
+        """The exact inverse model: controls ``u (B, m)`` that give velocities ``qdot (B, n)`` at ``q (B, n)``."""
+
+    def contains(self, q: Tensor) -> Tensor:
+        """``(B,)`` True where ``q (B, n)`` lies in the state space."""
+        low, high = self.low.to(q), self.high.to(q)
+        return ((q >= low) & (q <= high)).all(dim=1)
+
+    def check_state(self, name: str, q: Tensor) -> Tensor:
+        """Validate states ``(B, n)``: shape, finiteness, inside the state space."""
+        _checks.as_batch(name, q, self.state_dim)
+        inside = self.contains(q)
+        if not bool(inside.all()):
+            row = int((~inside).nonzero()[0])
+            box = " × ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(self.low.tolist(), self.high.tolist()))
+            raise ValueError(f"{name} row {row} = {q[row].tolist()} lies outside the state space {box}")
+        return q
+
+    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None) -> Tensor:
+        """One classical Runge–Kutta step of length ``dt`` with ``u (B, m)`` held (zero-order hold)."""
+        f = self.dynamics
+        k1 = f(t, q, u, params)
+        k2 = f(t + dt / 2, q + dt / 2 * k1, u, params)
+        k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
+        k4 = f(t + dt, q + dt * k3, u, params)
+        return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def box(self, dtype: torch.dtype | None = None) -> tuple[Tensor, Tensor]:
+        """``(low, high)`` as tensors of ``dtype``."""
+        return self.low.to(dtype), self.high.to(dtype)

@@ -1,0 +1,166 @@
+"""The 2-D point plant ``q̇ = u`` on ``[-1, 1]²`` and its perturbations (SPEC §5.1; 000 §5.3–5.5).
+
+Perturbations are composable pieces, applied to the control in the order given::
+
+    PointPlant()                                  q̇ = u                       (18)
+    PointPlant(Additive(b))                       q̇ = u + b                   (19)
+    PointPlant(Rotation(alpha))                   q̇ = F(α) u                  (20)
+    PointPlant(RadialRotation())                  q̇ = F(α(q)) u,  α(q) = π/2 · (1 − ‖q‖)₊   (21)
+
+``F(α)`` is the counter-clockwise rotation by ``α``. Each piece is invertible, so the composite
+has the exact inverse model ``u = Φ*(q, q̇)``, applied piece by piece in reverse order.
+
+Example:
+    >>> import torch
+    >>> plant = PointPlant(Rotation(torch.pi / 2))
+    >>> plant.dynamics(0.0, torch.zeros(1, 2), torch.tensor([[1.0, 0.0]])).round(decimals=6)
+    tensor([[0., 1.]])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from pda import _checks
+from sensorimotor.plants.base import Plant
+
+
+def rotate(v: Tensor, alpha: Tensor | float) -> Tensor:
+    """``F(α) v`` for vectors ``v (B, 2)`` and angles ``alpha`` (scalar or ``(B,)``)."""
+    alpha = torch.as_tensor(alpha, dtype=v.dtype, device=v.device)
+    c, s = alpha.cos(), alpha.sin()
+    return torch.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], dim=1)
+
+
+@dataclass(frozen=True)
+class Additive:
+    """``v ↦ v + b``: a constant drift ``b`` (``(2,)``, or ``(B, 2)`` one per plant)."""
+
+    b: Tensor
+
+    def __post_init__(self):
+        b = torch.as_tensor(self.b, dtype=torch.get_default_dtype())
+        if b.shape[-1:] != (2,) or b.ndim > 2 or not bool(torch.isfinite(b).all()):
+            raise ValueError(f"b must be a finite vector (2,) or (B, 2), got {tuple(b.shape)}")
+        object.__setattr__(self, "b", b)
+
+    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        return v + self.b.to(v)
+
+    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        return qdot - self.b.to(qdot)
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """``v ↦ F(α) v``: a constant rotation by ``alpha`` radians (scalar, or ``(B,)`` one per plant).
+
+    Sign-proper (``F + Fᵀ = 2 cos α · E`` positive definite) iff ``|α| < π/2``.
+    """
+
+    alpha: Tensor | float
+
+    def __post_init__(self):
+        alpha = torch.as_tensor(self.alpha, dtype=torch.get_default_dtype())
+        if alpha.ndim > 1 or not bool(torch.isfinite(alpha).all()):
+            raise ValueError(f"alpha must be a finite scalar or (B,) tensor of radians, got {alpha}")
+        object.__setattr__(self, "alpha", alpha)
+
+    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        return rotate(v, self.alpha)
+
+    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        return rotate(qdot, -self.alpha)
+
+
+@dataclass(frozen=True)
+class RadialRotation:
+    """``v ↦ F(α(q)) v`` with ``α(q) = peak · (1 − ‖q − centre‖ / radius)`` where positive, else 0.
+
+    The defaults are 000 eq. (21): strongest (``π/2``, semi-sign-proper) at the centre, zero
+    outside the unit circle, not differentiable on it. ``peak`` may be ``(B,)``, one per plant
+    (0: unperturbed).
+    """
+
+    peak: Tensor | float = math.pi / 2
+    radius: float = 1.0
+    centre: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        peak = torch.as_tensor(self.peak, dtype=torch.get_default_dtype())
+        if peak.ndim > 1 or not bool(torch.isfinite(peak).all()) or not self.radius > 0 or len(self.centre) != 2:
+            raise ValueError(
+                f"need a finite peak (scalar or (B,)), a positive radius and a 2-D centre, "
+                f"got {self.peak}, {self.radius}, {self.centre}"
+            )
+        object.__setattr__(self, "peak", peak)
+
+    def angle(self, q: Tensor) -> Tensor:
+        """``α(q)``, ``(B,)`` radians."""
+        d = (q - torch.tensor(self.centre, dtype=q.dtype, device=q.device)).norm(dim=1)
+        return self.peak.to(q) * (1 - d / self.radius).clamp_min(0)
+
+    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        return rotate(v, self.angle(q))
+
+    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        return rotate(qdot, -self.angle(q))
+
+
+Perturbation = Additive | Rotation | RadialRotation
+
+
+class PointPlant(Plant):
+    """The point plant ``q̇ = P_k(… P_1(u))`` on ``[low, high]²``; no perturbations: ``q̇ = u``.
+
+    Args:
+        *perturbations: pieces applied to the control in order.
+        low: lower bound of the square state space.
+        high: upper bound of the square state space.
+
+    ``params`` is the tuple of pieces; :meth:`dynamics` and :meth:`inverse` take another tuple
+    to run the same plant with other perturbations.
+    """
+
+    state_dim = 2
+    control_dim = 2
+
+    def __init__(self, *perturbations: Perturbation, low: float = -1.0, high: float = 1.0):
+        if not low < high:
+            raise ValueError(f"need low < high, got [{low}, {high}]")
+        self.params = self._check_params(perturbations)
+        self.low, self.high = torch.tensor([low, low]), torch.tensor([high, high])
+
+    @staticmethod
+    def _check_params(params: Sequence[Perturbation]) -> tuple[Perturbation, ...]:
+        for p in params:
+            if not isinstance(p, Additive | Rotation | RadialRotation):
+                raise TypeError(f"a perturbation must be Additive, Rotation or RadialRotation, got {type(p).__name__}")
+        return tuple(params)
+
+    def _params(self, params):
+        return self.params if params is None else self._check_params(params)
+
+    def dynamics(self, t: float, q: Tensor, u: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
+        """``q̇ (B, 2)`` for states ``q (B, 2)`` and controls ``u (B, 2)``."""
+        _checks.as_batch("control u", u, 2)
+        v = u
+        for p in self._params(params):
+            v = p.apply(q, v)
+        return v
+
+    def inverse(self, q: Tensor, qdot: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
+        """Controls ``u (B, 2)`` with ``dynamics(t, q, u) = qdot`` for ``q, qdot (B, 2)``."""
+        _checks.as_batch("velocity", qdot, 2)
+        u = qdot
+        for p in reversed(self._params(params)):
+            u = p.invert(q, u)
+        return u
+
+    def __repr__(self) -> str:
+        return f"PointPlant({', '.join(map(repr, self.params))})"

@@ -1,0 +1,99 @@
+"""Static and dynamic state feedback (SDS, SPEC §2; 000 §3, Fig. 1).
+
+One inverse model ``Φ`` is used twice, at the planned and at the experienced speed, and the
+difference is integrated into the compensatory signal ``w``::
+
+    u = Φ(q, v(q)) + w
+    ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w,    ‖w‖ ≤ w_max
+
+``σ`` (a leaky integrator) and ``w_max`` (projection onto a ball) are the open directions the
+papers name for keeping ``w`` bounded under fast changes; both are off by default. With gain
+``λ = 0`` (feedback off) the same object is the feedforward controller ``u = Φ(q, v(q))``; the
+gain may differ from plant to plant in a batch.
+
+In sampled time (control period ``T``, zero-order hold) the difference is formed at the previous
+sample ``q_{k-1}``: what was planned there against what the inverse model says the motion
+``q_{k-1} → q_k`` took, and held over the period::
+
+    w_k = w_{k-1} + T (λ [Φ(q_{k-1}, v(q_{k-1})) − Φ(q_{k-1}, (q_k − q_{k-1}) / T)] − σ w_{k-1})
+
+For constant fields and an exact model this gives Proposition 2's limits for ``0 < λT < 2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from sensorimotor.models import InverseModel
+from sensorimotor.tasks import Task
+
+
+@dataclass
+class SDSOutput:
+    """One control step: control ``u (B, m)``, compensation ``w (B, m)``, feedforward ``(B, m)``,
+    planner status ``(B,)``."""
+
+    u: Tensor
+    w: Tensor
+    feedforward: Tensor
+    status: Tensor
+
+
+class SDS:
+    """The SDS controller around an inverse model.
+
+    Args:
+        model: the inverse model ``Φ`` (see :class:`sensorimotor.models.InverseModel`).
+        gain: ``λ ≥ 0``, the gain of the dynamic feedback: a number, or ``(B,)`` one per plant;
+            0 switches the feedback off (the feedforward controller alone, ``w = 0``).
+        leak: ``σ ≥ 0``, the leak of the integrator.
+        bound: ``w_max``; ``w`` is projected onto the ball of this radius (None: unbounded).
+    """
+
+    def __init__(
+        self,
+        model: InverseModel,
+        gain: float | Tensor = 1.0,
+        leak: float = 0.0,
+        bound: float | None = None,
+    ):
+        gain = torch.as_tensor(gain, dtype=torch.get_default_dtype())
+        if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or bool((gain < 0).any()):
+            raise ValueError(f"the gain λ must be a finite number >= 0 or a (B,) tensor of them, got {gain}")
+        if not leak >= 0:
+            raise ValueError(f"the leak σ must be non-negative, got {leak}")
+        if bound is not None and not bound > 0:
+            raise ValueError(f"the bound on w must be positive or None, got {bound}")
+        self.model, self.gain, self.leak, self.bound = model, gain, leak, bound
+        self.feedback = bool((gain > 0).any())  # False: no need to evaluate Φ(q, q̇)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start afresh: ``w = 0`` and no previous sample."""
+        self.w: Tensor | None = None
+        self._previous: tuple[Tensor, Tensor] | None = None  # (q_{k-1}, Φ(q_{k-1}, v(q_{k-1})))
+        self.model.reset()
+
+    def __call__(self, q: Tensor, period: float, task: Task) -> SDSOutput:
+        """The control for sensed states ``q (B, n)``, held for ``period`` seconds."""
+        if not period > 0:
+            raise ValueError(f"the control period must be positive, got {period}")
+        if self.gain.ndim == 1 and len(self.gain) != len(q):
+            raise ValueError(f"{len(self.gain)} gains were given for a batch of {len(q)} plants")
+        feedforward, status = self.model.planned(q, task)
+        if self.w is None or self.w.shape != feedforward.shape:
+            self.w, self._previous = torch.zeros_like(feedforward), None
+        if self.feedback and self._previous is not None:
+            before, planned = self._previous
+            experienced = self.model.experienced(before, q, period)
+            # ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w, held over the period
+            gain = self.gain.to(q).reshape(-1, 1)
+            self.w = self.w + period * (gain * (planned - experienced) - self.leak * self.w)
+            if self.bound is not None:
+                norm = self.w.norm(dim=1, keepdim=True)
+                self.w = self.w * (self.bound / norm.clamp_min(self.bound))
+        self._previous = (q, feedforward)
+        return SDSOutput(feedforward + self.w, self.w, feedforward, status)

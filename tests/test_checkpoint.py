@@ -1,0 +1,80 @@
+"""Checkpoints: a round trip keeps every output; malformed files give clear errors, never code."""
+
+import json
+import pickle
+
+import pytest
+import torch
+
+from pda import PDAController
+from pda.checkpoint import load, save
+from sensorimotor.cli import main
+
+Q = torch.tensor([[-0.33, 0.22], [0.52, -0.61]])
+V = torch.tensor([[1.0, 0.0], [0.3, 0.4]])
+
+
+def test_round_trip_keeps_the_network(tmp_path):
+    net = PDAController.prewired(12, method="spreading", tol=1e-8)
+    net.control.commands.mul_(1.7)  # as if learnt
+    path = save(net, tmp_path / "net.pt", metadata={"note": "test"})
+    back = load(path)
+    assert back.planner.method == "spreading" and back.planner.tol == 1e-8
+    for name in ("filters",):
+        assert torch.equal(getattr(back.geometry, name), getattr(net.geometry, name))
+    assert torch.equal(back.geometry.graph.edges, net.geometry.graph.edges)
+    assert torch.equal(back.direction_command(Q, V), net.direction_command(Q, V))
+    assert torch.allclose(back.displacement_command(Q, V, 0.2), net.displacement_command(Q, V, 0.2))
+    assert torch.load(path, weights_only=True)["metadata"] == {"note": "test"}
+
+
+def test_malformed_checkpoints_are_refused(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        load(tmp_path / "missing.pt")
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="not a readable PDA checkpoint"):
+        load(garbage)
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("code ran",))
+
+    evil = tmp_path / "evil.pt"
+    evil.write_bytes(pickle.dumps({"format": "pda-checkpoint", "payload": Evil()}, protocol=2))
+    with pytest.raises(ValueError, match="not a readable PDA checkpoint"):
+        load(evil)  # weights_only loading refuses to run the pickled call
+
+    net = PDAController.prewired(6)
+    good = torch.load(save(net, tmp_path / "good.pt"), weights_only=True)
+    cases = {
+        "other format": ({**good, "format": "x"}, "not a PDA checkpoint"),
+        "version": ({**good, "version": 99}, "version 99"),
+        "no tensors": ({k: v for k, v in good.items() if k != "tensors"}, "'tensors' is missing"),
+        "lacks commands": (
+            {**good, "tensors": {k: v for k, v in good["tensors"].items() if k != "commands"}},
+            "lacks the tensors commands",
+        ),  # fmt: skip
+        "nan": (
+            {**good, "tensors": {**good["tensors"], "commands": good["tensors"]["commands"] * float("nan")}},
+            "finite",
+        ),  # fmt: skip
+        "shape": (
+            {**good, "tensors": {**good["tensors"], "commands": good["tensors"]["commands"][:5]}},
+            "malformed checkpoint",
+        ),  # fmt: skip
+    }
+    for name, (data, message) in cases.items():
+        path = tmp_path / f"{name}.pt"
+        torch.save(data, path)
+        with pytest.raises(ValueError, match=message):
+            load(path)
+
+
+def test_reproduce_runs_with_a_checkpoint(tmp_path):
+    path = save(PDAController.prewired(), tmp_path / "net.pt")
+    out = tmp_path / "out"
+    assert main(["reproduce", "fig4", "--out", str(out), "--checkpoint", str(path), "--no-progress", "--json"]) == 0
+    data = json.loads((out / "fig4.json").read_text())
+    assert data["config"]["checkpoint"] == str(path)
+    assert data["additive"]["runs"]["uncompensated"]["status"] == "left the state space"

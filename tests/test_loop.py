@@ -1,0 +1,111 @@
+"""Closed loops: termination statuses, the Run object, batches against single runs, determinism."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from pda import PDAController
+from sensorimotor.loop import Run, simulate
+from sensorimotor.models import AnalyticModel, PDAModel
+from sensorimotor.plants import Additive, PointPlant, Rotation
+from sensorimotor.sds import SDS
+from sensorimotor.tasks import Task
+
+
+@pytest.fixture(scope="module")
+def net():
+    return PDAController.prewired().double()
+
+
+def analytic(gain=2.0):
+    return SDS(AnalyticModel(PointPlant()), gain)
+
+
+def test_statuses_reached_left_out_of_time():
+    reach = simulate(PointPlant(), analytic(), Task.reach([0.5, 0.5], speed=1.0), torch.tensor([[-0.5, -0.5]]), 5.0)
+    assert reach.status == ["reached goal"]
+    final = reach.q[-1, 0]
+    assert float((final - torch.tensor([0.5, 0.5])).norm()) <= 0.05
+    # the straight line of length √2 at speed 1, sampled every 0.02 s
+    assert reach.t[-1] == pytest.approx((2**0.5 - 0.05), abs=0.021)
+    left = simulate(PointPlant(Additive([0.0, 1.0])), analytic(0.0), Task.track([0.5, 0.0]), torch.zeros(1, 2), 5.0)
+    assert left.status == ["left the state space"] and float(left.q[-1, 0, 1]) > 1.0
+    assert float(left.q[-2, 0, 1]) <= 1.0  # only the last sample lies outside
+    late = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(1, 2), 0.5)
+    assert late.status == ["out of time"] and len(late.t) == 26
+
+
+def test_collision_and_unreachable(net):
+    wall = torch.zeros(20, 20)
+    wall[:, 9:11] = 1.0  # a full-height wall: the right half cannot be reached
+    start, goal = torch.tensor([[-0.5, 0.0]]), [0.5, 0.0]
+    task = Task.reach(goal, speed=1.0, obstacles=wall)
+    # the analytic model follows the straight line into the wall; the planner knows better
+    hit = simulate(PointPlant(), analytic(), task, start, 3.0)
+    assert hit.status == ["collision"] and bool(task.collides(hit.q[-1], torch.tensor(-1.0), torch.tensor(1.0)))
+    blocked = simulate(PointPlant(), SDS(PDAModel(net), 2.0), task, start, 3.0)
+    assert blocked.status == ["unreachable"] and len(blocked.t) == 1
+
+
+def test_a_batch_runs_like_its_plants_one_by_one():
+    plant = PointPlant(Rotation(torch.tensor([0.3, -0.6, 1.0])))
+    gains = torch.tensor([0.0, 2.0, 5.0])
+    q0 = torch.tensor([[-0.8, 0.0], [-0.5, 0.5], [-0.9, -0.9]])
+    task = Task.track([0.6, 0.2])
+    batch = simulate(plant, SDS(AnalyticModel(PointPlant()), gains), task, q0, 4.0)
+    for b in range(3):
+        one = simulate(
+            PointPlant(Rotation(float(plant.params[0].alpha[b]))),
+            SDS(AnalyticModel(PointPlant()), float(gains[b])),
+            task,
+            q0[b : b + 1],
+            4.0,
+        )
+        assert batch[b].status == one.status
+        torch.testing.assert_close(batch[b].q, one.q, rtol=0, atol=1e-12)
+        torch.testing.assert_close(batch[b].w, one.w, rtol=0, atol=1e-12)
+
+
+def test_run_serialises_and_truncates(tmp_path):
+    run = simulate(
+        PointPlant(), analytic(), Task.reach([0.0, 0.5], speed=1.0), torch.tensor([[0.0, 0.0], [0.0, -0.9]]), 3.0
+    )
+    assert run.status == ["reached goal", "reached goal"] and run.length[0] < run.length[1]
+    first = run[0]
+    assert first.q.shape == (int(run.length[0]), 1, 2) and len(first.t) == int(run.length[0])
+    d = first.to_dict()
+    assert set(d) >= {"t", "q", "w", "status"} and len(d["q"]) == len(d["w"]) == len(d["t"])
+    assert json.loads(first.to_json())["status"] == "reached goal"
+    run.save_json(tmp_path / "runs.json")
+    saved = json.loads((tmp_path / "runs.json").read_text())
+    assert [r["status"] for r in saved] == run.status
+    np.testing.assert_allclose(saved[1]["q"], run.q[:, 1].tolist())
+    # mean velocity over each period: the speed-1 field towards the goal
+    assert torch.allclose(first.velocity()[:-1, 0].norm(dim=1), torch.tensor(1.0), atol=1e-9)
+    with pytest.raises(ValueError, match="single-plant"):
+        run.to_dict()
+    assert isinstance(run, Run)
+
+
+def test_sensing_noise_is_seeded(net):
+    def go(seed):
+        controller = SDS(PDAModel(net), 3.0)
+        return simulate(PointPlant(), controller, Task.track([0.5, 0.0]), torch.tensor([[-0.5, 0.1]]), 0.4,
+                        sensor_noise=0.02, seed=seed)  # fmt: skip
+
+    a, b, c = go(1), go(1), go(2)
+    assert torch.equal(a.q, b.q) and torch.equal(a.w, b.w)
+    assert not torch.equal(a.w, c.w)
+
+
+def test_bad_loop_settings_are_refused():
+    with pytest.raises(ValueError, match="outside the state space"):
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.tensor([[1.5, 0.0]]), 1.0)
+    with pytest.raises(ValueError, match="duration > 0"):
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 0.0)
+    with pytest.raises(ValueError, match="either a constant velocity field or a goal"):
+        Task()
+    with pytest.raises(ValueError, match="one \\(H, W\\) image"):
+        Task.reach([0.0, 0.0], obstacles=torch.zeros(2, 4, 4))

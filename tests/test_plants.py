@@ -1,0 +1,93 @@
+"""The point plant and its perturbations: analytic dynamics, exact inverses, integration."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation
+
+coords = st.floats(-1.0, 1.0, allow_nan=False)
+vectors = st.tuples(st.floats(-2, 2), st.floats(-2, 2))
+pieces = st.one_of(
+    vectors.map(lambda b: Additive(list(b))),
+    st.floats(-3, 3).map(Rotation),
+    st.floats(-3, 3).map(lambda p: RadialRotation(peak=p)),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(pieces, max_size=3), st.lists(st.tuples(coords, coords, *([st.floats(-2, 2)] * 2)), min_size=1, max_size=5)
+)
+def test_inverse_model_is_exact_for_any_composition(perturbations, rows):
+    plant = PointPlant(*perturbations)
+    x = torch.tensor(rows)
+    q, u = x[:, :2], x[:, 2:]
+    qdot = plant.dynamics(0.0, q, u)
+    assert torch.allclose(plant.inverse(q, qdot), u, atol=1e-9)
+
+
+def test_rotation_matches_the_rotation_matrix():
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(6, 2))
+    alpha = rng.uniform(-3, 3, size=6)
+    plant = PointPlant(Rotation(torch.tensor(alpha)))  # one angle per plant
+    got = plant.dynamics(0.0, torch.zeros(6, 2), torch.tensor(u)).numpy()
+    want = [np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) @ ui for a, ui in zip(alpha, u)]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_additive_and_composition_order():
+    b = torch.tensor([0.0, 0.5])
+    u = torch.tensor([[1.0, 0.0]])
+    q = torch.zeros(1, 2)
+    # F(π/2)(u + b) against F(π/2)u + b: the order of the pieces is the order of application
+    first_add = PointPlant(Additive(b), Rotation(math.pi / 2)).dynamics(0, q, u)
+    first_rot = PointPlant(Rotation(math.pi / 2), Additive(b)).dynamics(0, q, u)
+    assert torch.allclose(first_add, torch.tensor([[-0.5, 1.0]]), atol=1e-12)
+    assert torch.allclose(first_rot, torch.tensor([[0.0, 1.5]]), atol=1e-12)
+
+
+def test_radial_rotation_angle_follows_equation_21():
+    p = RadialRotation()
+    q = torch.tensor([[0.0, 0.0], [0.5, 0.0], [0.0, -0.75], [0.8, 0.8], [1.0, 0.0]])
+    want = [math.pi / 2, math.pi / 4, math.pi / 8, 0.0, 0.0]  # π/2 (1 − ‖q‖)₊
+    assert torch.allclose(p.angle(q), torch.tensor(want), atol=1e-12)
+
+
+def test_runge_kutta_step_matches_scipy_on_the_inhomogeneous_plant():
+    plant = PointPlant(RadialRotation())
+    q0, u = torch.tensor([[-0.4, -0.3]]), torch.tensor([[0.7, 0.6]])
+
+    def rhs(t, y):
+        return plant.dynamics(t, torch.tensor(y)[None], u)[0].numpy()
+
+    ref = solve_ivp(rhs, (0, 0.2), q0[0].numpy(), rtol=1e-12, atol=1e-12).y[:, -1]
+    q = q0
+    for _ in range(20):
+        q = plant.step(0.0, q, u, 0.01)
+    np.testing.assert_allclose(q[0].numpy(), ref, atol=1e-9)
+
+
+def test_bounds_and_errors():
+    plant = PointPlant()
+    assert plant.contains(torch.tensor([[1.0, -1.0], [1.01, 0.0]])).tolist() == [True, False]
+    with pytest.raises(ValueError, match="outside the state space"):
+        plant.check_state("q0", torch.tensor([[0.0, 1.5]]))
+    with pytest.raises(ValueError, match="NaN"):
+        plant.check_state("q0", torch.tensor([[0.0, float("nan")]]))
+    with pytest.raises(ValueError, match=r"shape \(batch, 2\)"):
+        plant.dynamics(0.0, torch.zeros(1, 2), torch.zeros(1, 3))
+    with pytest.raises(ValueError, match="b must be"):
+        Additive([1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="radius"):
+        RadialRotation(radius=0.0)
+    with pytest.raises(TypeError, match="perturbation must be"):
+        PointPlant("rotation")
+    with pytest.raises(ValueError, match="low < high"):
+        PointPlant(low=1.0, high=1.0)

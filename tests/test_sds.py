@@ -1,0 +1,103 @@
+"""SDS: the sampled-time update against a plain loop, Proposition 2 limits, leak, bound, errors."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pda import PDAController
+from sensorimotor.loop import simulate
+from sensorimotor.models import AnalyticModel, PDAModel
+from sensorimotor.plants import Additive, PointPlant, Rotation
+from sensorimotor.sds import SDS
+from sensorimotor.tasks import Task
+
+V = [0.5, 0.0]
+B = np.array([0.1, 0.3])
+
+
+def plain_loop(gain, leak, bound, steps, period, q0):
+    """SDS on q̇ = u + b with the exact model Φ(q, v) = v, written out step by step."""
+    q, w, prev, qs, ws = np.array(q0, float), np.zeros(2), None, [], []
+    v = np.array(V)
+    for _ in range(steps):
+        if prev is not None:
+            q_prev, planned = prev
+            w = w + period * (gain * (planned - (q - q_prev) / period) - leak * w)
+            if bound is not None and np.linalg.norm(w) > bound:
+                w = w * bound / np.linalg.norm(w)
+        qs.append(q.copy())
+        ws.append(w.copy())
+        prev = (q.copy(), v)
+        q = q + period * (v + w + B)  # exact: constant velocity over the period
+    return np.array(qs), np.array(ws)
+
+
+@pytest.mark.parametrize(("gain", "leak", "bound"), [(3.0, 0.0, None), (5.0, 1.5, None), (4.0, 0.0, 0.2)])
+def test_sampled_sds_matches_a_plain_loop(gain, leak, bound):
+    q0, period, steps = [-0.9, -0.5], 0.05, 30
+    run = simulate(
+        PointPlant(Additive(B)),
+        SDS(AnalyticModel(PointPlant()), gain, leak=leak, bound=bound),
+        Task.track(V),
+        torch.tensor([q0]),
+        duration=period * (steps - 1),
+        period=period,
+    )
+    qs, ws = plain_loop(gain, leak, bound, steps, period, q0)
+    np.testing.assert_allclose(run.q[:, 0].numpy(), qs, atol=1e-12)
+    np.testing.assert_allclose(run.w[:, 0].numpy(), ws, atol=1e-12)
+
+
+def settle(plant, gain, steps=400, period=0.01, **options):
+    """The compensation ``w`` after ``steps`` periods on a constant field, exact model."""
+    model = AnalyticModel(PointPlant())
+    controller = SDS(model, gain, **options)
+    task, q = Task.track(V), torch.tensor([[-0.95, -0.2]])
+    for _ in range(steps):  # the exact model holds anywhere: the plant may leave the box here
+        out = controller(q, period, task)
+        q = plant.step(0.0, q, out.u, period)
+    return out.w[0].numpy()
+
+
+def test_proposition_2_limits_with_the_exact_model():
+    np.testing.assert_allclose(settle(PointPlant(Additive(B)), 6.0), -B, atol=1e-6)
+    alpha = math.pi / 3
+    rot = np.array([[math.cos(alpha), -math.sin(alpha)], [math.sin(alpha), math.cos(alpha)]])
+    ideal = (np.linalg.inv(rot) - np.eye(2)) @ np.array(V)  # (F(α)⁻¹ − E) v
+    np.testing.assert_allclose(settle(PointPlant(Rotation(alpha)), 10.0), ideal, atol=1e-6)
+
+
+def test_leak_and_bound_change_the_limit_as_predicted():
+    gain, leak = 4.0, 2.0
+    # ẇ = λ(v − q̇) − σw = −(λ + σ) w − λ b  →  w* = −λ b / (λ + σ)
+    np.testing.assert_allclose(settle(PointPlant(Additive(B)), gain, leak=leak), -gain * B / (gain + leak), atol=1e-6)
+    bounded = settle(PointPlant(Additive(B)), gain, bound=0.2)
+    np.testing.assert_allclose(bounded, -B / np.linalg.norm(B) * 0.2, atol=1e-6)
+
+
+def test_zero_gain_is_the_feedforward_controller():
+    net = PDAController.prewired()
+    controller = SDS(PDAModel(net), 0.0)
+    task = Task.track(V)
+    q = torch.tensor([[0.13, -0.27]])
+    for _ in range(3):
+        out = controller(q, 0.02, task)
+        q = q + 0.02 * (out.u + torch.tensor(B))
+    assert not controller.feedback and bool((out.w == 0).all())
+    assert torch.allclose(out.u, net.direction_command(q, torch.tensor([V])))
+
+
+def test_bad_settings_are_refused():
+    model = AnalyticModel(PointPlant())
+    with pytest.raises(ValueError, match="gain"):
+        SDS(model, -1.0)
+    with pytest.raises(ValueError, match="leak"):
+        SDS(model, 1.0, leak=-0.1)
+    with pytest.raises(ValueError, match="bound"):
+        SDS(model, 1.0, bound=0.0)
+    with pytest.raises(ValueError, match="2 gains were given for a batch of 3"):
+        SDS(model, torch.tensor([1.0, 2.0]))(torch.zeros(3, 2), 0.1, Task.track(V))
+    with pytest.raises(ValueError, match="period"):
+        SDS(model, 1.0)(torch.zeros(1, 2), 0.0, Task.track(V))
