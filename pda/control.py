@@ -33,11 +33,23 @@ class ControlLayer(nn.Module):
         """Ideal commands for the plant ``q̇ = u``: ``c_ab = gain · ê_ab``, along each connection."""
         return cls(gain * graph.directions())
 
-    def forward(self, firing: Tensor) -> Tensor:
-        """Control ``(B, m)`` from interneuron firing ``(B, E)``."""
-        if firing.ndim != 2 or firing.shape[1] != self.commands.shape[0]:
-            raise ValueError(f"firing must have shape (batch, {self.commands.shape[0]}), got {tuple(firing.shape)}")
-        return firing.to(self.commands.dtype) @ self.commands
+    def forward(self, firing: Tensor, edges: Tensor | None = None) -> Tensor:
+        """Control ``(B, m)`` from interneuron firing.
+
+        Args:
+            firing: ``(B, E)``, or ``(B, S)`` at the interneurons ``edges``.
+            edges: ``(B, S)`` interneuron indices (``E`` pads), or None for all ``E``.
+        """
+        e = self.commands.shape[0]
+        firing = firing.to(self.commands.dtype)
+        if edges is None:
+            if firing.ndim != 2 or firing.shape[1] != e:
+                raise ValueError(f"firing must have shape (batch, {e}), got {tuple(firing.shape)}")
+            return firing @ self.commands
+        if edges.shape != firing.shape or firing.ndim != 2:
+            raise ValueError(f"firing {tuple(firing.shape)} and edges {tuple(edges.shape)} must be the same (B, S)")
+        # u = Σ_e x_e c_e over the local interneurons; the padding index E has no command
+        return (firing[:, None, :] @ LateralGraph.padded(self.commands)[edges])[:, 0]
 
     def extra_repr(self) -> str:
         return f"interneurons={self.commands.shape[0]}, controls={self.commands.shape[1]}"

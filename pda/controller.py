@@ -103,8 +103,8 @@ class PDAController(nn.Module):
 
     def gate(self, positions: Tensor) -> Tensor:
         """The plant's normalised occupancy ``(B, K)`` (sums to 1) that gates the interneurons."""
-        occ = self.occupancy(positions)
-        return occ / occ.sum(1, keepdim=True)
+        occupancy = self.occupancy(positions)
+        return occupancy / occupancy.sum(1, keepdim=True)
 
     def blocked(self, obstacles: Tensor, clearance: int = 0, threshold: float = 0.5) -> Tensor:
         """Blocked nodes ``(B, K)`` from obstacle occupancy images ``(B, H, W)`` (``H, W >= R``).
@@ -140,7 +140,12 @@ class PDAController(nn.Module):
         Raises:
             ValueError: positions outside the state space or inside an obstacle, bad shapes.
         """
-        plant, goal = self._positions("plant position", plant), self._positions("goal position", goal)
+        plant = self._positions("plant position", plant)
+        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance)
+
+    def _plan(self, plant, occupancy, goal, obstacles, initial, clearance) -> Plan:
+        """:meth:`plan` with the plant's occupancy ``(B, K)`` already sensed."""
+        goal = self._positions("goal position", goal)
         if goal.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and goal batch sizes differ ({plant.shape[0]} and {goal.shape[0]})")
         blocked = None
@@ -157,7 +162,7 @@ class PDAController(nn.Module):
                 if bool(inside.any()):
                     row = int(inside.nonzero()[0])
                     raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
-        return self.planner(self.occupancy(plant), self.occupancy(goal), blocked, initial)
+        return self.planner(occupancy, self.occupancy(goal), blocked, initial)
 
     def command_from_plan(self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0) -> Tensor:
         """Control ``(B, m)`` that follows a plan's descent at ``speed`` (scalar or ``(B,)``).
@@ -165,13 +170,14 @@ class PDAController(nn.Module):
         The firing pattern is scaled so that its readout speed equals ``speed``; a plan with no
         flow at the plant (unreachable, or plant on the goal) gives ``u = 0``.
         """
-        firing = self.interneurons.from_potential(plan.potential, gate)
-        encoded = self.interneurons.readout(firing).norm(dim=1, keepdim=True)
+        edges = self.interneurons.local(gate)
+        firing = self.interneurons.from_potential(plan.potential, gate, edges)
+        encoded = self.interneurons.readout(firing, edges).norm(dim=1, keepdim=True)
         speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device).reshape(-1, 1)
         if not bool(torch.isfinite(speed).all()) or bool((speed < 0).any()):
             raise ValueError("speed must be finite and non-negative")
         scale = torch.where(encoded > 0, speed / encoded.clamp_min(torch.finfo(firing.dtype).tiny), 0.0)
-        return self.control(firing * scale)
+        return self.control(firing * scale, edges)
 
     def plan_command(
         self,
@@ -183,8 +189,10 @@ class PDAController(nn.Module):
         clearance: int = 0,
     ) -> tuple[Tensor, Plan]:
         """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards ``goal (B, 2)``, and the plan."""
-        plan = self.plan(plant, goal, obstacles, initial, clearance)
-        return self.command_from_plan(plan, self.gate(plant), speed), plan
+        plant = self._positions("plant position", plant)
+        occupancy = self.occupancy(plant)
+        plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
+        return self.command_from_plan(plan, occupancy / occupancy.sum(1, keepdim=True), speed), plan
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
@@ -193,7 +201,9 @@ class PDAController(nn.Module):
         velocity = _checks.as_batch("velocity", velocity, 2)
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
-        return self.control(self.interneurons.from_direction(velocity, self.gate(plant)))
+        gate = self.gate(plant)
+        edges = self.interneurons.local(gate)
+        return self.control(self.interneurons.from_direction(velocity, gate, edges), edges)
 
     def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float) -> Tensor:
         """``Φ(q, q̇)`` from an experienced displacement: "goal" at ``q + q̇ Δt`` (clipped to the box).

@@ -28,7 +28,8 @@ class LateralGraph(nn.Module):
             Laplacian is ``L = diag(W 1) − W`` with these weights.
 
     Buffers (move with ``.to()``): ``positions (K, d)``, ``edges (E, 2)`` with
-    ``E = 2U``, ``conductance (E,)``.
+    ``E = 2U``, ``conductance (E,)``, and ``out_edges (K, D)``, the edges leaving each node
+    (padded with the index ``E``; not saved in the state dict).
     """
 
     positions: Tensor
@@ -61,6 +62,18 @@ class LateralGraph(nn.Module):
         self.register_buffer("positions", positions.clone())
         self.register_buffer("edges", torch.cat([pairs, pairs.flip(1)]))
         self.register_buffer("conductance", torch.cat([conductance, conductance]))
+        self.register_buffer("out_edges", self._out_edges(self.edges[:, 0], k), persistent=False)
+
+    @staticmethod
+    def _out_edges(source: Tensor, k: int) -> Tensor:
+        """``(K, D)`` the edges leaving each node (``D`` the largest out-degree), padded with ``E``."""
+        e = source.shape[0]
+        order = torch.argsort(source, stable=True)
+        degree = torch.bincount(source, minlength=k)
+        first = torch.cumsum(degree, 0) - degree
+        table = torch.full((k, max(1, int(degree.max()) if e else 1)), e, dtype=torch.long)
+        table[source[order], torch.arange(e) - first[source[order]]] = order
+        return table
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -154,6 +167,11 @@ class LateralGraph(nn.Module):
     def target(self) -> Tensor:
         """``(E,)`` head node of every directed edge."""
         return self.edges[:, 1]
+
+    @staticmethod
+    def padded(edge_values: Tensor) -> Tensor:
+        """``(E + 1, ...)`` per-edge values with a zero row appended for the padding index ``E``."""
+        return torch.cat([edge_values, edge_values.new_zeros((1, *edge_values.shape[1:]))])
 
     def reverse(self) -> Tensor:
         """``(E,)`` index of the reverse of every directed edge."""

@@ -7,7 +7,10 @@ occupancy ``g_a`` of its tail node)::
     x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab                   (planner on)
     x_ab = g_a · [⟨v, ê_ab⟩]₊                          (planner off: preset from a direction v)
 
-where ``ê_ab`` is the unit vector and ``ℓ_ab`` the length of the connection. The two modes agree
+where ``ê_ab`` is the unit vector and ``ℓ_ab`` the length of the connection. Only the
+interneurons of gated nodes can fire, so every method also works on a *local* set of
+interneurons ``edges (B, S)`` (see :meth:`Interneurons.local`; index ``E`` pads): the same
+values at ``S ≪ E`` entries, the fast path the controller uses. The two modes agree
 when ``v = −∇φ``. The *readout* ``r(x) = Σ_ab x_ab B_a ê_ab`` with
 ``B_a = (½ Σ_{a→b} ê_ab ê_abᵀ)⁻¹`` recovers ``v`` from a preset pattern at every node whose
 connections come in opposite pairs; it measures the speed a planned pattern encodes.
@@ -44,24 +47,47 @@ class Interneurons(nn.Module):
         """``E``, one interneuron per directed edge."""
         return self.graph.num_edges
 
-    def from_potential(self, potential: Tensor, gate: Tensor) -> Tensor:
-        """Firing ``(B, E)`` driven by an activity map ``potential (B, K)``, gated by ``gate (B, K)``."""
+    def local(self, gate: Tensor) -> Tensor:
+        """``(B, S)`` the interneurons leaving the nodes where ``gate (B, K)`` is positive, padded with ``E``."""
+        count = max(1, int((gate > 0).sum(1).max()))
+        nodes = gate.topk(count, dim=1).indices  # rows with fewer gated nodes pick gate-0 nodes: they stay silent
+        return self.graph.out_edges[nodes].reshape(gate.shape[0], -1)
+
+    def from_potential(self, potential: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
+        """Firing driven by an activity map ``potential (B, K)``, gated by ``gate (B, K)``.
+
+        Returns ``(B, E)``, or ``(B, S)`` at the interneurons ``edges (B, S)``.
+        """
         g = self.graph
-        # x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab
-        return g.tail(gate) * g.difference(potential).clamp_min(0) / g.lengths()
+        if edges is None:
+            # x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab
+            return g.tail(gate) * g.difference(potential).clamp_min(0) / g.lengths()
+        a, b = g.padded(g.source)[edges], g.padded(g.target)[edges]  # padding: a = b = 0, no flow
+        drop = (potential.gather(1, a) - potential.gather(1, b)).clamp_min(0)
+        return gate.gather(1, a) * drop / g.padded(g.lengths())[edges].clamp_min(torch.finfo(drop.dtype).tiny)
 
-    def from_direction(self, direction: Tensor, gate: Tensor) -> Tensor:
-        """Firing ``(B, E)`` preset from a desired direction ``(B, d)`` (planner off)."""
+    def from_direction(self, direction: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
+        """Firing preset from a desired direction ``(B, d)`` (planner off); ``(B, E)`` or ``(B, S)``."""
         _checks.as_batch("direction", direction, self.graph.dim)
-        # x_ab = g_a · [⟨v, ê_ab⟩]₊
-        along = (direction.to(gate.dtype) @ self.graph.directions().T).clamp_min(0)
-        return self.graph.tail(gate) * along
+        g, direction = self.graph, direction.to(gate.dtype)
+        if edges is None:
+            # x_ab = g_a · [⟨v, ê_ab⟩]₊
+            return g.tail(gate) * (direction @ g.directions().T).clamp_min(0)
+        along = (g.padded(g.directions())[edges] @ direction[:, :, None])[:, :, 0].clamp_min(0)
+        return gate.gather(1, g.padded(g.source)[edges]) * along
 
-    def readout(self, firing: Tensor) -> Tensor:
-        """The direction ``(B, d)`` a firing pattern ``(B, E)`` encodes: ``Σ x_ab B_a ê_ab``."""
+    def readout(self, firing: Tensor, edges: Tensor | None = None) -> Tensor:
+        """The direction ``(B, d)`` a firing pattern encodes: ``Σ x_ab B_a ê_ab``.
+
+        Args:
+            firing: ``(B, E)``, or ``(B, S)`` at the interneurons ``edges (B, S)``.
+            edges: local interneuron indices, or None for all.
+        """
         g = self.graph
         basis = (self.readout_matrix[g.source] @ g.directions()[:, :, None])[:, :, 0]  # (E, d)
-        return firing @ basis
+        if edges is None:
+            return firing @ basis
+        return (firing[:, None, :] @ g.padded(basis)[edges])[:, 0]
 
     def extra_repr(self) -> str:
         return f"interneurons={self.num_interneurons}"

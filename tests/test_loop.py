@@ -109,3 +109,14 @@ def test_bad_loop_settings_are_refused():
         Task()
     with pytest.raises(ValueError, match="one \\(H, W\\) image"):
         Task.reach([0.0, 0.0], obstacles=torch.zeros(2, 4, 4))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_closed_loop_runs_on_cuda(net):
+    gpu = PDAController.prewired().double().to("cuda")
+    q0 = torch.tensor([[-0.5, 0.1]], device="cuda")
+    task = Task.track([0.5, 0.0])
+    run = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(gpu), 3.0), task, q0.double(), 1.0)
+    cpu = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(net), 3.0), task, q0.double().cpu(), 1.0)
+    assert run.q.device.type == "cuda"
+    torch.testing.assert_close(run.q.cpu(), cpu.q, rtol=0, atol=1e-9)

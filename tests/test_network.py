@@ -56,6 +56,29 @@ def test_firing_matches_a_plain_loop():
     )
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.sampled_from([(4, 5), (6, 6), (3, 3, 3)]))
+def test_local_interneurons_agree_with_all_interneurons(seed, batch, shape):
+    """The fast path (only the interneurons of gated nodes) gives the dense path's outputs."""
+    rng = np.random.default_rng(seed)
+    graph = LateralGraph.lattice(shape, diagonal=bool(seed % 2))
+    layer, k = Interneurons(graph), graph.num_nodes
+    phi = torch.tensor(rng.normal(size=(batch, k)))
+    gate = torch.tensor(rng.random((batch, k)) * (rng.random((batch, k)) < 0.3))  # sparse, maybe empty rows
+    v = torch.tensor(rng.normal(size=(batch, graph.dim)))
+    control = ControlLayer(torch.tensor(rng.normal(size=(graph.num_edges, 2))))
+    edges = layer.local(gate)
+    assert edges.shape[0] == batch and int(edges.max()) <= graph.num_edges
+    for dense, local in (
+        (layer.from_potential(phi, gate), layer.from_potential(phi, gate, edges)),
+        (layer.from_direction(v, gate), layer.from_direction(v, gate, edges)),
+    ):
+        scattered = torch.zeros(batch, graph.num_edges + 1, dtype=dense.dtype).scatter_add_(1, edges, local)
+        torch.testing.assert_close(scattered[:, :-1], dense, rtol=0, atol=1e-12)  # same values, none missed
+        torch.testing.assert_close(layer.readout(local, edges), layer.readout(dense), rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(control(local, edges), control(dense), rtol=1e-12, atol=1e-12)
+
+
 def test_readout_recovers_a_preset_direction_at_an_interior_node():
     graph = LateralGraph.image_grid(5)
     layer = Interneurons(graph)

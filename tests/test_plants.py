@@ -91,3 +91,31 @@ def test_bounds_and_errors():
         PointPlant("rotation")
     with pytest.raises(ValueError, match="low < high"):
         PointPlant(low=1.0, high=1.0)
+
+
+PLANTS = {
+    "point": PointPlant(),
+    "additive": PointPlant(Additive([0.0, 0.4])),
+    "rotation": PointPlant(Rotation(math.pi / 4)),
+    "inhomogeneous": PointPlant(RadialRotation()),
+    "per-plant": PointPlant(
+        Additive(torch.tensor([[0.1, 0.0], [0.0, 0.2], [0.3, 0.3]])), Rotation(torch.tensor([0.1, 0.2, 0.3]))
+    ),
+}
+
+
+@pytest.mark.parametrize("name", PLANTS)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_plant_conformance(name, dtype):
+    """Every plant: shapes, dtype kept, pure dynamics, the inverse undoes the dynamics."""
+    plant = PLANTS[name]
+    g = torch.Generator().manual_seed(0)
+    q = (torch.rand(3, plant.state_dim, generator=g, dtype=dtype) * 2 - 1) * 0.9
+    u = torch.randn(3, plant.control_dim, generator=g, dtype=dtype)
+    qdot = plant.dynamics(0.0, q, u)
+    assert qdot.shape == (3, plant.state_dim) and qdot.dtype == dtype
+    assert torch.equal(plant.dynamics(0.0, q, u), qdot)  # no hidden state
+    assert plant.step(0.0, q, u, 0.01).dtype == dtype
+    tol = 1e-5 if dtype == torch.float32 else 1e-12
+    assert torch.allclose(plant.inverse(q, qdot), u, atol=tol)
+    assert bool(plant.contains(q).all())

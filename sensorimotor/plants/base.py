@@ -12,7 +12,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any
 
-import torch
 from torch import Tensor
 
 from pda import _checks
@@ -66,7 +65,3 @@ class Plant(ABC):
         k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
         k4 = f(t + dt, q + dt * k3, u, params)
         return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    def box(self, dtype: torch.dtype | None = None) -> tuple[Tensor, Tensor]:
-        """``(low, high)`` as tensors of ``dtype``."""
-        return self.low.to(dtype), self.high.to(dtype)

@@ -13,7 +13,7 @@ has the exact inverse model ``u = Φ*(q, q̇)``, applied piece by piece in rever
 Example:
     >>> import torch
     >>> plant = PointPlant(Rotation(torch.pi / 2))
-    >>> plant.dynamics(0.0, torch.zeros(1, 2), torch.tensor([[1.0, 0.0]])).round(decimals=6)
+    >>> plant.dynamics(0.0, torch.zeros(1, 2), torch.tensor([[1.0, 0.0]])).round(decimals=6) + 0.0
     tensor([[0., 1.]])
 """
 
