@@ -35,6 +35,8 @@ INTERIOR = 0.6  # |q|∞ ≤ 0.6: 4 pixels of the 20×20 grid away from the bord
 
 @dataclass
 class Additive4a:
+    """Panel (a): drift ``b``, speed field ``v``, gain λ, start position."""
+
     b: list[float] = field(default_factory=lambda: [0.0, 0.4])
     v: list[float] = field(default_factory=lambda: [0.5, 0.0])
     gain: float = 2.0
@@ -43,6 +45,8 @@ class Additive4a:
 
 @dataclass
 class Multiplicative4b:
+    """Panel (b): rotation ``alpha`` (radians), speed field ``v``, gain λ, start position."""
+
     alpha: float = math.pi / 4
     v: list[float] = field(default_factory=lambda: [0.5, 0.0])
     gain: float = 4.0
@@ -51,6 +55,8 @@ class Multiplicative4b:
 
 @dataclass
 class Inhomogeneous4c:
+    """Panel (c): start, goal, speed and goal tolerance, gain λ, and the gains of the λ sweep."""
+
     start: list[float] = field(default_factory=lambda: [-0.85, -0.85])
     goal: list[float] = field(default_factory=lambda: [0.85, 0.85])
     speed: float = 0.5
