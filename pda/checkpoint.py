@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import json
 import pickle
 from pathlib import Path
 
@@ -37,7 +38,17 @@ _PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit
 
 
 def save(net: PDAController, path: str | Path, metadata: dict | None = None) -> Path:
-    """Write ``net`` to ``path`` atomically; ``metadata`` (plain JSON-like values) is stored too."""
+    """Write ``net`` to ``path`` atomically; ``metadata`` (plain JSON values) is stored too.
+
+    Raises:
+        ValueError: ``metadata`` holds something other than JSON values (it could not be loaded).
+    """
+    try:
+        metadata = json.loads(json.dumps(dict(metadata or {}), allow_nan=False))
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"checkpoint metadata must be plain JSON values (numbers, strings, lists, dicts): {err}"
+        ) from None
     graph, retina, planner = net.geometry.graph, net.retina, net.planner
     u = graph.num_edges // 2
     data = {
@@ -52,7 +63,7 @@ def save(net: PDAController, path: str | Path, metadata: dict | None = None) -> 
             "conductance": graph.conductance[:u].detach().cpu(),
             "commands": net.control.commands.detach().cpu(),
         },
-        "metadata": dict(metadata or {}),
+        "metadata": metadata,
     }
     return atomic_write(path, lambda tmp: torch.save(data, tmp))
 

@@ -63,6 +63,13 @@ class LateralGraph(nn.Module):
         self.register_buffer("edges", torch.cat([pairs, pairs.flip(1)]))
         self.register_buffer("conductance", torch.cat([conductance, conductance]))
         self.register_buffer("out_edges", self._out_edges(self.edges[:, 0], k), persistent=False)
+        self.register_load_state_dict_post_hook(LateralGraph._rebuild_out_edges)
+
+    @staticmethod
+    def _rebuild_out_edges(module: LateralGraph, incompatible_keys) -> None:
+        """After ``load_state_dict`` the edges may be new: derive ``out_edges`` from them again."""
+        table = LateralGraph._out_edges(module.edges[:, 0].cpu(), module.num_nodes)
+        module.out_edges = table.to(module.edges.device)
 
     @staticmethod
     def _out_edges(source: Tensor, k: int) -> Tensor:

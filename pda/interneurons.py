@@ -7,7 +7,10 @@ occupancy ``g_a`` of its tail node)::
     x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab                   (planner on)
     x_ab = g_a · [⟨v, ê_ab⟩]₊                          (planner off: preset from a direction v)
 
-where ``ê_ab`` is the unit vector and ``ℓ_ab`` the length of the connection. Only the
+where ``ê_ab`` is the unit vector and ``ℓ_ab`` the length of the connection. The papers make the
+firing proportional to the flow ``φ_a − φ_b`` and call it "an approximation of the directional
+derivative"; dividing by ``ℓ_ab`` makes it that derivative, so that the √2-longer diagonals of
+the 8-neighbour grid do not fire more and bias the direction. Only the
 interneurons of gated nodes can fire, so every method also works on a *local* set of
 interneurons ``edges (B, S)`` (see :meth:`Interneurons.local`; index ``E`` pads): the same
 values at ``S ≪ E`` entries, the fast path the controller uses. The two modes agree

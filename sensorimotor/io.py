@@ -15,7 +15,7 @@ def write_json(path: str | Path, data) -> Path:
 
     def dump(tmp: str) -> None:
         with open(tmp, "w") as f:
-            json.dump(data, f, indent=2)
+            json.dump(data, f, indent=2, allow_nan=False)  # NaN is not JSON: refuse it
             f.write("\n")
 
     return atomic_write(path, dump)

@@ -38,8 +38,11 @@ _RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGE
 class Run:
     """The samples of a closed-loop run of ``B`` plants, one per control instant.
 
+    A plant's last sample is taken when it ends: where its path reached the goal, left the state
+    space or hit an obstacle (between control instants), at the time ``end``.
+
     Attributes:
-        t: ``(S,)`` sample times.
+        t: ``(S,)`` control instants ``k T``.
         q: ``(S, B, n)`` true plant states at the samples.
         u: ``(S, B, m)`` controls applied from each sample on.
         w: ``(S, B, m)`` compensation signal at each sample.
@@ -47,6 +50,7 @@ class Run:
         status: ``B`` termination statuses (see ``STATUSES``).
         length: ``(B,)`` valid samples per plant: plant ``b`` ended at sample ``length[b] − 1``
             (later samples repeat it).
+        end: ``(B,)`` the time each plant ended, the time of its last sample.
         low: ``(n,)`` lower corner of the plant's state space.
         high: ``(n,)`` upper corner of the plant's state space.
     """
@@ -58,6 +62,7 @@ class Run:
     plan_status: Tensor
     status: list[str]
     length: Tensor
+    end: Tensor
     low: Tensor
     high: Tensor
 
@@ -66,23 +71,33 @@ class Run:
         return self.q.shape[1]
 
     def __getitem__(self, b: int) -> Run:
-        """Plant ``b`` alone, cut at its last valid sample."""
+        """Plant ``b`` alone (negative indices count from the end), cut at its last valid sample."""
+        b = range(self.batch)[b]  # IndexError outside the batch
         n = int(self.length[b])
         return Run(
-            self.t[:n],
+            self.times()[:n, b],
             self.q[:n, b : b + 1],
             self.u[:n, b : b + 1],
             self.w[:n, b : b + 1],
             self.plan_status[:n, b : b + 1],
             [self.status[b]],
             self.length[b : b + 1].clone(),
+            self.end[b : b + 1].clone(),
             self.low,
             self.high,
         )
 
+    def times(self) -> Tensor:
+        """``(S, B)`` the time of every plant's samples (its last one at ``end``, repeated after)."""
+        s, b = self.q.shape[:2]
+        last = (self.length - 1).clamp_min(0)
+        after = torch.arange(s, device=self.t.device)[:, None] >= last[None, :]
+        return torch.where(after, self.end[None, :], self.t[:, None].expand(s, b))
+
     def velocity(self) -> Tensor:
-        """``(S − 1, B, n)`` mean velocity over each control period, from the sampled states."""
-        return self.q.diff(dim=0) / self.t.diff()[:, None, None]
+        """``(S − 1, B, n)`` mean velocity between samples (0 once a plant has ended)."""
+        dt = self.times().diff(dim=0)[:, :, None]
+        return torch.where(dt > 0, self.q.diff(dim=0) / dt.clamp_min(torch.finfo(dt.dtype).tiny), 0.0)
 
     def to_dict(self) -> dict:
         """JSON-ready ``{"t", "q", "u", "w", "plan_status", "status"}`` of a single-plant run."""
@@ -140,41 +155,60 @@ def simulate(
     progress: bool = False,
     desc: str = "closed loop",
 ) -> Run:
-    """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``duration`` seconds at most.
+    """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``ceil(duration / period)`` periods.
 
     Args:
         period: the control period ``T`` (zero-order hold).
         substeps: plant integration steps per control period.
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
-            drawn from a generator seeded with ``seed``.
+            drawn from a generator seeded with ``seed``. A reading outside the state space is
+            clipped to it; a reading inside an obstacle is rejected and the last one kept.
         progress: show a progress bar.
 
-    A plant ends when it reaches the goal, leaves the state space, hits an obstacle, when the
-    planner reports its goal unreachable (or fails to converge), or when time runs out.
+    A plant ends when it reaches the goal (its path passes within ``task.tolerance``), leaves the
+    state space, hits an obstacle, when the planner reports its goal unreachable (or fails to
+    converge), or when time runs out. Ended plants are sensed at their last reading (their
+    outputs are not used), so one plant's end never disturbs the others.
+
+    Raises:
+        ValueError: bad settings, ``q0`` outside the state space or inside an obstacle, a goal
+            outside the state space.
     """
     q = plant.check_state("initial state q0", q0).clone()
-    if not (duration > 0 and period > 0 and substeps >= 1 and sensor_noise >= 0):
+    if not (
+        math.isfinite(duration) and duration > 0 and math.isfinite(period) and period > 0
+        and isinstance(substeps, int) and substeps >= 1 and math.isfinite(sensor_noise) and sensor_noise >= 0
+    ):  # fmt: skip
         raise ValueError(
-            f"need duration > 0, period > 0, substeps >= 1 and sensor_noise >= 0; "
+            "need a finite duration > 0 and period > 0, an integer substeps >= 1 and a finite sensor_noise >= 0; "
             f"got {duration}, {period}, {substeps}, {sensor_noise}"
         )
     low, high = plant.low.to(q), plant.high.to(q)
+    if task.goal is not None:
+        plant.check_state("goal", task.goal.to(q)[None])
+    if bool(task.collides(q, low, high).any()):
+        row = int(task.collides(q, low, high).nonzero()[0])
+        raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
     generator = torch.Generator(device=q.device).manual_seed(seed)
     steps, dt = math.ceil(duration / period - 1e-9), period / substeps
     status = torch.full((q.shape[0],), _RUNNING, dtype=torch.long, device=q.device)
     length = torch.zeros_like(status)
+    end = torch.full_like(q[:, 0], math.nan)
     controller.reset()
     u = w = q.new_zeros(q.shape[0], plant.control_dim)
     plan_status = torch.full_like(status, int(PlanStatus.OK))
+    reading = q  # the last accepted reading of each plant
     rows: list[tuple[Tensor, ...]] = []
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
         t = k * period
         status[(status == _RUNNING) & task.reached(q)] = _REACHED
-        status[(status == _RUNNING) & task.collides(q, low, high)] = _COLLISION
         running = status == _RUNNING
         if bool(running.any()):
-            sensed = q + sensor_noise * torch.randn(q.shape, generator=generator, device=q.device)
-            out = controller(torch.minimum(torch.maximum(sensed, low), high), period, task)
+            noise = torch.randn(q.shape, generator=generator, device=q.device, dtype=q.dtype)
+            sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
+            accept = running & ~task.collides(sensed, low, high)
+            reading = torch.where(accept[:, None], sensed, reading)
+            out = controller(reading, period, task)
             status[running & (out.status == PlanStatus.UNREACHABLE)] = _UNREACHABLE
             status[running & (out.status == PlanStatus.NOT_CONVERGED)] = _NOT_CONVERGED
             if k == steps:
@@ -185,15 +219,23 @@ def simulate(
             u = torch.where(running[:, None], out.u, 0.0)
         else:
             u = torch.zeros_like(u)
-        length[(status != _RUNNING) & (length == 0)] = k + 1
+        ended = (status != _RUNNING) & (length == 0)
+        end = torch.where(ended & end.isnan(), t, end)  # ended at this control instant
+        length[ended] = k + 1
         rows.append((q, u, w, plan_status))
         if not bool(running.any()):
             break
         for s in range(substeps):
-            q = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt), q)
-            left = running & ~plant.contains(q)
-            status[left] = _LEFT
-            running = running & ~left
+            moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt), q)
+            arrival = task.arrival(q, moved)
+            reached = running & (arrival <= 1)
+            q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
+            left = running & ~reached & ~plant.contains(q)
+            hit = running & ~reached & ~left & task.collides(q, low, high)
+            status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
+            end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
+            end = torch.where(left | hit, t + (s + 1) * dt, end)
+            running = running & ~(reached | left | hit)
     q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
     return Run(
         t=torch.arange(len(rows), dtype=q.dtype, device=q.device) * period,
@@ -203,6 +245,7 @@ def simulate(
         plan_status=p_s,
         status=[STATUSES[int(s)] for s in status],
         length=length,
+        end=end,
         low=low,
         high=high,
     )

@@ -76,7 +76,8 @@ class PDAModel:
             return self.net.direction_command(q, task.velocity(q)).to(q.dtype), _ok(q)
         goal = task.goal.to(q).expand_as(q)
         initial = self._potential if self._potential is not None and len(self._potential) == len(q) else None
-        u, plan = self.net.plan_command(q, goal, task.speed, task.obstacles, initial, task.clearance)
+        obstacles = None if task.obstacles is None else task.obstacles.to(q.device)
+        u, plan = self.net.plan_command(q, goal, task.speed, obstacles, initial, task.clearance)
         self._potential = plan.potential
         self.plans, self.sweeps = self.plans + len(q), self.sweeps + int(plan.iterations.sum())
         return u.to(q.dtype), plan.status

@@ -83,6 +83,11 @@ class SDS:
             raise ValueError(f"the control period must be positive, got {period}")
         if self.gain.ndim == 1 and len(self.gain) != len(q):
             raise ValueError(f"{len(self.gain)} gains were given for a batch of {len(q)} plants")
+        if float(self.gain.max()) * period >= 2:
+            raise ValueError(
+                f"λ·T = {float(self.gain.max()):g} · {period:g} >= 2: the sampled integrator is unstable "
+                "(it needs 0 <= λT < 2); lower the gain or the control period"
+            )
         feedforward, status = self.model.planned(q, task)
         if self.w is None or self.w.shape != feedforward.shape:
             self.w, self._previous = torch.zeros_like(feedforward), None

@@ -7,6 +7,7 @@ explicit field is then the straight line to the goal, ``v(q) ∝ goal − q`` (0
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -20,7 +21,7 @@ class Task:
     """What the plant should do.
 
     Attributes:
-        velocity_field: ``(2,)`` constant speed field, or None for a goal task.
+        velocity_field: ``(n,)`` constant speed field, or None for a goal task.
         goal: ``(n,)`` goal position, or None for a speed-field task.
         speed: the speed of the field towards the goal.
         tolerance: the goal counts as reached within this distance.
@@ -44,8 +45,8 @@ class Task:
                 value = torch.as_tensor(value, dtype=torch.get_default_dtype())
                 _checks.as_batch(name, value.reshape(1, -1))
                 object.__setattr__(self, name, value.reshape(-1))
-        if not (self.speed > 0 and self.tolerance > 0):
-            raise ValueError(f"speed and tolerance must be positive, got {self.speed} and {self.tolerance}")
+        if not (0 < self.speed < math.inf and 0 < self.tolerance < math.inf):
+            raise ValueError(f"speed and tolerance must be positive and finite, got {self.speed} and {self.tolerance}")
         if self.obstacles is not None:
             obstacles = torch.as_tensor(self.obstacles, dtype=torch.get_default_dtype())
             if obstacles.ndim == 2:
@@ -69,6 +70,10 @@ class Task:
 
     def velocity(self, q: Tensor) -> Tensor:
         """The explicit speed field ``v(q) (B, n)`` at ``q (B, n)`` (zero on the goal)."""
+        target = self.velocity_field if self.goal is None else self.goal
+        if target.shape[0] != q.shape[1]:
+            kind = "velocity field" if self.goal is None else "goal"
+            raise ValueError(f"the task's {kind} has {target.shape[0]} components, the states have {q.shape[1]}")
         if self.goal is None:
             return self.velocity_field.to(q).expand_as(q)
         d = self.goal.to(q) - q
@@ -79,6 +84,21 @@ class Task:
         if self.goal is None:
             return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
         return (q - self.goal.to(q)).norm(dim=1) <= self.tolerance
+
+    def arrival(self, before: Tensor, after: Tensor) -> Tensor:
+        """``(B,)`` fraction ``s ∈ [0, 1]`` of the straight segment ``before → after (B, n)`` at which
+        it first comes within ``tolerance`` of the goal, ``inf`` where it does not (so a fast plant
+        cannot jump over the goal between samples)."""
+        never = torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
+        if self.goal is None:
+            return never
+        # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
+        d, step = before - self.goal.to(before), after - before
+        a, b, c = (step * step).sum(1), 2 * (d * step).sum(1), (d * d).sum(1) - self.tolerance**2
+        disc = b * b - 4 * a * c
+        root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
+        s = torch.where(c <= 0, 0.0, root)
+        return torch.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
 
     def collides(self, q: Tensor, low: Tensor, high: Tensor) -> Tensor:
         """``(B,)`` True where ``q (B, 2)`` lies in an obstacle cell of the image over ``[low, high]``."""

@@ -1,6 +1,8 @@
 """Checkpoints: a round trip keeps every output; malformed files give clear errors, never code."""
 
 import json
+import math
+import os
 import pickle
 
 import pytest
@@ -72,9 +74,24 @@ def test_malformed_checkpoints_are_refused(tmp_path):
 
 
 def test_reproduce_runs_with_a_checkpoint(tmp_path):
-    path = save(PDAController.prewired(), tmp_path / "net.pt")
+    net = PDAController.prewired()
+    net.control.commands.mul_(0.5)  # a network that moves the plant at half the planned speed
+    path = save(net, tmp_path / "net.pt")
     out = tmp_path / "out"
     assert main(["reproduce", "fig4", "--out", str(out), "--checkpoint", str(path), "--no-progress", "--json"]) == 0
     data = json.loads((out / "fig4.json").read_text())
     assert data["config"]["checkpoint"] == str(path)
-    assert data["additive"]["runs"]["uncompensated"]["status"] == "left the state space"
+    p = data["additive"]["params"]
+    # uncompensated q̇ = v/2 + b: the heading the halved commands give, not the pre-wired atan(|b|/|v|)
+    want = math.degrees(math.atan2(p["b"][1], p["v"][0] / 2))
+    assert data["additive"]["summary"]["uncompensated_heading_deg"] == pytest.approx(want, abs=1.0)
+
+
+def test_metadata_must_be_json_and_files_get_the_usual_permissions(tmp_path):
+    net = PDAController.prewired(6)
+    with pytest.raises(ValueError, match="plain JSON"):
+        save(net, tmp_path / "bad.pt", metadata={"where": tmp_path})
+    assert not (tmp_path / "bad.pt").exists()
+    mask = os.umask(0)
+    os.umask(mask)
+    assert save(net, tmp_path / "ok.pt").stat().st_mode & 0o777 == 0o666 & ~mask

@@ -168,3 +168,15 @@ def test_cli_table_and_errors(tmp_path, capsys):
     assert main(["reproduce", "fig4", "--out", str(tmp_path), "--checkpoint", str(tmp_path / "none.pt")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_nothing_settled_is_null_in_valid_json(tmp_path, capsys):
+    # 3/λ = 15 s is longer than the runs: no settled samples, so no settled values to report
+    assert (
+        main(["reproduce", "fig4", "--out", str(tmp_path), "--model", "analytic", "--lambda", "0.2", "--no-progress"])
+        == 0
+    )
+    data = json.loads((tmp_path / "fig4.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert data["additive"]["summary"]["w_settled"] is None
+    assert data["additive"]["summary"]["compensated_settled_heading_deg"] is None
+    assert "nan" in capsys.readouterr().out  # the table says so

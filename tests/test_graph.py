@@ -78,3 +78,12 @@ def test_laplacian_matches_networkx():
 def test_bad_graphs_are_refused(pairs, message):
     with pytest.raises(ValueError, match=message):
         LateralGraph(torch.zeros(3, 2), torch.tensor(pairs))
+
+
+def test_out_edges_follow_the_edges_after_load_state_dict():
+    a, b = LateralGraph.lattice((3, 4)), LateralGraph.lattice((3, 4), diagonal=False)
+    other = LateralGraph(b.positions, torch.flip(a.edges[: a.num_edges // 2], [1]))  # same size, other wiring
+    a.load_state_dict(other.state_dict())
+    for node in range(a.num_nodes):
+        listed = sorted(e for e in a.out_edges[node].tolist() if e < a.num_edges)
+        assert listed == sorted(torch.nonzero(a.source == node).flatten().tolist())

@@ -49,6 +49,31 @@ def test_collision_and_unreachable(net):
     assert blocked.status == ["unreachable"] and len(blocked.t) == 1
 
 
+def test_a_plant_that_ends_does_not_disturb_the_rest_of_the_batch(net):
+    """One plant is pushed into a wall and stops; the other goes on around the wall to the goal."""
+    wall = torch.zeros(20, 20)
+    wall[:14, 9:11] = 1.0  # hangs from the top; the way round is at the bottom
+    task = Task.reach([0.6, 0.6], speed=1.0, obstacles=wall, clearance=1)
+    plant = PointPlant(Additive(torch.tensor([[1.5, 0.0], [0.0, 0.0]])))  # plant 0 drifts east, hard
+    q0 = torch.tensor([[-0.6, 0.6], [-0.6, 0.6]])
+    run = simulate(plant, SDS(PDAModel(net), 0.0), task, q0, 8.0, substeps=2, sensor_noise=0.01, seed=3)
+    assert run.status == ["collision", "reached goal"]
+    assert int(run.length[0]) < int(run.length[1])
+    assert float(run[1].q[-1, 0, 1]) == pytest.approx(0.6, abs=0.06)
+    assert float((run[1].q[:, 0, 1]).min()) < -0.3  # it went round the bottom of the wall
+
+
+def test_a_fast_plant_cannot_jump_over_the_goal():
+    # 0.3 per period against a tolerance of 0.05: the goal is passed between samples, not at one
+    task = Task.reach([0.41, 0.0], speed=3.0, tolerance=0.05)
+    run = simulate(PointPlant(), analytic(0.0), task, torch.tensor([[-0.5, 0.0]]), 2.0, period=0.1, substeps=1)
+    assert run.status == ["reached goal"]
+    last = run[0]
+    assert float((last.q[-1, 0] - torch.tensor([0.41, 0.0])).norm()) == pytest.approx(0.05, abs=1e-9)
+    assert float(last.t[-1]) == pytest.approx((0.91 - 0.05) / 3.0, abs=1e-9)  # the time it got there
+    assert torch.allclose(last.velocity()[:, 0], torch.tensor([3.0, 0.0]))
+
+
 def test_a_batch_runs_like_its_plants_one_by_one():
     plant = PointPlant(Rotation(torch.tensor([0.3, -0.6, 1.0])))
     gains = torch.tensor([0.0, 2.0, 5.0])
@@ -109,13 +134,33 @@ def test_bad_loop_settings_are_refused():
         Task()
     with pytest.raises(ValueError, match="one \\(H, W\\) image"):
         Task.reach([0.0, 0.0], obstacles=torch.zeros(2, 4, 4))
+    with pytest.raises(ValueError, match="goal row 0"):
+        simulate(PointPlant(), analytic(), Task.reach([2.0, 0.0]), torch.zeros(1, 2), 1.0)
+    with pytest.raises(ValueError, match="velocity field has 3 components"):
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0, 0.0]), torch.zeros(1, 2), 1.0)
+    with pytest.raises(ValueError, match="Rotation is given for 3 plants, the states for 1"):
+        simulate(PointPlant(Rotation(torch.zeros(3))), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 1.0)
+    with pytest.raises(ValueError, match="integer substeps"):
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 1.0, substeps=2.5)
+    with pytest.raises(ValueError, match="finite duration"):
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), float("inf"))
+    wall = torch.zeros(20, 20)
+    wall[:, 9:11] = 1.0
+    with pytest.raises(ValueError, match="inside an obstacle"):
+        simulate(PointPlant(), analytic(), Task.reach([0.5, 0.0], obstacles=wall), torch.zeros(1, 2), 1.0)
+    run = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(2, 2), 0.1)
+    assert run[-1].length.tolist() == [run.length[1].item()]
+    with pytest.raises(IndexError):
+        run[2]
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_closed_loop_runs_on_cuda(net):
     gpu = PDAController.prewired().double().to("cuda")
     q0 = torch.tensor([[-0.5, 0.1]], device="cuda")
-    task = Task.track([0.5, 0.0])
+    wall = torch.zeros(20, 20)
+    wall[:14, 9:11] = 1.0
+    task = Task.reach([0.6, 0.6], obstacles=wall)
     run = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(gpu), 3.0), task, q0.double(), 1.0)
     cpu = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(net), 3.0), task, q0.double().cpu(), 1.0)
     assert run.q.device.type == "cuda"

@@ -84,9 +84,9 @@ def test_zero_gain_is_the_feedforward_controller():
     q = torch.tensor([[0.13, -0.27]])
     for _ in range(3):
         out = controller(q, 0.02, task)
+        assert torch.equal(out.u, net.direction_command(q, torch.tensor([V])))  # Φ(q, v(q)) at the sensed q
         q = q + 0.02 * (out.u + torch.tensor(B))
     assert not controller.feedback and bool((out.w == 0).all())
-    assert torch.allclose(out.u, net.direction_command(q, torch.tensor([V])))
 
 
 def test_bad_settings_are_refused():
@@ -101,3 +101,5 @@ def test_bad_settings_are_refused():
         SDS(model, torch.tensor([1.0, 2.0]))(torch.zeros(3, 2), 0.1, Task.track(V))
     with pytest.raises(ValueError, match="period"):
         SDS(model, 1.0)(torch.zeros(1, 2), 0.0, Task.track(V))
+    with pytest.raises(ValueError, match="unstable"):
+        SDS(model, 50.0)(torch.zeros(1, 2), 0.05, Task.track(V))

@@ -15,6 +15,7 @@ grid distorts the map, as the paper notes) and after ``3/λ`` seconds (``e⁻³`
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -106,6 +107,11 @@ def _model(config: Fig4Config):
         from pda.checkpoint import load
 
         net = load(config.checkpoint)
+        if net.control.commands.shape[1] != 2 or net.geometry.graph.dim != 2:
+            raise ValueError(
+                f"the checkpoint's network has {net.control.commands.shape[1]} controls on a "
+                f"{net.geometry.graph.dim}-D graph; the point plant needs 2 controls on a 2-D graph"
+            )
     return PDAModel(net.double())
 
 
@@ -134,20 +140,25 @@ def settled(run: Run, gain: float) -> np.ndarray:
     return (np.abs(q).max(axis=1) <= INTERIOR) & (t >= 3.0 / gain)
 
 
+def _mean(x: np.ndarray) -> float | list[float] | None:
+    """The mean over the first axis as JSON values; None for no samples (valid JSON, unlike NaN)."""
+    return x.mean(axis=0).tolist() if len(x) else None
+
+
 def _tracking_summary(runs: dict[str, Run], gain: float, w_ideal: np.ndarray) -> dict:
     un, co = runs["uncompensated"], runs["compensated"]
     inside = np.abs(un.q[:-1, 0].numpy()).max(axis=1) <= INTERIOR
     mask = settled(co, gain)
-    w = co.w[:-1, 0].numpy()[mask]
-    w_mean = w.mean(axis=0) if len(w) else np.full(2, np.nan)
+    w = _mean(co.w[:-1, 0].numpy()[mask])
+    scale = np.linalg.norm(w_ideal)
     return {
-        "uncompensated_heading_deg": float(heading(un)[inside].mean()),
+        "uncompensated_heading_deg": _mean(heading(un)[inside]),
         "compensated_initial_heading_deg": float(heading(co)[0]),
-        "compensated_settled_heading_deg": float(heading(co)[mask].mean()) if mask.any() else float("nan"),
+        "compensated_settled_heading_deg": _mean(heading(co)[mask]),
         "settled_samples": int(mask.sum()),
-        "w_settled": w_mean.tolist(),
+        "w_settled": w,
         "w_ideal": w_ideal.tolist(),
-        "w_relative_error": float(np.linalg.norm(w_mean - w_ideal) / np.linalg.norm(w_ideal)),
+        "w_relative_error": None if w is None or scale == 0 else float(np.linalg.norm(w - w_ideal) / scale),
         "status": {name: run.status[0] for name, run in runs.items()},
     }
 
@@ -320,9 +331,18 @@ def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
     return fig
 
 
+def _filled(summary: dict) -> dict:
+    """``summary`` with NaN in place of values that could not be measured (for printing)."""
+    out = {k: (math.nan if v is None else v) for k, v in summary.items()}
+    for key in ("w_settled", "w_ideal"):
+        out[key] = [math.nan, math.nan] if summary[key] is None else summary[key]
+    out["w_relative_error"] = math.nan if summary["w_relative_error"] is None else summary["w_relative_error"]
+    return out
+
+
 def table(results: dict) -> str:
-    """A short text table of what the panels show."""
-    a, m = results["additive"]["summary"], results["multiplicative"]["summary"]
+    """A short text table of what the panels show (``nan``: nothing settled in the interior)."""
+    a, m = (_filled(results[k]["summary"]) for k in ("additive", "multiplicative"))
     pa = results["additive"]["params"]
     rows = [
         "panel            quantity                              measured         ideal",
@@ -363,8 +383,9 @@ def reproduce(config: Fig4Config, out: Path, progress: bool = True) -> dict:
     from sensorimotor.io import atomic_write, write_json
 
     results, runs = run_fig4(config, progress)
-    for name, make in (("fig4.png", plot_fig4), ("fig4_lambda.png", plot_lambda_sweep)):
-        fig = make(results, runs)
+    figures = {"fig4.png": plot_fig4(results, runs), "fig4_lambda.png": plot_lambda_sweep(results, runs)}
+    json.dumps(results, allow_nan=False)  # fails here, before any file is written, if a value is not JSON
+    for name, fig in figures.items():
         atomic_write(out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
         plt.close(fig)
     write_json(out / "fig4.json", results)

@@ -44,10 +44,15 @@ class Additive:
     b: Tensor
 
     def __post_init__(self):
-        b = torch.as_tensor(self.b, dtype=torch.get_default_dtype())
+        b = torch.as_tensor(self.b, dtype=torch.float64)  # kept exact; cast to the states' dtype in use
         if b.shape[-1:] != (2,) or b.ndim > 2 or not bool(torch.isfinite(b).all()):
             raise ValueError(f"b must be a finite vector (2,) or (B, 2), got {tuple(b.shape)}")
         object.__setattr__(self, "b", b)
+
+    @property
+    def batch(self) -> int | None:
+        """The number of plants the parameter is given for (None: shared)."""
+        return self.b.shape[0] if self.b.ndim == 2 else None
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         return v + self.b.to(v)
@@ -66,10 +71,15 @@ class Rotation:
     alpha: Tensor | float
 
     def __post_init__(self):
-        alpha = torch.as_tensor(self.alpha, dtype=torch.get_default_dtype())
+        alpha = torch.as_tensor(self.alpha, dtype=torch.float64)
         if alpha.ndim > 1 or not bool(torch.isfinite(alpha).all()):
             raise ValueError(f"alpha must be a finite scalar or (B,) tensor of radians, got {alpha}")
         object.__setattr__(self, "alpha", alpha)
+
+    @property
+    def batch(self) -> int | None:
+        """The number of plants the parameter is given for (None: shared)."""
+        return self.alpha.shape[0] if self.alpha.ndim == 1 else None
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         return rotate(v, self.alpha)
@@ -92,13 +102,18 @@ class RadialRotation:
     centre: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
-        peak = torch.as_tensor(self.peak, dtype=torch.get_default_dtype())
+        peak = torch.as_tensor(self.peak, dtype=torch.float64)
         if peak.ndim > 1 or not bool(torch.isfinite(peak).all()) or not self.radius > 0 or len(self.centre) != 2:
             raise ValueError(
                 f"need a finite peak (scalar or (B,)), a positive radius and a 2-D centre, "
                 f"got {self.peak}, {self.radius}, {self.centre}"
             )
         object.__setattr__(self, "peak", peak)
+
+    @property
+    def batch(self) -> int | None:
+        """The number of plants the parameter is given for (None: shared)."""
+        return self.peak.shape[0] if self.peak.ndim == 1 else None
 
     def angle(self, q: Tensor) -> Tensor:
         """``α(q)``, ``(B,)`` radians."""
@@ -143,22 +158,27 @@ class PointPlant(Plant):
                 raise TypeError(f"a perturbation must be Additive, Rotation or RadialRotation, got {type(p).__name__}")
         return tuple(params)
 
-    def _params(self, params):
-        return self.params if params is None else self._check_params(params)
+    def _params(self, params, q: Tensor, x: Tensor, name: str):
+        params = self.params if params is None else self._check_params(params)
+        _checks.as_batch(name, x, 2)
+        if q.shape != x.shape:
+            raise ValueError(f"states {tuple(q.shape)} and {name} {tuple(x.shape)} must both be (B, 2)")
+        for p in params:
+            if p.batch is not None and p.batch != q.shape[0]:
+                raise ValueError(f"{type(p).__name__} is given for {p.batch} plants, the states for {q.shape[0]}")
+        return params
 
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
         """``q̇ (B, 2)`` for states ``q (B, 2)`` and controls ``u (B, 2)``."""
-        _checks.as_batch("control u", u, 2)
         v = u
-        for p in self._params(params):
+        for p in self._params(params, q, u, "control u"):
             v = p.apply(q, v)
         return v
 
     def inverse(self, q: Tensor, qdot: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
         """Controls ``u (B, 2)`` with ``dynamics(t, q, u) = qdot`` for ``q, qdot (B, 2)``."""
-        _checks.as_batch("velocity", qdot, 2)
         u = qdot
-        for p in reversed(self._params(params)):
+        for p in reversed(self._params(params, q, qdot, "velocity")):
             u = p.invert(q, u)
         return u
 
