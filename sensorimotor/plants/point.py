@@ -37,22 +37,31 @@ def rotate(v: Tensor, alpha: Tensor | float) -> Tensor:
     return torch.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], dim=1)
 
 
+class _PerPlant:
+    """A perturbation whose parameter ``_param`` may be shared or given per plant (one more axis)."""
+
+    _param: str
+    _shared_ndim: int
+
+    @property
+    def batch(self) -> int | None:
+        """The number of plants the parameter is given for (None: shared by all)."""
+        value = getattr(self, self._param)
+        return value.shape[0] if value.ndim > self._shared_ndim else None
+
+
 @dataclass(frozen=True)
-class Additive:
+class Additive(_PerPlant):
     """``v ↦ v + b``: a constant drift ``b`` (``(2,)``, or ``(B, 2)`` one per plant)."""
 
     b: Tensor
+    _param, _shared_ndim = "b", 1
 
     def __post_init__(self):
         b = torch.as_tensor(self.b, dtype=torch.float64)  # kept exact; cast to the states' dtype in use
         if b.shape[-1:] != (2,) or b.ndim > 2 or not bool(torch.isfinite(b).all()):
             raise ValueError(f"b must be a finite vector (2,) or (B, 2), got {tuple(b.shape)}")
         object.__setattr__(self, "b", b)
-
-    @property
-    def batch(self) -> int | None:
-        """The number of plants the parameter is given for (None: shared)."""
-        return self.b.shape[0] if self.b.ndim == 2 else None
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         return v + self.b.to(v)
@@ -62,24 +71,20 @@ class Additive:
 
 
 @dataclass(frozen=True)
-class Rotation:
+class Rotation(_PerPlant):
     """``v ↦ F(α) v``: a constant rotation by ``alpha`` radians (scalar, or ``(B,)`` one per plant).
 
     Sign-proper (``F + Fᵀ = 2 cos α · E`` positive definite) iff ``|α| < π/2``.
     """
 
     alpha: Tensor | float
+    _param, _shared_ndim = "alpha", 0
 
     def __post_init__(self):
         alpha = torch.as_tensor(self.alpha, dtype=torch.float64)
         if alpha.ndim > 1 or not bool(torch.isfinite(alpha).all()):
             raise ValueError(f"alpha must be a finite scalar or (B,) tensor of radians, got {alpha}")
         object.__setattr__(self, "alpha", alpha)
-
-    @property
-    def batch(self) -> int | None:
-        """The number of plants the parameter is given for (None: shared)."""
-        return self.alpha.shape[0] if self.alpha.ndim == 1 else None
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         return rotate(v, self.alpha)
@@ -89,7 +94,7 @@ class Rotation:
 
 
 @dataclass(frozen=True)
-class RadialRotation:
+class RadialRotation(_PerPlant):
     """``v ↦ F(α(q)) v`` with ``α(q) = peak · (1 − ‖q − centre‖ / radius)`` where positive, else 0.
 
     The defaults are 000 eq. (21): strongest (``π/2``, semi-sign-proper) at the centre, zero
@@ -100,6 +105,7 @@ class RadialRotation:
     peak: Tensor | float = math.pi / 2
     radius: float = 1.0
     centre: tuple[float, float] = (0.0, 0.0)
+    _param, _shared_ndim = "peak", 0
 
     def __post_init__(self):
         peak = torch.as_tensor(self.peak, dtype=torch.float64)
@@ -109,11 +115,6 @@ class RadialRotation:
                 f"got {self.peak}, {self.radius}, {self.centre}"
             )
         object.__setattr__(self, "peak", peak)
-
-    @property
-    def batch(self) -> int | None:
-        """The number of plants the parameter is given for (None: shared)."""
-        return self.peak.shape[0] if self.peak.ndim == 1 else None
 
     def angle(self, q: Tensor) -> Tensor:
         """``α(q)``, ``(B,)`` radians."""

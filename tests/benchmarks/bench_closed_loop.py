@@ -12,9 +12,9 @@ Run: ``python tests/benchmarks/bench_closed_loop.py [--steps N]``.
 from __future__ import annotations
 
 import argparse
-import time
 
 import torch
+from _timing import best_of  # this folder: the scripts run from here
 
 from pda import PDAController
 from sensorimotor.loop import simulate
@@ -22,15 +22,6 @@ from sensorimotor.models import AnalyticModel, PDAModel
 from sensorimotor.plants import PointPlant, RadialRotation
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
-
-
-def best_of(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def starts(batch: int, dtype) -> torch.Tensor:
@@ -43,7 +34,7 @@ def loop_rate(model, batch: int, steps: int, dtype) -> float:
     plant, task = PointPlant(RadialRotation()), Task.reach([0.85, 0.85], speed=0.5, tolerance=1e-3)
     q0 = starts(batch, dtype)
     period = 0.01  # short steps: no plant reaches the goal within the run
-    seconds = best_of(lambda: simulate(plant, SDS(model, 2.0), task, q0, steps * period, period, substeps=2))
+    seconds = best_of(lambda: simulate(plant, SDS(model, 2.0), task, q0, steps * period, period, substeps=2), 3)
     return (steps + 1) / seconds
 
 
@@ -81,7 +72,7 @@ def stages(net: PDAController, batch: int, dtype) -> dict[str, float]:
     out = {}
     for name, fn in parts.items():
         fn()
-        out[name] = best_of(lambda fn=fn: [fn() for _ in range(reps)]) / reps * 1e3
+        out[name] = best_of(lambda fn=fn: [fn() for _ in range(reps)], 3) / reps * 1e3
     return out
 
 

@@ -20,18 +20,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
+from _timing import best_of  # this folder: the scripts run from here
 
 from pda import DiffusionPlanner, LateralGraph, PDAController
-
-
-def best_of(fn, repeat: int = 5) -> float:
-    """Fastest wall time of ``repeat`` calls, in seconds."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def grounded(graph: LateralGraph, blocked: torch.Tensor) -> sp.csc_matrix:
