@@ -12,7 +12,7 @@ def test_demo_plans_around_the_obstacles_and_reaches_the_goal(tmp_path, capsys):
     assert summary["steering"]["outcome"] == "reached goal"
     # the wall blocks the straight line: the path must be far longer than the 1.2 between the points
     assert summary["plan"]["path_length"] > 2.0
-    assert summary["steering"]["final_distance"] < 0.05
+    assert summary["steering"]["final_distance"] <= 0.05 + 1e-6  # stops where its path enters the goal circle
     png = (tmp_path / "plan.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert "reached goal" in capsys.readouterr().out
