@@ -6,12 +6,12 @@ import torch
 from torch import Tensor
 
 
-def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
-    """Check that ``x`` is a finite floating tensor of shape ``(batch, width)``.
+def shaped(name: str, x: Tensor, width: int | None = None) -> Tensor:
+    """Check that ``x`` is a floating tensor of shape ``(batch, width)`` (values not checked).
 
     Raises:
-        TypeError: ``x`` is not a tensor.
-        ValueError: wrong shape, empty batch, or NaN / infinite entries.
+        TypeError: ``x`` is not a floating tensor.
+        ValueError: wrong shape or empty batch.
     """
     if not isinstance(x, Tensor):
         raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
@@ -22,6 +22,17 @@ def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
         raise ValueError(f"{name} has an empty batch: at least one row is needed")
     if not x.is_floating_point():
         raise TypeError(f"{name} must be a floating-point tensor, got {x.dtype}")
+    return x
+
+
+def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
+    """Check that ``x`` is a finite floating tensor of shape ``(batch, width)``.
+
+    Raises:
+        TypeError: ``x`` is not a tensor.
+        ValueError: wrong shape, empty batch, or NaN / infinite entries.
+    """
+    shaped(name, x, width)
     finite = torch.isfinite(x.sum(dim=1))  # one reduction: NaN and ±inf survive a sum
     if not bool(finite.all()):
         row = int((~finite).nonzero()[0])

@@ -4,7 +4,10 @@ A checkpoint is a ``torch.save`` file of plain dicts, numbers, strings and tenso
 ``torch.load(weights_only=True)``, so loading never executes code. It holds the retina settings,
 the planner settings, and the tensors of the layers that learning changes: the geometry layer's
 filters ``(K, P)``, the lateral graph (node positions ``(K, 2)``, connections ``(U, 2)``,
-conductances ``(U,)``) and the control layer's commands ``(E, m)``.
+conductances ``(U,)``) and the control layer's commands ``(E, m)`` with their firing mass ``(E,)``
+(so that training can resume). ``metadata`` holds what the trainer records
+(plant, samples, seed, quality) as plain JSON values, and ``generator`` (optional) the state of
+the random generator, so that resumed training draws the samples a single run would have.
 
 Example:
     >>> import tempfile, pathlib
@@ -33,12 +36,15 @@ from pda.retina import Retina
 
 FORMAT = "pda-checkpoint"
 VERSION = 1
-_TENSORS = ("filters", "positions", "pairs", "conductance", "commands")
+_TENSORS = ("filters", "positions", "pairs", "conductance", "commands", "weight")
 _PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size")
 
 
-def save(net: PDAController, path: str | Path, metadata: dict | None = None) -> Path:
-    """Write ``net`` to ``path`` atomically; ``metadata`` (plain JSON values) is stored too.
+def save(
+    net: PDAController, path: str | Path, metadata: dict | None = None, generator: torch.Generator | None = None
+) -> Path:
+    """Write ``net`` to ``path`` atomically, with ``metadata`` (plain JSON values) and the state of
+    ``generator`` if given.
 
     Raises:
         ValueError: ``metadata`` holds something other than JSON values (it could not be loaded).
@@ -62,10 +68,43 @@ def save(net: PDAController, path: str | Path, metadata: dict | None = None) -> 
             "pairs": graph.edges[:u].detach().cpu(),
             "conductance": graph.conductance[:u].detach().cpu(),
             "commands": net.control.commands.detach().cpu(),
+            "weight": net.control.weight.detach().cpu(),
         },
         "metadata": metadata,
     }
+    if generator is not None:
+        data["generator"] = generator.get_state()
     return atomic_write(path, lambda tmp: torch.save(data, tmp))
+
+
+def _read(path: str | Path, map_location) -> dict:
+    """The checked top level of the checkpoint at ``path``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as err:
+        first = (str(err).strip().splitlines() or [""])[0]  # torch's messages run over many lines
+        raise ValueError(f"{path} is not a readable PDA checkpoint ({type(err).__name__}: {first})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a PDA checkpoint (no format tag {FORMAT!r})")
+    if data.get("version") != VERSION:
+        raise ValueError(f"{path} has checkpoint version {data.get('version')!r}; this library reads {VERSION}")
+    for key in ("retina", "planner", "tensors", "metadata"):
+        if not isinstance(data.get(key), dict):
+            raise ValueError(f"{path}: checkpoint entry {key!r} is missing or not a mapping")
+    if "generator" in data and not (
+        isinstance(data["generator"], torch.Tensor) and data["generator"].dtype == torch.uint8
+    ):
+        raise ValueError(f"{path}: the generator state must be a uint8 tensor")
+    return data
+
+
+def read_info(path: str | Path) -> tuple[dict, torch.Tensor | None]:
+    """The ``metadata`` and the random generator state (or None) stored with a checkpoint."""
+    data = _read(path, "cpu")
+    return data["metadata"], data.get("generator")
 
 
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAController:
@@ -76,34 +115,23 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAContr
         ValueError: the file is not a PDA checkpoint, has another version, misses or has
             malformed entries (shapes, NaN commands, bad settings).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location=map_location, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as err:
-        raise ValueError(f"{path} is not a readable PDA checkpoint ({type(err).__name__}: {err})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a PDA checkpoint (no format tag {FORMAT!r})")
-    if data.get("version") != VERSION:
-        raise ValueError(f"{path} has checkpoint version {data.get('version')!r}; this library reads {VERSION}")
-    for key in ("retina", "planner", "tensors"):
-        if not isinstance(data.get(key), dict):
-            raise ValueError(f"{path}: checkpoint entry {key!r} is missing or not a mapping")
+    data = _read(path, map_location)
     tensors = data["tensors"]
     missing = [name for name in _TENSORS if not isinstance(tensors.get(name), torch.Tensor)]
     if missing:
         raise ValueError(f"{path}: checkpoint lacks the tensors {', '.join(missing)}")
     commands = tensors["commands"]
-    if not commands.is_floating_point() or not bool(torch.isfinite(commands).all()):
-        raise ValueError(f"{path}: the control commands must be finite floating-point values")
+    for name in ("commands", "weight"):
+        if not tensors[name].is_floating_point() or not bool(torch.isfinite(tensors[name]).all()):
+            raise ValueError(f"{path}: the control layer's {name} must be finite floating-point values")
     try:
         retina = Retina(**data["retina"])
         graph = LateralGraph(tensors["positions"], tensors["pairs"], tensors["conductance"])
         geometry = GeometryLayer(tensors["filters"].to(graph.positions.dtype), graph)
         planner = DiffusionPlanner(graph, **{k: v for k, v in data["planner"].items() if k in _PLANNER})
-        net = PDAController(retina.to(graph.positions.dtype), geometry, planner, Interneurons(graph),
-                            ControlLayer(commands.to(graph.positions.dtype)))  # fmt: skip
+        dtype = graph.positions.dtype
+        control = ControlLayer(commands.to(dtype), tensors["weight"].to(dtype))
+        net = PDAController(retina.to(dtype), geometry, planner, Interneurons(graph), control)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: malformed checkpoint: {err}") from None
     return net

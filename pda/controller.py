@@ -59,6 +59,7 @@ class PDAController(nn.Module):
             )
         self.retina, self.geometry, self.planner = retina, geometry, planner
         self.interneurons, self.control = interneurons, control
+        self._support_key: tuple | None = None  # which filters the support table was built for
 
     @classmethod
     def prewired(cls, size: int = 20, method: str = "direct", width: float = 0.5, **planner_options) -> PDAController:
@@ -99,12 +100,33 @@ class PDAController(nn.Module):
 
     def occupancy(self, positions: Tensor) -> Tensor:
         """Occupancy ``(B, K)`` of the discretisation points by point objects at ``positions (B, 2)``."""
-        return self.geometry.occupancy(self.retina(positions))
+        return self.geometry.occupancy(self.retina.sparse(positions))
 
     def gate(self, positions: Tensor) -> Tensor:
         """The plant's normalised occupancy ``(B, K)`` (sums to 1) that gates the interneurons."""
         occupancy = self.occupancy(positions)
         return occupancy / occupancy.sum(1, keepdim=True)
+
+    def local(self, positions: Tensor) -> Tensor:
+        """``(B, S)`` the interneurons that can fire for plants at ``positions (B, 2)``.
+
+        Those leaving every node the plant's 9-pixel code can occupy: a table per nearest pixel,
+        built from the filters (and rebuilt when they change), so no search over the ``K`` nodes.
+        """
+        row, col = self.retina.pixel(positions)
+        return self.interneurons.leaving(self._support().index_select(0, row * self.retina.size + col))
+
+    def _support(self) -> Tensor:
+        """``(P, k)`` for each nearest pixel, the nodes its 9-pixel code can occupy (then others, gate 0)."""
+        f = self.geometry.filters
+        key = (f._version, f.data_ptr(), f.device)
+        if self._support_key != key:
+            block, _ = self.retina.code(self.retina.centres)  # (P, 9): the code of a plant on each pixel
+            reach = (f.T[block] > 0).any(1)  # (P, K): nodes with a filter on any of those pixels
+            order = torch.argsort((~reach).to(torch.int8), dim=1, stable=True)  # reachable first, then the rest
+            self._support_table = order[:, : int(reach.sum(1).max())].contiguous()
+            self._support_key = key
+        return self._support_table
 
     def blocked(self, obstacles: Tensor, clearance: int = 0, threshold: float = 0.5) -> Tensor:
         """Blocked nodes ``(B, K)`` from obstacle occupancy images ``(B, H, W)`` (``H, W >= R``).
@@ -164,13 +186,16 @@ class PDAController(nn.Module):
                     raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
         return self.planner(occupancy, self.occupancy(goal), blocked, initial)
 
-    def command_from_plan(self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0) -> Tensor:
+    def command_from_plan(
+        self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0, edges: Tensor | None = None
+    ) -> Tensor:
         """Control ``(B, m)`` that follows a plan's descent at ``speed`` (scalar or ``(B,)``).
 
         The firing pattern is scaled so that its readout speed equals ``speed``; a plan with no
-        flow at the plant (unreachable, or plant on the goal) gives ``u = 0``.
+        flow at the plant (unreachable, or plant on the goal) gives ``u = 0``. ``edges (B, S)``
+        are the interneurons that can fire (default: those of the nodes where ``gate > 0``).
         """
-        edges = self.interneurons.local(gate)
+        edges = self.interneurons.local(gate) if edges is None else edges
         firing = self.interneurons.from_potential(plan.potential, gate, edges)
         encoded = self.interneurons.readout(firing, edges).norm(dim=1, keepdim=True)
         speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device).reshape(-1, 1)
@@ -192,7 +217,8 @@ class PDAController(nn.Module):
         plant = self._positions("plant position", plant)
         occupancy = self.occupancy(plant)
         plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
-        return self.command_from_plan(plan, occupancy / occupancy.sum(1, keepdim=True), speed), plan
+        gate = occupancy / occupancy.sum(1, keepdim=True)
+        return self.command_from_plan(plan, gate, speed, self.local(plant)), plan
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
@@ -201,8 +227,7 @@ class PDAController(nn.Module):
         velocity = _checks.as_batch("velocity", velocity, 2)
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
-        gate = self.gate(plant)
-        edges = self.interneurons.local(gate)
+        gate, edges = self.gate(plant), self.local(plant)
         return self.control(self.interneurons.from_direction(velocity, gate, edges), edges)
 
     def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float) -> Tensor:
@@ -220,6 +245,33 @@ class PDAController(nn.Module):
         goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
         u, _ = self.plan_command(plant, goal, velocity.norm(dim=1))
         return u
+
+    # -------------------------------------------------------------------------- learning
+    def experience(self, plant: Tensor, moved: Tensor) -> tuple[Tensor, Tensor]:
+        """The firing of a movement from ``plant`` to ``moved`` (``(B, 2)`` positions).
+
+        The planning problem with "plant" at ``q`` and "goal" at ``q′``, through retina and
+        geometry layer (000 §5.1); only the interneurons of gated nodes can fire.
+
+        Returns:
+            ``edges (B, S)`` local interneuron indices (``E`` pads) and their ``firing (B, S)``.
+        """
+        plant, moved = self._positions("position q", plant), self._positions("next position q′", moved)
+        if plant.shape != moved.shape:
+            raise ValueError(f"q and q′ batch sizes differ ({plant.shape[0]} and {moved.shape[0]})")
+        plan = self.planner(self.occupancy(plant), self.occupancy(moved))
+        gate, edges = plan.source, self.local(plant)  # source: the normalised occupancy (nothing blocked)
+        return edges, self.interneurons.from_potential(plan.potential, gate, edges)
+
+    @torch.no_grad()
+    def learn(self, plant: Tensor, command: Tensor, moved: Tensor, rate: float | None = None) -> None:
+        """Hebbian association of executed ``command (B, m)`` with the movement ``plant → moved (B, 2)``.
+
+        See :meth:`pda.control.ControlLayer.learn` for the rule; ``rate=None`` is the running
+        x-weighted mean (training), a number the constant-rate rule (learning while controlling).
+        """
+        edges, firing = self.experience(plant, moved)
+        self.control.learn(firing, command, edges, rate)
 
     def forward(self, plant: Tensor, velocity: Tensor) -> Tensor:
         """Same as :meth:`direction_command`."""

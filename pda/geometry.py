@@ -63,7 +63,13 @@ class GeometryLayer(nn.Module):
         return self.filters.shape[0]
 
     def occupancy(self, images: Tensor) -> Tensor:
-        """Filter responses ``(B, K)`` to retinal images ``(B, R, R)``."""
+        """Filter responses ``(B, K)`` to retinal images ``(B, R, R)``, or ``(B, P)`` sparse CSR ones.
+
+        A sparse image (:meth:`pda.retina.Retina.sparse`, 9 pixels per point object) costs
+        ``9 K`` products per row instead of ``P K``.
+        """
+        if images.layout == torch.sparse_csr:
+            return images.to(self.filters.dtype) @ self.filters.T
         return images.flatten(1).to(self.filters.dtype) @ self.filters.T
 
     def coverage(self, images: Tensor) -> Tensor:

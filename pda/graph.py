@@ -176,9 +176,13 @@ class LateralGraph(nn.Module):
         return self.edges[:, 1]
 
     @staticmethod
-    def padded(edge_values: Tensor) -> Tensor:
-        """``(E + 1, ...)`` per-edge values with a zero row appended for the padding index ``E``."""
-        return torch.cat([edge_values, edge_values.new_zeros((1, *edge_values.shape[1:]))])
+    def at_edges(edge_values: Tensor, edges: Tensor) -> Tensor:
+        """Per-edge values ``(E, ...)`` looked up at local edge indices ``edges (B, S)`` → ``(B, S, ...)``.
+
+        The padding index ``E`` gives zeros.
+        """
+        padded = torch.cat([edge_values, edge_values.new_zeros((1, *edge_values.shape[1:]))])
+        return padded.index_select(0, edges.reshape(-1)).reshape(*edges.shape, *edge_values.shape[1:])
 
     def reverse(self) -> Tensor:
         """``(E,)`` index of the reverse of every directed edge."""

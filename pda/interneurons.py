@@ -54,7 +54,11 @@ class Interneurons(nn.Module):
         """``(B, S)`` the interneurons leaving the nodes where ``gate (B, K)`` is positive, padded with ``E``."""
         count = max(1, int((gate > 0).sum(1).max()))
         nodes = gate.topk(count, dim=1).indices  # rows with fewer gated nodes pick gate-0 nodes: they stay silent
-        return self.graph.out_edges[nodes].reshape(gate.shape[0], -1)
+        return self.leaving(nodes)
+
+    def leaving(self, nodes: Tensor) -> Tensor:
+        """``(B, S)`` the interneurons leaving distinct ``nodes (B, k)`` (``S = k D``), padded with ``E``."""
+        return self.graph.out_edges.index_select(0, nodes.reshape(-1)).reshape(nodes.shape[0], -1)
 
     def from_potential(self, potential: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
         """Firing driven by an activity map ``potential (B, K)``, gated by ``gate (B, K)``.
@@ -65,9 +69,9 @@ class Interneurons(nn.Module):
         if edges is None:
             # x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab
             return g.tail(gate) * g.difference(potential).clamp_min(0) / g.lengths()
-        a, b = g.padded(g.source)[edges], g.padded(g.target)[edges]  # padding: a = b = 0, no flow
+        a, b = g.at_edges(g.source, edges), g.at_edges(g.target, edges)  # padding: a = b = 0, no flow
         drop = (potential.gather(1, a) - potential.gather(1, b)).clamp_min(0)
-        return gate.gather(1, a) * drop / g.padded(g.lengths())[edges].clamp_min(torch.finfo(drop.dtype).tiny)
+        return gate.gather(1, a) * drop / g.at_edges(g.lengths(), edges).clamp_min(torch.finfo(drop.dtype).tiny)
 
     def from_direction(self, direction: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
         """Firing preset from a desired direction ``(B, d)`` (planner off); ``(B, E)`` or ``(B, S)``."""
@@ -76,8 +80,8 @@ class Interneurons(nn.Module):
         if edges is None:
             # x_ab = g_a · [⟨v, ê_ab⟩]₊
             return g.tail(gate) * (direction @ g.directions().T).clamp_min(0)
-        along = (g.padded(g.directions())[edges] @ direction[:, :, None])[:, :, 0].clamp_min(0)
-        return gate.gather(1, g.padded(g.source)[edges]) * along
+        along = (g.at_edges(g.directions(), edges) @ direction[:, :, None])[:, :, 0].clamp_min(0)
+        return gate.gather(1, g.at_edges(g.source, edges)) * along
 
     def readout(self, firing: Tensor, edges: Tensor | None = None) -> Tensor:
         """The direction ``(B, d)`` a firing pattern encodes: ``Σ x_ab B_a ê_ab``.
@@ -90,7 +94,7 @@ class Interneurons(nn.Module):
         basis = (self.readout_matrix[g.source] @ g.directions()[:, :, None])[:, :, 0]  # (E, d)
         if edges is None:
             return firing @ basis
-        return (firing[:, None, :] @ g.padded(basis)[edges])[:, 0]
+        return (firing[:, None, :] @ g.at_edges(basis, edges))[:, 0]
 
     def extra_repr(self) -> str:
         return f"interneurons={self.num_interneurons}"

@@ -239,13 +239,16 @@ class DiffusionPlanner(nn.Module):
         """
         g = self.graph
         k, dtype, device = g.num_nodes, g.positions.dtype, g.positions.device
-        source = _checks.as_batch("source", source, k).to(dtype)
-        sink = _checks.as_batch("sink", sink, k).to(dtype)
+        source, sink = _checks.shaped("source", source, k).to(dtype), _checks.shaped("sink", sink, k).to(dtype)
         b = source.shape[0]
         if sink.shape[0] != b:
             raise ValueError(f"source and sink batch sizes differ ({b} and {sink.shape[0]})")
-        if float(source.amin()) < 0 or float(sink.amin()) < 0:
-            raise ValueError("occupancies must be non-negative")
+        totals = source.sum(1), sink.sum(1)  # one pass each: finiteness, emptiness and normalisation
+        for name, occ, total in (("source", source, totals[0]), ("sink", sink, totals[1])):
+            if not bool(torch.isfinite(total).all()):  # NaN and ±inf survive a sum
+                raise ValueError(f"{name} contains NaN or infinite values")
+            if float(occ.amin()) < 0:
+                raise ValueError("occupancies must be non-negative")
         if blocked is None:
             blocked = torch.zeros(k, dtype=torch.bool, device=device)
         if blocked.dtype != torch.bool or blocked.shape not in ((k,), (b, k)):
@@ -268,8 +271,9 @@ class DiffusionPlanner(nn.Module):
         free = ~per_plan(masks)  # (B, K) or (1, K)
         if not bool(free.all()):
             source, sink = source * free, sink * free
-        for name, occ in (("plant", source), ("goal", sink)):
-            empty = occ.sum(1) <= 0
+            totals = source.sum(1), sink.sum(1)
+        for name, total in (("plant", totals[0]), ("goal", totals[1])):
+            empty = total <= 0
             if bool(empty.any()):
                 raise ValueError(
                     f"plan {int(empty.nonzero()[0])}: the {name} occupies only blocked nodes "
@@ -279,9 +283,10 @@ class DiffusionPlanner(nn.Module):
             labels = per_plan(torch.stack([f.labels for f in factors]))
             same = labels == labels.expand(b, k).gather(1, source.argmax(1, keepdim=True))
             source, sink = source * same, sink * same
-        reachable = sink.sum(1) > 0
-        source = source / source.sum(1, keepdim=True)
-        sink = sink / sink.sum(1, keepdim=True).clamp_min(1e-300)
+            totals = source.sum(1), sink.sum(1)
+        reachable = totals[1] > 0
+        source = source / totals[0][:, None]
+        sink = sink / totals[1].clamp_min(torch.finfo(dtype).tiny)[:, None]
         rhs = (source - sink) * reachable[:, None] if not bool(reachable.all()) else source - sink
         weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
 
@@ -309,7 +314,7 @@ class DiffusionPlanner(nn.Module):
     @staticmethod
     def _solve_one(rhs: Tensor, f: _Factor) -> Tensor:
         if f.inverse is not None:
-            return (f.inverse @ rhs.T).T  # nodes-first layout, fast for edge gathers (A⁻¹ symmetric)
+            return rhs @ f.inverse  # A⁻¹ is symmetric
         solved = f.lu.solve(rhs.detach().double().cpu().numpy().T).T
         return torch.as_tensor(solved, dtype=rhs.dtype, device=rhs.device)
 

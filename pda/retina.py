@@ -15,6 +15,8 @@ is the top of the picture, as in image files. Flattened pixel index: ``row · R 
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -56,6 +58,27 @@ class Retina(nn.Module):
         row = ((self.high - positions[:, 1]) / self.spacing).floor().long().clamp(0, self.size - 1)
         return row, col
 
+    def code(self, positions: Tensor) -> tuple[Tensor, Tensor]:
+        """The 9-pixel code of point objects at ``positions (B, 2)``.
+
+        Returns:
+            ``pixels (B, 9)`` flat pixel indices, distinct and increasing in every row, and their
+            ``values (B, 9)``. At the border the 3 × 3 block is shifted inwards and the pixels
+            beyond the nearest pixel's neighbours get value 0, so every row stays 9 distinct pixels.
+        """
+        _checks.in_box("positions", positions, self.low, self.high, 2)
+        positions = positions.to(self.centres.dtype)
+        row, col = self.pixel(positions)
+        d = torch.arange(3, device=positions.device)
+        rows = ((row - 1).clamp(0, self.size - 3)[:, None, None] + d[None, :, None]).expand(-1, 3, 3).reshape(-1, 9)
+        cols = ((col - 1).clamp(0, self.size - 3)[:, None, None] + d[None, None, :]).expand(-1, 3, 3).reshape(-1, 9)
+        near = ((rows - row[:, None]).abs() <= 1) & ((cols - col[:, None]).abs() <= 1)
+        flat = rows * self.size + cols
+        dist = (self.centres[flat] - positions[:, None, :]).norm(dim=-1)
+        rho = self.radius * self.spacing
+        # x_k = min(1, ρ / ‖c_k − p‖)   (000 §5.2: inversely proportional to the distance, in [0, 1])
+        return flat, (rho / dist.clamp_min(rho)) * near
+
     def forward(self, positions: Tensor) -> Tensor:
         """Retinal images of point objects.
 
@@ -66,21 +89,18 @@ class Retina(nn.Module):
             ``(B, R, R)`` images; exactly the 9 pixels around the nearest one are non-zero
             (fewer at the border).
         """
-        _checks.in_box("positions", positions, self.low, self.high, 2)
-        positions = positions.to(self.centres.dtype)
-        row, col = self.pixel(positions)
-        d = torch.tensor([-1, 0, 1], device=positions.device)
-        rows = (row[:, None, None] + d[None, :, None]).expand(-1, 3, 3).reshape(-1, 9)
-        cols = (col[:, None, None] + d[None, None, :]).expand(-1, 3, 3).reshape(-1, 9)
-        inside = (rows >= 0) & (rows < self.size) & (cols >= 0) & (cols < self.size)
-        flat = rows.clamp(0, self.size - 1) * self.size + cols.clamp(0, self.size - 1)
-        dist = (self.centres[flat] - positions[:, None, :]).norm(dim=-1)
-        rho = self.radius * self.spacing
-        # x_k = min(1, ρ / ‖c_k − p‖)   (000 §5.2: inversely proportional to the distance, in [0, 1])
-        value = (rho / dist.clamp_min(rho)) * inside
-        out = torch.zeros(positions.shape[0], self.size * self.size, dtype=positions.dtype, device=positions.device)
-        out.scatter_add_(1, flat, value)
+        flat, value = self.code(positions)
+        out = value.new_zeros(value.shape[0], self.size * self.size).scatter_(1, flat, value)
         return out.reshape(-1, self.size, self.size)
+
+    def sparse(self, positions: Tensor) -> Tensor:
+        """The same images as :meth:`forward`, flattened ``(B, P)`` in sparse CSR layout (9 per row)."""
+        flat, value = self.code(positions)
+        b = value.shape[0]
+        rows = torch.arange(0, 9 * b + 1, 9, device=value.device)
+        with warnings.catch_warnings():  # torch calls its sparse CSR support "beta"
+            warnings.simplefilter("ignore", UserWarning)
+            return torch.sparse_csr_tensor(rows, flat.reshape(-1), value.reshape(-1), (b, self.size**2))
 
     def resample(self, images: Tensor) -> Tensor:
         """Occupancy images ``(B, H, W)`` with ``H, W >= R`` → ``(B, R, R)`` by area averaging."""

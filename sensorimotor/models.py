@@ -85,6 +85,10 @@ class PDAModel:
     def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
         return self.net.displacement_command(before, (after - before) / period, period).to(before.dtype)
 
+    def learn(self, before: Tensor, after: Tensor, command: Tensor, rate: float) -> None:
+        """Associate ``command (B, m)`` with the movement ``before → after (B, 2)`` (constant rate)."""
+        self.net.learn(before, command, after, rate)
+
     def reset(self) -> None:
         self._potential: Tensor | None = None  # the last activity map, to warm-start "spreading"
         self.plans = self.sweeps = 0  # planned commands so far, and the spreading sweeps they took

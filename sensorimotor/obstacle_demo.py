@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pda import PDAController, steepest_descent
+from pda import DiffusionPlanner, PDAController, steepest_descent
 from sensorimotor.loop import simulate
 from sensorimotor.models import PDAModel
 from sensorimotor.plants import PointPlant
@@ -45,6 +45,7 @@ class DemoConfig:
     dt: float = 0.02
     max_steps: int = 1000
     clearance: int = 1
+    checkpoint: str | None = None
 
 
 def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
@@ -61,7 +62,15 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     from pda.plotting import plot_plan
     from sensorimotor.io import atomic_write, write_json
 
-    net = PDAController.prewired(config.size, method=config.method)
+    if config.checkpoint is None:
+        net = PDAController.prewired(config.size, method=config.method)
+    else:
+        from pda.checkpoint import load
+
+        net = load(config.checkpoint)
+        if net.retina.size != config.size:
+            raise ValueError(f"the checkpoint holds a {net.retina.size}×{net.retina.size} network, not {config.size}")
+        net.planner = DiffusionPlanner(net.geometry.graph, config.method)
     obstacles = wall_and_shelf(config.size)
     start, goal = torch.tensor([config.start]), torch.tensor([config.goal])
     graph = net.geometry.graph

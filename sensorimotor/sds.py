@@ -6,6 +6,10 @@ difference is integrated into the compensatory signal ``w``::
     u = Φ(q, v(q)) + w
     ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w,    ‖w‖ ≤ w_max
 
+With ``learning_rate=η`` the model also learns while it controls (SPEC §2): every period the
+movement ``q_{k-1} → q_k`` is associated with the **total** control ``u_{k-1}`` (feedforward plus
+compensation) that produced it, so the feedforward map absorbs what ``w`` had to make up for.
+
 ``σ`` (a leaky integrator) and ``w_max`` (projection onto a ball) are the open directions the
 papers name for keeping ``w`` bounded under fast changes; both are off by default. With gain
 ``λ = 0`` (feedback off) the same object is the feedforward controller ``u = Φ(q, v(q))``; the
@@ -51,6 +55,8 @@ class SDS:
             0 switches the feedback off (the feedforward controller alone, ``w = 0``).
         leak: ``σ ≥ 0``, the leak of the integrator.
         bound: ``w_max``; ``w`` is projected onto the ball of this radius (None: unbounded).
+        learning_rate: ``η`` of on-line Hebbian learning (None: the model does not learn); the
+            model must have a ``learn(before, after, command, rate)`` method.
     """
 
     def __init__(
@@ -59,6 +65,7 @@ class SDS:
         gain: float | Tensor = 1.0,
         leak: float = 0.0,
         bound: float | None = None,
+        learning_rate: float | None = None,
     ):
         gain = torch.as_tensor(gain, dtype=torch.get_default_dtype())
         if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or bool((gain < 0).any()):
@@ -67,14 +74,20 @@ class SDS:
             raise ValueError(f"the leak σ must be non-negative, got {leak}")
         if bound is not None and not bound > 0:
             raise ValueError(f"the bound on w must be positive or None, got {bound}")
+        if learning_rate is not None and not (0 < learning_rate < float("inf") and hasattr(model, "learn")):
+            raise ValueError(
+                f"learning_rate must be positive and finite with a model that learns; got {learning_rate} "
+                f"for {type(model).__name__}"
+            )
         self.model, self.gain, self.leak, self.bound = model, gain, leak, bound
+        self.learning_rate = learning_rate
         self.feedback = bool((gain > 0).any())  # False: no need to evaluate Φ(q, q̇)
         self.reset()
 
     def reset(self) -> None:
         """Start afresh: ``w = 0`` and no previous sample."""
         self.w: Tensor | None = None
-        self._previous: tuple[Tensor, Tensor] | None = None  # (q_{k-1}, Φ(q_{k-1}, v(q_{k-1})))
+        self._previous: tuple[Tensor, Tensor, Tensor] | None = None  # q_{k-1}, Φ(q_{k-1}, v(q_{k-1})), u_{k-1}
         self.model.reset()
 
     def __call__(self, q: Tensor, period: float, task: Task) -> SDSOutput:
@@ -88,11 +101,16 @@ class SDS:
                 f"λ·T = {float(self.gain.max()):g} · {period:g} >= 2: the sampled integrator is unstable "
                 "(it needs 0 <= λT < 2); lower the gain or the control period"
             )
+        if self._previous is not None and self._previous[0].shape != q.shape:  # another batch: start afresh
+            self.w = self._previous = None
+        if self.learning_rate is not None and self._previous is not None:
+            before, _, applied = self._previous
+            self.model.learn(before, q, applied, self.learning_rate)  # the total control with its movement
         feedforward, status = self.model.planned(q, task)
-        if self.w is None or self.w.shape != feedforward.shape:
-            self.w, self._previous = torch.zeros_like(feedforward), None
+        if self.w is None:
+            self.w = torch.zeros_like(feedforward)
         if self.feedback and self._previous is not None:
-            before, planned = self._previous
+            before, planned, _ = self._previous
             experienced = self.model.experienced(before, q, period)
             # ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w, held over the period
             gain = self.gain.to(q).reshape(-1, 1)
@@ -100,5 +118,5 @@ class SDS:
             if self.bound is not None:
                 norm = self.w.norm(dim=1, keepdim=True)
                 self.w = self.w * (self.bound / norm.clamp_min(self.bound))
-        self._previous = (q, feedforward)
+        self._previous = (q, feedforward, feedforward + self.w)
         return SDSOutput(feedforward + self.w, self.w, feedforward, status)

@@ -19,3 +19,17 @@ def random_obstacle_grid(rng: np.random.Generator, size: int, density: float) ->
     graph = LateralGraph.image_grid(size)
     blocked = torch.as_tensor(rng.random(size * size) < density)
     return graph, blocked
+
+
+@pytest.fixture(scope="session")
+def trained_map(tmp_path_factory):
+    """A map trained from scratch by ``pda train`` (200,000 samples, plant q̇ = u): path and report."""
+    import json
+
+    from sensorimotor.cli import main
+
+    out = tmp_path_factory.mktemp("trained")
+    path, report = out / "map.pt", out / "report.json"
+    assert main(["train", "--samples", "200000", "--seed", "0", "--out", str(path), "--json", str(report),
+                 "--no-progress"]) == 0  # fmt: skip
+    return path, json.loads(report.read_text())

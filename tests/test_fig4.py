@@ -9,16 +9,22 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
+from pda import PDAController
+from pda.checkpoint import load
 from sensorimotor.cli import main
 from sensorimotor.experiments.fig4 import Fig4Config, run_fig4
 
 
-@pytest.fixture(scope="module")
-def fig4(tmp_path_factory):
+@pytest.fixture(scope="module", params=["prewired", "trained"])
+def fig4(request, tmp_path_factory):
+    """The command's outputs with the pre-wired map, and with a map trained by ``pda train``."""
     out = tmp_path_factory.mktemp("fig4")
-    assert main(["reproduce", "fig4", "--out", str(out), "--no-progress"]) == 0
-    return json.loads((out / "fig4.json").read_text()), out
+    extra = ["--checkpoint", str(request.getfixturevalue("trained_map")[0])] if request.param == "trained" else []
+    assert main(["reproduce", "fig4", "--out", str(out), "--no-progress", *extra]) == 0
+    data = json.loads((out / "fig4.json").read_text())
+    return data, out, (load(extra[1]) if extra else PDAController.prewired()).double()
 
 
 def arrays(run):
@@ -44,7 +50,7 @@ def rotation(alpha):
 
 
 def test_outputs_have_the_documented_structure(fig4):
-    data, out = fig4
+    data, out, _ = fig4
     assert (out / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert set(data["additive"]["params"]) >= {"b", "v", "lambda"}
     assert set(data["multiplicative"]["params"]) >= {"alpha", "v", "lambda"}
@@ -59,17 +65,28 @@ def test_outputs_have_the_documented_structure(fig4):
         assert np.all(np.abs(q[:-1]) <= 1.0)  # state-space coordinates; only an exit point lies outside
 
 
+def predicted_headings(net, q, v, plant_velocity):
+    """The heading of each period from the network queried on its own: ``q̇ = f(Φ(q_k, v))`` held."""
+    u = net.direction_command(torch.tensor(q), torch.tensor(v).expand(len(q), 2)).numpy()
+    qdot = plant_velocity(u)
+    return np.degrees(np.arctan2(qdot[:, 1], qdot[:, 0]))
+
+
 def test_additive_perturbation(fig4):
-    data, _ = fig4
+    data, _, net = fig4
     p = data["additive"]["params"]
     b, v, gain = np.array(p["b"]), np.array(p["v"]), p["lambda"]
     un, co = data["additive"]["runs"]["uncompensated"], data["additive"]["runs"]["compensated"]
     _, q_un, _ = arrays(un)
-    tilt = math.degrees(math.atan2(b[1], v[0]))  # q̇ = v + b: the angle |b| and |v| dictate
-    assert np.abs(headings(q_un)[interior(q_un[:-1])] - tilt).max() < 1.0
+    inside = interior(q_un[:-1])
+    # q̇ = Φ(q, v) + b: the angle |b| and the commanded speed dictate, period by period
+    predicted = predicted_headings(net, q_un[:-1][inside], v[None], lambda u: u + b)
+    assert np.abs(headings(q_un)[inside] - predicted).max() < 0.01
+    if data["config"]["checkpoint"] is None:  # the ideal map commands exactly v: the tilt is atan(|b| / |v|)
+        assert np.abs(predicted - math.degrees(math.atan2(b[1], v[0]))).max() < 1.0
     assert un["status"] == "left the state space" and q_un[-1, 1] > 1.0  # out through the north side
     _, q_co, w_co = arrays(co)
-    assert abs(headings(q_co)[0] - tilt) < 1.0  # it starts at the same angle ...
+    assert abs(headings(q_co)[0] - headings(q_un)[0]) < 1e-6  # it starts at the same angle ...
     mask = settled_mask(co, gain)
     assert mask.sum() > 20
     assert abs(headings(q_co)[mask].mean()) < 3.0  # ... and settles west → east
@@ -78,7 +95,7 @@ def test_additive_perturbation(fig4):
 
 
 def test_multiplicative_perturbation(fig4):
-    data, _ = fig4
+    data, _, _ = fig4
     p = data["multiplicative"]["params"]
     alpha, v, gain = p["alpha"], np.array(p["v"]), p["lambda"]
     un, co = data["multiplicative"]["runs"]["uncompensated"], data["multiplicative"]["runs"]["compensated"]
@@ -99,7 +116,7 @@ def signed_deviation(q, start, goal):
 
 
 def test_inhomogeneous_perturbation_and_overcompensation(fig4):
-    data, _ = fig4
+    data, _, _ = fig4
     p = data["inhomogeneous"]
     start, goal = np.array(p["params"]["start"]), np.array(p["params"]["goal"])
     runs = p["runs"]

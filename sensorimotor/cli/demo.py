@@ -21,14 +21,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--method", choices=("direct", "spreading"), default=d.method, help="planner solver")
     p.add_argument("--size", type=int, default=d.size, help="retina and grid size R (default 20)")
     p.add_argument("--max-steps", type=int, default=d.max_steps, help="steering steps at most (default 1000)")
+    p.add_argument("--checkpoint", type=Path, help="a trained network (pda train) instead of the pre-wired one")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
     if args.max_steps < 1 or args.size < 4:
         p.error("--max-steps must be positive and --size at least 4")
-    config = DemoConfig(start=args.start, goal=args.goal, size=args.size, method=args.method, max_steps=args.max_steps)
+    config = DemoConfig(
+        start=args.start, goal=args.goal, size=args.size, method=args.method, max_steps=args.max_steps,
+        checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+    )  # fmt: skip
     try:
         s = run_demo(config, args.out, progress=not args.no_progress)
-    except ValueError as err:
+    except (ValueError, OSError) as err:
         print(f"pda demo: error: {err}", file=sys.stderr)
         return 2
     plan, steer = s["plan"], s["steering"]

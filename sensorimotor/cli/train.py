@@ -1,0 +1,121 @@
+"""Train the PDA map by motor babbling and Hebbian learning: ``pda train --samples N --out FILE``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+from pda.checkpoint import load, read_info, save
+from sensorimotor.babbling import Babbling
+from sensorimotor.io import write_json
+from sensorimotor.plants import PLANTS, make_plant
+from sensorimotor.training import (
+    blank_network,
+    border_mask,
+    calibrate,
+    ideal_commands,
+    plot_training,
+    quality,
+    train,
+)
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pda train [--samples N] [--seed S] [--out FILE] [--plant P] [--grid R] [--json FILE] [--plot DIR]``."""
+    p = argparse.ArgumentParser(prog="pda train", description=__doc__)
+    p.add_argument("--samples", type=_positive_int, default=200_000, help="babbling samples (default 200000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the babbling generator (default 0)")
+    p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
+    p.add_argument("--plant", choices=tuple(PLANTS), default=None, help="plant to babble with (default point)")
+    p.add_argument("--grid", type=_positive_int, default=None, help="retina and grid size R (default 20)")
+    p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
+    p.add_argument("--batch", type=_positive_int, default=8192, help="samples per Hebbian step (default 8192)")
+    p.add_argument("--duration", type=float, default=0.2, help="seconds of motion per sample (default 0.2)")
+    p.add_argument("--control", type=float, default=1.0, help="commands drawn from [-c, c]² (default 1)")
+    p.add_argument("--walk", action="store_true", help="babble along random walks instead of fresh positions")
+    p.add_argument("--no-calibrate", action="store_true", help="skip fitting the overall gain from experience")
+    p.add_argument("--json", type=Path, help="write the quality report here")
+    p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = p.parse_args(argv)
+    try:
+        how = Babbling(args.duration, args.control, args.walk)
+        report = run(args, how)
+    except (ValueError, OSError) as err:
+        print(f"pda train: error: {err}", file=sys.stderr)
+        return 2
+    i, b = report["quality"]["interior"], report["quality"]["border"]
+    print(
+        f"trained {report['samples_total']:,} samples ({report['samples']:,} now) on {report['plant']} "
+        f"in {report['seconds']:.2f} s: {report['samples_per_second']:,.0f} samples/s"
+    )
+    for name, s in (("interior", i), ("border", b)):
+        print(
+            f"  {name:8s} ({s['connections']:4d} connections): cos mean {s['cos_mean']:.4f}, 5th percentile "
+            f"{s['cos_p5']:.4f}; gain {s['gain_mean']:.3f} ± {100 * s['gain_spread']:.1f}%"
+        )
+    if report["gain_calibration"] is not None:
+        print(f"  overall gain fitted from experience: κ = {report['gain_calibration']:.4f}")
+    print(f"wrote {args.out}" + "".join(f", {x}" for x in report["files"]))
+    return 0
+
+
+def run(args: argparse.Namespace, how: Babbling) -> dict:
+    """Train as ``args`` say; write the checkpoint (and the report and pictures); return the report."""
+    generator = torch.Generator()
+    if args.resume is not None:
+        info, state = read_info(args.resume)
+        net = load(args.resume)
+        for key, asked, have in (
+            ("plant", args.plant, info.get("plant")),
+            ("grid", args.grid, net.retina.size),
+        ):
+            if asked is not None and asked != have:
+                raise ValueError(f"--resume {args.resume} holds a network for {key} {have!r}, not {asked!r}")
+        if "plant" not in info:
+            raise ValueError(f"--resume {args.resume} was not written by pda train (no plant in its metadata)")
+        plant_name, before = info["plant"], int(info.get("samples_total", 0))
+        if state is None:
+            generator.manual_seed(args.seed)
+        else:
+            generator.set_state(state)
+    else:
+        plant_name, before = args.plant or "point", 0
+        net = blank_network(args.grid or 20)
+        generator.manual_seed(args.seed)
+    plant = make_plant(plant_name)
+    stats = train(net, plant, args.samples, generator, args.batch, how, progress=not args.no_progress)
+    kappa = None if args.no_calibrate else calibrate(net, plant, generator, how)
+    report = {
+        "plant": plant_name,
+        "grid": net.retina.size,
+        "seed": args.seed,
+        "samples": stats.samples,
+        "samples_total": before + stats.samples,
+        "seconds": stats.seconds,
+        "samples_per_second": stats.samples_per_second,
+        "babbling": {"duration": how.duration, "control": how.control, "walk": how.walk, "batch": args.batch},
+        "gain_calibration": kappa,
+        "quality": quality(net, ideal_commands(net, plant), border_mask(net)),
+        "curve": [{"samples": before + n, "cos_mean": c} for n, c in stats.curve],
+        "files": [],
+    }
+    if args.plot is not None:
+        report["files"] += [str(f) for f in plot_training(net, plant, report, args.plot)]
+    if args.json is not None:
+        report["files"].append(str(args.json))
+    metadata = {k: v for k, v in report.items() if k not in ("curve", "files")}
+    save(net, args.out, metadata, generator)
+    if args.json is not None:
+        write_json(args.json, report)
+    return report
