@@ -71,7 +71,7 @@ class Interneurons(nn.Module):
             return g.tail(gate) * g.difference(potential).clamp_min(0) / g.lengths()
         a, b = g.at_edges(g.source, edges), g.at_edges(g.target, edges)  # padding: a = b = 0, no flow
         drop = (potential.gather(1, a) - potential.gather(1, b)).clamp_min(0)
-        return gate.gather(1, a) * drop / g.at_edges(g.lengths(), edges).clamp_min(torch.finfo(drop.dtype).tiny)
+        return gate.gather(1, a) * drop * g.at_edges(1 / g.lengths(), edges)  # the padding gets 0
 
     def from_direction(self, direction: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
         """Firing preset from a desired direction ``(B, d)`` (planner off); ``(B, E)`` or ``(B, S)``."""

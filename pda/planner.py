@@ -285,8 +285,8 @@ class DiffusionPlanner(nn.Module):
             source, sink = source * same, sink * same
             totals = source.sum(1), sink.sum(1)
         reachable = totals[1] > 0
-        source = source / totals[0][:, None]
-        sink = sink / totals[1].clamp_min(torch.finfo(dtype).tiny)[:, None]
+        source = source * (1 / totals[0])[:, None]  # a product with the reciprocal is faster than a quotient
+        sink = sink * (1 / totals[1].clamp_min(torch.finfo(dtype).tiny))[:, None]
         rhs = (source - sink) * reachable[:, None] if not bool(reachable.all()) else source - sink
         weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
 

@@ -61,6 +61,12 @@ def border_mask(net: PDAController) -> Tensor:
     return ((tail < margin[0]) | (tail > margin[1])).any(1)
 
 
+def _cosine(commands: Tensor, ideal: Tensor, mask: Tensor) -> float:
+    """Mean cosine between ``commands`` and ``ideal (E, m)`` over the connections in ``mask``."""
+    c, i = commands[mask].to(ideal.dtype), ideal[mask]
+    return float(((c * i).sum(1) / (c.norm(dim=1) * i.norm(dim=1)).clamp_min(1e-300)).mean())
+
+
 def quality(net: PDAController, ideal: Tensor, border: Tensor) -> dict:
     """Cosine and gain of the learnt commands against ``ideal (E, m)``, interior and border apart."""
     c = net.control.commands.to(torch.float64)
@@ -128,7 +134,7 @@ def train(
     plant: Plant,
     samples: int,
     generator: torch.Generator,
-    batch: int = 8192,
+    batch: int = 2048,
     how: Babbling | None = None,
     progress: bool = False,
     on_batch: Callable[[int], None] | None = None,
@@ -155,7 +161,7 @@ def train(
     for q, u, moved in babble(plant, samples, generator, batch, how, dtype):
         net.learn(q, u, moved)
         seen += len(q)
-        cos = quality(net, ideal, border)["interior"]["cos_mean"]
+        cos = _cosine(net.control.commands, ideal, ~border)
         curve.append((seen, cos))
         bar.set_postfix(cos=f"{cos:.4f}")
         bar.update(len(q))

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plant", choices=tuple(PLANTS), default=None, help="plant to babble with (default point)")
     p.add_argument("--grid", type=_positive_int, default=None, help="retina and grid size R (default 20)")
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
-    p.add_argument("--batch", type=_positive_int, default=8192, help="samples per Hebbian step (default 8192)")
+    p.add_argument("--batch", type=_positive_int, default=2048, help="samples per Hebbian step (default 2048)")
     p.add_argument("--duration", type=float, default=0.2, help="seconds of motion per sample (default 0.2)")
     p.add_argument("--control", type=float, default=1.0, help="commands drawn from [-c, c]² (default 1)")
     p.add_argument("--walk", action="store_true", help="babble along random walks instead of fresh positions")
