@@ -7,6 +7,7 @@ nav:
   - Home: index.md
   - Quickstart: quickstart.md
   - Architecture: architecture.md
+  - Training the map: training.md
   - Fig. 4 reproduced: reproduce.md
   - API reference: api.md
 plugins:
