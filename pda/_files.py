@@ -16,15 +16,27 @@ def _umask() -> int:
 
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
     """Call ``write(tmp_path)``, then move the finished file to ``path`` (no half-written file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
+    return atomic_write_all([(path, write)])[0]
+
+
+def atomic_write_all(files: list[tuple[str | Path, Callable[[str], None]]]) -> list[Path]:
+    """Write several files all or none: every ``write(tmp)`` first, then every rename."""
+    done: list[tuple[str, Path]] = []
     try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
+        for path, write in files:
+            path = Path(path)
+            if path.is_dir():
+                raise IsADirectoryError(f"{path} is a directory, not a file to write")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+            os.close(fd)
+            done.append((tmp, path))
+            write(tmp)
+            os.chmod(tmp, 0o666 & ~_umask())
     except BaseException:
-        os.unlink(tmp)
+        for tmp, _ in done:
+            os.unlink(tmp)
         raise
-    return path
+    for tmp, path in done:
+        os.replace(tmp, path)
+    return [path for _, path in done]

@@ -7,7 +7,7 @@ filters ``(K, P)``, the lateral graph (node positions ``(K, 2)``, connections ``
 conductances ``(U,)``) and the control layer's commands ``(E, m)`` with their firing mass ``(E,)``
 (so that training can resume). ``metadata`` holds what the trainer records
 (plant, samples, seed, quality) as plain JSON values, and ``generator`` (optional) the state of
-the random generator, so that resumed training draws the samples a single run would have.
+the random generator, so that resumed training continues the stream of random draws.
 
 Example:
     >>> import tempfile, pathlib
@@ -36,7 +36,7 @@ from pda.retina import Retina
 
 FORMAT = "pda-checkpoint"
 VERSION = 1
-_TENSORS = ("filters", "positions", "pairs", "conductance", "commands", "weight")
+_TENSORS = ("filters", "positions", "pairs", "conductance", "commands")  # and "weight" (default 0)
 _PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size")
 
 
@@ -49,6 +49,16 @@ def save(
     Raises:
         ValueError: ``metadata`` holds something other than JSON values (it could not be loaded).
     """
+    data = _contents(net, metadata, generator)
+    return atomic_write(path, lambda tmp: torch.save(data, tmp))
+
+
+def save_to(net: PDAController, file: str, metadata: dict | None = None, generator: torch.Generator | None = None):
+    """:func:`save` into an open temporary ``file`` (for writing several files all or none)."""
+    torch.save(_contents(net, metadata, generator), file)
+
+
+def _contents(net: PDAController, metadata: dict | None, generator: torch.Generator | None) -> dict:
     try:
         metadata = json.loads(json.dumps(dict(metadata or {}), allow_nan=False))
     except (TypeError, ValueError) as err:
@@ -74,7 +84,7 @@ def save(
     }
     if generator is not None:
         data["generator"] = generator.get_state()
-    return atomic_write(path, lambda tmp: torch.save(data, tmp))
+    return data
 
 
 def _read(path: str | Path, map_location) -> dict:
@@ -91,6 +101,7 @@ def _read(path: str | Path, map_location) -> dict:
         raise ValueError(f"{path} is not a PDA checkpoint (no format tag {FORMAT!r})")
     if data.get("version") != VERSION:
         raise ValueError(f"{path} has checkpoint version {data.get('version')!r}; this library reads {VERSION}")
+    data.setdefault("metadata", {})
     for key in ("retina", "planner", "tensors", "metadata"):
         if not isinstance(data.get(key), dict):
             raise ValueError(f"{path}: checkpoint entry {key!r} is missing or not a mapping")
@@ -121,6 +132,7 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAContr
     if missing:
         raise ValueError(f"{path}: checkpoint lacks the tensors {', '.join(missing)}")
     commands = tensors["commands"]
+    tensors.setdefault("weight", torch.zeros(commands.shape[0], dtype=commands.dtype))  # nothing learnt
     for name in ("commands", "weight"):
         if not tensors[name].is_floating_point() or not bool(torch.isfinite(tensors[name]).all()):
             raise ValueError(f"{path}: the control layer's {name} must be finite floating-point values")

@@ -23,7 +23,9 @@ command ``u`` that was executed with the interneuron firing ``x`` of the movemen
 * ``rate=η`` (learning while controlling): a constant rate, an exponential forgetting that keeps
   tracking a plant that changes. Each sample's firing is first normalised to unit sum
   (``x̂ = x / Σ x``), so that ``η`` is the step one sample takes, shared over the interneurons it
-  fires, whatever the size of the movement (the firing of a short movement is small).
+  fires, whatever the size of the movement (the firing of a short movement is small). Within a
+  batch the step of a command is capped at the way to the batch's firing-weighted mean of ``u``.
+  The firing mass ``weight`` is left as it is (it belongs to the running mean).
 """
 
 from __future__ import annotations
@@ -122,9 +124,9 @@ class ControlLayer(nn.Module):
             self.commands += torch.where(total[:, None] > 0, step, 0.0)
             self.weight.copy_(total)
         else:
-            # c_e ← c_e + η Σ_b x̂_be (u_b − c_e)
-            self.commands += rate * (pull - mass[:, None] * self.commands)
-            self.weight += mass
+            # c_e ← c_e + η Σ_b x̂_be (u_b − c_e), the step capped at the batch's firing-weighted mean of u
+            # (η Σ_b x̂_be > 1 when many samples of a batch fire the same interneuron: no overshoot)
+            self.commands += rate * (pull - mass[:, None] * self.commands) / (rate * mass).clamp_min(1)[:, None]
 
     def _check(self, firing: Tensor, edges: Tensor | None) -> Tensor:
         e = self.commands.shape[0]

@@ -119,8 +119,9 @@ class PDAController(nn.Module):
     def _support(self) -> Tensor:
         """``(P, k)`` for each nearest pixel, the nodes its 9-pixel code can occupy (then others, gate 0)."""
         f = self.geometry.filters
-        key = (f._version, f.data_ptr(), f.device)
-        if self._support_key != key:
+        # inference tensors keep no version counter: rebuild every time (a few milliseconds)
+        key = None if f.is_inference() else (f._version, f.data_ptr(), f.device)
+        if key is None or self._support_key != key:
             block, _ = self.retina.code(self.retina.centres)  # (P, 9): the code of a plant on each pixel
             reach = (f.T[block] > 0).any(1)  # (P, K): nodes with a filter on any of those pixels
             order = torch.argsort((~reach).to(torch.int8), dim=1, stable=True)  # reachable first, then the rest

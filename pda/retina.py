@@ -39,8 +39,8 @@ class Retina(nn.Module):
 
     def __init__(self, size: int = 20, low: float = -1.0, high: float = 1.0, radius: float = 0.5):
         super().__init__()
-        if size < 2:
-            raise ValueError(f"retina size must be at least 2, got {size}")
+        if size < 3:
+            raise ValueError(f"retina size must be at least 3 (the 3 × 3 code of a point), got {size}")
         if not high > low:
             raise ValueError(f"the state space needs low < high, got [{low}, {high}]")
         if not radius > 0:

@@ -3,7 +3,8 @@
 Positions are drawn uniformly over the state space (or follow a random walk), commands uniformly
 over the control box, and the plant makes one step of ``duration`` seconds with the command held.
 Samples whose next position leaves the state space are dropped and drawn again, so every sample
-is a movement the retina can see. All draws come from the given seeded generator.
+is a movement the retina can see (if fewer than 1% stay inside, babbling stops with an error).
+All draws come from the given seeded generator.
 """
 
 from __future__ import annotations
@@ -56,8 +57,13 @@ def babble(
         return low + (high - low) * torch.rand(n, plant.state_dim, generator=generator, dtype=dtype)
 
     walkers = positions(batch) if how.walk else None
-    done = 0
+    done = drawn = 0
     while done < samples:
+        if drawn >= 10 * batch and done < 0.01 * drawn:
+            raise ValueError(
+                f"babbling: {done} of {drawn} movements stayed inside the state space; shorten the duration "
+                f"({how.duration} s) or the control range ({how.control})"
+            )
         n = min(batch, samples - done)
         q = walkers[:n].clone() if how.walk else positions(n)
         u = how.control * (2 * torch.rand(n, plant.control_dim, generator=generator, dtype=dtype) - 1)
@@ -65,6 +71,7 @@ def babble(
         for s in range(how.substeps):
             moved = plant.step(s * dt, moved, u, dt)
         inside = plant.contains(moved)
+        drawn += n
         if how.walk:  # walkers that would leave start afresh somewhere else
             walkers[:n] = torch.where(inside[:, None], moved, positions(n))
         if not bool(inside.all()):

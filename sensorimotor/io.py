@@ -7,15 +7,16 @@ from pathlib import Path
 
 from pda._files import atomic_write
 
-__all__ = ["atomic_write", "write_json"]
+__all__ = ["atomic_write", "dump_json", "write_json"]
+
+
+def dump_json(file: str, data) -> None:
+    """Write ``data`` as indented JSON to ``file`` (NaN is not JSON: refused)."""
+    with open(file, "w") as f:
+        json.dump(data, f, indent=2, allow_nan=False)
+        f.write("\n")
 
 
 def write_json(path: str | Path, data) -> Path:
     """Write ``data`` as indented JSON, atomically."""
-
-    def dump(tmp: str) -> None:
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=2, allow_nan=False)  # NaN is not JSON: refuse it
-            f.write("\n")
-
-    return atomic_write(path, dump)
+    return atomic_write(path, lambda tmp: dump_json(tmp, data))

@@ -183,7 +183,8 @@ def node_error(net: PDAController, ideal: Tensor) -> Tensor:
 
 
 def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
-    """Write ``commands.png`` (learnt commands per node, per-node error) and ``learning_curve.png``."""
+    """The pictures ``commands.png`` (learnt commands per node, per-node error) and
+    ``learning_curve.png`` in folder ``out``, as ``(path, write)`` pairs: ``write(file)`` saves one."""
     from pathlib import Path
 
     import matplotlib
@@ -191,8 +192,6 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-
-    from sensorimotor.io import atomic_write
 
     out = Path(out)
     g, r = net.geometry.graph, net.retina
@@ -215,9 +214,7 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
         f"{report['samples_total']:,} samples: interior cos {q['interior']['cos_mean']:.4f} "
         f"(5th pct {q['interior']['cos_p5']:.4f}), border cos {q['border']['cos_mean']:.4f}"
     )
-    paths = [out / "commands.png", out / "learning_curve.png"]
-    atomic_write(paths[0], lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    figures = [fig]
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2), layout="constrained")
     n = np.array([p["samples"] for p in report["curve"]])
@@ -226,6 +223,13 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     ax.axhline(0.01, color="0.5", ls=":", label="cos = 0.99")
     ax.set(xlabel="babbling samples", ylabel="1 − mean interior cosine", title="learning curve")
     ax.legend()
-    atomic_write(paths[1], lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
-    return paths
+    figures.append(fig)
+
+    def writer(figure):
+        def write(file: str) -> None:
+            figure.savefig(file, dpi=110, format="png")
+            plt.close(figure)
+
+        return write
+
+    return [(out / name, writer(f)) for name, f in zip(("commands.png", "learning_curve.png"), figures)]

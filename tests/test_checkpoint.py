@@ -95,3 +95,21 @@ def test_metadata_must_be_json_and_files_get_the_usual_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert save(net, tmp_path / "ok.pt").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_group_writes_are_all_or_none(tmp_path):
+    from pda._files import atomic_write_all
+
+    def fail(tmp):
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write_all([(tmp_path / "a.txt", lambda tmp: open(tmp, "w").write("a")), (tmp_path / "b.txt", fail)])
+    assert list(tmp_path.iterdir()) == []  # neither file, and no temporary left behind
+
+
+def test_a_network_made_in_inference_mode_still_works():
+    with torch.inference_mode():
+        net = PDAController.prewired(8)
+        u = net.direction_command(torch.tensor([[0.1, 0.2]]), torch.tensor([[1.0, 0.0]]))
+    assert torch.isfinite(u).all() and float(u[0, 0]) > 0

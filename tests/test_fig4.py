@@ -82,8 +82,11 @@ def test_additive_perturbation(fig4):
     # q̇ = Φ(q, v) + b: the angle |b| and the commanded speed dictate, period by period
     predicted = predicted_headings(net, q_un[:-1][inside], v[None], lambda u: u + b)
     assert np.abs(headings(q_un)[inside] - predicted).max() < 0.01
+    tilt = math.degrees(math.atan2(b[1], v[0]))
     if data["config"]["checkpoint"] is None:  # the ideal map commands exactly v: the tilt is atan(|b| / |v|)
-        assert np.abs(predicted - math.degrees(math.atan2(b[1], v[0]))).max() < 1.0
+        assert np.abs(predicted - tilt).max() < 1.0
+    else:  # a learnt map commands v up to its small gain and direction errors
+        assert abs(headings(q_un)[inside].mean() - tilt) < 2.5
     assert un["status"] == "left the state space" and q_un[-1, 1] > 1.0  # out through the north side
     _, q_co, w_co = arrays(co)
     assert abs(headings(q_co)[0] - headings(q_un)[0]) < 1e-6  # it starts at the same angle ...

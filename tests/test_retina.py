@@ -78,3 +78,15 @@ def test_bad_images_are_refused():
         retina.resample(torch.zeros(1, 10, 10))
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         retina.resample(torch.full((1, 20, 20), 2.0))
+
+
+def test_sparse_code_matches_the_dense_image_at_borders_and_corners():
+    retina = Retina(20)
+    edge = [-1.0, -0.97, -0.5, 0.0, 0.53, 0.97, 1.0]
+    q = torch.cartesian_prod(torch.tensor(edge), torch.tensor(edge))
+    sparse = retina.sparse(q)
+    torch.testing.assert_close(sparse.to_dense().reshape(-1, 20, 20), retina(q), rtol=0, atol=0)
+    cols = sparse.col_indices().reshape(-1, 9)
+    assert bool((cols.diff(dim=1) > 0).all())  # CSR: distinct, increasing pixels in every row
+    with pytest.raises(ValueError, match="at least 3"):
+        Retina(2)

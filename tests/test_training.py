@@ -18,7 +18,7 @@ from sensorimotor.obstacle_demo import wall_and_shelf
 from sensorimotor.plants import PointPlant, Rotation, make_plant
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
-from sensorimotor.training import blank_network, border_mask, ideal_commands, quality, train
+from sensorimotor.training import blank_network, border_mask, calibrate, train
 
 
 def random_batch(rng, batch, edges_total, width):
@@ -73,6 +73,16 @@ def test_constant_rate_rule_matches_a_plain_loop_and_dense_equals_local():
     torch.testing.assert_close(dense.commands, local.commands, rtol=0, atol=1e-12)
 
 
+def test_constant_rate_steps_never_overshoot_within_a_batch():
+    layer = ControlLayer(torch.zeros(3, 2))
+    firing, edges = torch.ones(64, 1), torch.zeros(64, 1, dtype=torch.long)  # 64 samples fire interneuron 0
+    u = torch.tensor([[0.3, -0.4]]).expand(64, 2)
+    for _ in range(6):
+        layer.learn(firing, u, edges, rate=0.5)  # η Σ x̂ = 32: an uncapped step would diverge
+        assert float(layer.commands.norm(dim=1).max()) <= 0.5 + 1e-12
+    torch.testing.assert_close(layer.commands[0], u[0])
+
+
 def test_learning_refuses_eval_mode_and_bad_input():
     layer = ControlLayer(torch.zeros(4, 2))
     firing, u = torch.ones(1, 4), torch.zeros(1, 2)
@@ -120,9 +130,13 @@ def test_training_from_scratch_learns_the_inverse_and_repeats_bit_for_bit(traine
     assert report["samples"] == 200_000 and q["untrained"] == 0
     assert q["interior"]["cos_mean"] >= 0.99  # the bar
     net = load(path)
-    # recomputed here from the checkpoint, against the exact inverse of q̇ = u
-    mine = quality(net, ideal_commands(net, PointPlant()), border_mask(net))
-    assert mine["interior"]["cos_mean"] == pytest.approx(q["interior"]["cos_mean"], abs=1e-12)
+    # recomputed by hand from the checkpoint: for q̇ = u the ideal command of a → b points along ê_ab
+    g, r = net.geometry.graph, net.retina
+    c, e = net.control.commands.double(), g.directions().double()
+    tail = g.positions[g.source]
+    interior = (tail.abs().amax(1) < r.high - 2 * r.spacing).numpy()
+    cos = ((c * e).sum(1) / c.norm(dim=1)).numpy()
+    assert cos[interior].mean() == pytest.approx(q["interior"]["cos_mean"], abs=1e-9) and cos[interior].mean() >= 0.99
     again = tmp_path / "again.pt"
     assert main(["train", "--samples", "200000", "--seed", "0", "--out", str(again), "--no-progress"]) == 0
     a, b = (torch.load(p, weights_only=True)["tensors"] for p in (path, again))
@@ -171,14 +185,25 @@ def test_learning_while_controlling_absorbs_the_compensation():
     assert settled_w(None) < 0.5 * before  # the feedforward map now does most of the work
 
 
-def test_resume_continues_the_run(tmp_path):
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_resume_continues_the_stored_map_and_random_stream(calibrated, tmp_path):
     first, second = tmp_path / "a.pt", tmp_path / "b.pt"
-    assert main(["train", "--samples", "30000", "--out", str(first), "--no-progress"]) == 0
-    assert main(["train", "--samples", "30000", "--resume", str(first), "--out", str(second), "--no-progress"]) == 0
-    info, state = read_info(second)
-    assert info["samples_total"] == 60_000 and info["plant"] == "point" and state is not None
-    assert info["quality"]["untrained"] == 0
-    assert not torch.equal(load(first).control.commands, load(second).control.commands)
+    extra = [] if calibrated else ["--no-calibrate"]
+    assert main(["train", "--samples", "30000", "--out", str(first), "--no-progress", *extra]) == 0
+    assert main(["train", "--samples", "30000", "--resume", str(first), "--out", str(second), "--no-progress",
+                 *extra]) == 0  # fmt: skip
+    info, _ = read_info(second)
+    assert info["samples_total"] == 60_000 and info["plant"] == "point" and info["seed"] == 0
+    # the same continuation by hand, through the library: the stored map (without its gain) and stream
+    net, (before, state) = load(first), read_info(first)
+    if calibrated:
+        net.control.commands.div_(before["gain_calibration"])
+    generator = torch.Generator()
+    generator.set_state(state)
+    train(net, PointPlant(), 30_000, generator)
+    if calibrated:
+        calibrate(net, PointPlant(), generator)
+    assert torch.equal(net.control.commands, load(second).control.commands)
 
 
 @pytest.mark.parametrize(
@@ -191,6 +216,11 @@ def test_resume_continues_the_run(tmp_path):
         (["--resume", "{missing}"], "no checkpoint at"),
         (["--resume", "{small}", "--grid", "20"], "for grid 8, not 20"),
         (["--resume", "{small}", "--plant", "point-rotated"], "for plant 'point', not 'point-rotated'"),
+        (["--resume", "{small}", "--seed", "3"], "--seed cannot be given with --resume"),
+        (["--grid", "4"], "must lie in [8, 200]"),
+        (["--seed", "99999999999999999999"], "must lie in [0, 2**63)"),
+        (["--json", "{folder}"], "is a folder; give a file"),
+        (["--duration", "1e6"], "stayed inside the state space"),
     ],
 )
 def test_bad_training_input_is_one_clear_line_and_writes_nothing(argv, message, tmp_path, capsys):
@@ -199,11 +229,11 @@ def test_bad_training_input_is_one_clear_line_and_writes_nothing(argv, message, 
     small = tmp_path / "small.pt"
     assert main(["train", "--samples", "2000", "--grid", "8", "--out", str(small), "--no-progress"]) == 0
     capsys.readouterr()
-    names = {"garbage": garbage, "missing": tmp_path / "missing.pt", "small": small}
+    names = {"garbage": garbage, "missing": tmp_path / "missing.pt", "small": small, "folder": tmp_path}
     argv = [a.format(**names) for a in argv]
     out = tmp_path / "out.pt"
-    assert main(["train", *argv, "--samples" if "--samples" not in argv else "--seed", "1000" if "--samples"
-                 not in argv else "0", "--out", str(out), "--no-progress"]) == 2  # fmt: skip
+    samples = [] if "--samples" in argv else ["--samples", "1000"]
+    assert main(["train", *argv, *samples, "--out", str(out), "--plot", str(tmp_path / "plots"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert message in err[-1] and len([line for line in err if "error" in line]) == 1
-    assert not out.exists()
+    assert len(err) == 1 and message in err[0], err  # one line
+    assert not out.exists() and not (tmp_path / "plots").exists()

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from sensorimotor.cli._parser import Parser
 from sensorimotor.obstacle_demo import DemoConfig, run_demo
 
 
 def main(argv: list[str] | None = None) -> int:
     """``pda demo [--out DIR] [--start X Y] [--goal X Y] [--method direct|spreading] [--max-steps N]``."""
     d = DemoConfig()
-    p = argparse.ArgumentParser(prog="pda demo", description=__doc__)
+    p = Parser(prog="pda demo", description=__doc__)
     p.add_argument("--out", type=Path, default=Path("pda-demo"), help="output folder (default: pda-demo)")
     p.add_argument(
         "--start", type=float, nargs=2, default=d.start, metavar=("X", "Y"), help="plant position in [-1, 1]²"

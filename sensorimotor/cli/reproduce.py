@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
+from sensorimotor.cli._parser import Parser
 from sensorimotor.experiments.fig4 import Fig4Config, reproduce, table
 
 FIGURES = ("fig4",)
@@ -16,7 +16,7 @@ FIGURES = ("fig4",)
 def main(argv: list[str] | None = None) -> int:
     """``pda reproduce fig4 [--out DIR] [--lambda L] [--dt T] [--seed S] [--checkpoint FILE] [--model M]``."""
     d = Fig4Config()
-    p = argparse.ArgumentParser(prog="pda reproduce", description=__doc__)
+    p = Parser(prog="pda reproduce", description=__doc__)
     p.add_argument("figure", choices=FIGURES, help="the figure to reproduce (fig4: 000 Fig. 4, SDS on the point plant)")
     p.add_argument("--out", type=Path, default=Path("pda-fig4"), help="output folder (default: pda-fig4)")
     p.add_argument("--lambda", dest="gain", type=float, help="SDS gain λ of the compensated runs of all panels")

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import torch
 
-from pda.checkpoint import load, read_info, save
+from pda._files import atomic_write_all
+from pda.checkpoint import load, read_info, save_to
 from sensorimotor.babbling import Babbling
-from sensorimotor.io import write_json
+from sensorimotor.cli._parser import Parser
+from sensorimotor.io import dump_json
 from sensorimotor.plants import PLANTS, make_plant
 from sensorimotor.training import (
     blank_network,
@@ -30,14 +32,28 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    value = int(text)
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 2**63), got {value}")
+    return value
+
+
+def _grid(text: str) -> int:
+    value = int(text)
+    if not 8 <= value <= 200:
+        raise argparse.ArgumentTypeError(f"must lie in [8, 200] (an interior beyond the 2-node border), got {value}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     """``pda train [--samples N] [--seed S] [--out FILE] [--plant P] [--grid R] [--json FILE] [--plot DIR]``."""
-    p = argparse.ArgumentParser(prog="pda train", description=__doc__)
+    p = Parser(prog="pda train", description=__doc__)
     p.add_argument("--samples", type=_positive_int, default=200_000, help="babbling samples (default 200000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the babbling generator (default 0)")
+    p.add_argument("--seed", type=_seed, default=None, help="seed of the babbling generator (default 0)")
     p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
     p.add_argument("--plant", choices=tuple(PLANTS), default=None, help="plant to babble with (default point)")
-    p.add_argument("--grid", type=_positive_int, default=None, help="retina and grid size R (default 20)")
+    p.add_argument("--grid", type=_grid, default=None, help="retina and grid size R (default 20)")
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
     p.add_argument("--batch", type=_positive_int, default=2048, help="samples per Hebbian step (default 2048)")
     p.add_argument("--duration", type=float, default=0.2, help="seconds of motion per sample (default 0.2)")
@@ -48,6 +64,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
+    if args.resume is not None and args.seed is not None:
+        p.error("--seed cannot be given with --resume: a resumed run continues its stored random stream")
+    for option, path, folder in (("--out", args.out, False), ("--json", args.json, False), ("--plot", args.plot, True)):
+        if path is not None and (path.is_dir() != folder) and path.exists():
+            p.error(
+                f"{option} {path} is {'a file' if folder else 'a folder'}; give {'a folder' if folder else 'a file'}"
+            )
     try:
         how = Babbling(args.duration, args.control, args.walk)
         report = run(args, how)
@@ -71,35 +94,34 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(args: argparse.Namespace, how: Babbling) -> dict:
-    """Train as ``args`` say; write the checkpoint (and the report and pictures); return the report."""
+    """Train as ``args`` say; write the checkpoint, the report and the pictures (all or none)."""
     generator = torch.Generator()
     if args.resume is not None:
         info, state = read_info(args.resume)
         net = load(args.resume)
-        for key, asked, have in (
-            ("plant", args.plant, info.get("plant")),
-            ("grid", args.grid, net.retina.size),
-        ):
-            if asked is not None and asked != have:
-                raise ValueError(f"--resume {args.resume} holds a network for {key} {have!r}, not {asked!r}")
         if "plant" not in info:
             raise ValueError(f"--resume {args.resume} was not written by pda train (no plant in its metadata)")
-        plant_name, before = info["plant"], int(info.get("samples_total", 0))
-        if state is None:
-            generator.manual_seed(args.seed)
-        else:
-            generator.set_state(state)
+        for key, asked, have in (("plant", args.plant, info["plant"]), ("grid", args.grid, net.retina.size)):
+            if asked is not None and asked != have:
+                raise ValueError(f"--resume {args.resume} holds a network for {key} {have!r}, not {asked!r}")
+        plant_name, seed, before = info["plant"], info.get("seed", 0), int(info.get("samples_total", 0))
+        if info.get("gain_calibration"):  # back to the running mean itself before it goes on
+            net.control.commands.div_(float(info["gain_calibration"]))
+        try:
+            generator.set_state(state) if state is not None else generator.manual_seed(seed)
+        except RuntimeError as err:
+            raise ValueError(f"--resume {args.resume}: the stored random generator state is unusable ({err})") from None
     else:
-        plant_name, before = args.plant or "point", 0
+        plant_name, seed, before = args.plant or "point", 0 if args.seed is None else args.seed, 0
         net = blank_network(args.grid or 20)
-        generator.manual_seed(args.seed)
+        generator.manual_seed(seed)
     plant = make_plant(plant_name)
     stats = train(net, plant, args.samples, generator, args.batch, how, progress=not args.no_progress)
     kappa = None if args.no_calibrate else calibrate(net, plant, generator, how)
     report = {
         "plant": plant_name,
         "grid": net.retina.size,
-        "seed": args.seed,
+        "seed": seed,
         "samples": stats.samples,
         "samples_total": before + stats.samples,
         "seconds": stats.seconds,
@@ -110,12 +132,11 @@ def run(args: argparse.Namespace, how: Babbling) -> dict:
         "curve": [{"samples": before + n, "cos_mean": c} for n, c in stats.curve],
         "files": [],
     }
-    if args.plot is not None:
-        report["files"] += [str(f) for f in plot_training(net, plant, report, args.plot)]
-    if args.json is not None:
-        report["files"].append(str(args.json))
+    figures = plot_training(net, plant, report, args.plot) if args.plot is not None else []
+    report["files"] = [str(path) for path, _ in figures] + ([str(args.json)] if args.json is not None else [])
     metadata = {k: v for k, v in report.items() if k not in ("curve", "files")}
-    save(net, args.out, metadata, generator)
+    files = [(args.out, lambda tmp: save_to(net, tmp, metadata, generator)), *figures]
     if args.json is not None:
-        write_json(args.json, report)
+        files.append((args.json, lambda tmp: dump_json(tmp, report)))
+    atomic_write_all(files)
     return report
