@@ -100,7 +100,9 @@ class PDAController(nn.Module):
 
     def occupancy(self, positions: Tensor) -> Tensor:
         """Occupancy ``(B, K)`` of the discretisation points by point objects at ``positions (B, 2)``."""
-        return self.geometry.occupancy(self.retina.sparse(positions))
+        # the sparse 9-pixel code pays off for large batches; a small one is faster dense
+        images = self.retina.sparse(positions) if positions.shape[0] >= 256 else self.retina(positions)
+        return self.geometry.occupancy(images)
 
     def gate(self, positions: Tensor) -> Tensor:
         """The plant's normalised occupancy ``(B, K)`` (sums to 1) that gates the interneurons."""
