@@ -106,7 +106,10 @@ class PDAController(nn.Module):
 
     def gate(self, positions: Tensor) -> Tensor:
         """The plant's normalised occupancy ``(B, K)`` (sums to 1) that gates the interneurons."""
-        occupancy = self.occupancy(positions)
+        return self._normalised(self.occupancy(positions))
+
+    @staticmethod
+    def _normalised(occupancy: Tensor) -> Tensor:
         return occupancy / occupancy.sum(1, keepdim=True)
 
     def local(self, positions: Tensor) -> Tensor:
@@ -220,8 +223,7 @@ class PDAController(nn.Module):
         plant = self._positions("plant position", plant)
         occupancy = self.occupancy(plant)
         plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
-        gate = occupancy / occupancy.sum(1, keepdim=True)
-        return self.command_from_plan(plan, gate, speed, self.local(plant)), plan
+        return self.command_from_plan(plan, self._normalised(occupancy), speed, self.local(plant)), plan
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:

@@ -186,8 +186,9 @@ def simulate(
     low, high = plant.low.to(q), plant.high.to(q)
     if task.goal is not None:
         plant.check_state("goal", task.goal.to(q)[None])
-    if bool(task.collides(q, low, high).any()):
-        row = int(task.collides(q, low, high).nonzero()[0])
+    inside = task.collides(q, low, high)
+    if bool(inside.any()):
+        row = int(inside.nonzero()[0])
         raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
     generator = torch.Generator(device=q.device).manual_seed(seed)
     steps, dt = math.ceil(duration / period - 1e-9), period / substeps

@@ -61,16 +61,16 @@ def border_mask(net: PDAController) -> Tensor:
     return ((tail < margin[0]) | (tail > margin[1])).any(1)
 
 
-def _cosine(commands: Tensor, ideal: Tensor, mask: Tensor) -> float:
-    """Mean cosine between ``commands`` and ``ideal (E, m)`` over the connections in ``mask``."""
-    c, i = commands[mask].to(ideal.dtype), ideal[mask]
-    return float(((c * i).sum(1) / (c.norm(dim=1) * i.norm(dim=1)).clamp_min(1e-300)).mean())
+def cosines(commands: Tensor, ideal: Tensor) -> Tensor:
+    """``(E,)`` cosine between every command ``(E, m)`` and its ideal command ``(E, m)``."""
+    c = commands.to(ideal.dtype)
+    return (c * ideal).sum(1) / (c.norm(dim=1) * ideal.norm(dim=1)).clamp_min(1e-300)
 
 
 def quality(net: PDAController, ideal: Tensor, border: Tensor) -> dict:
     """Cosine and gain of the learnt commands against ``ideal (E, m)``, interior and border apart."""
     c = net.control.commands.to(torch.float64)
-    cos = (c * ideal).sum(1) / (c.norm(dim=1) * ideal.norm(dim=1)).clamp_min(1e-300)
+    cos = cosines(c, ideal)
     gain = (c * ideal).sum(1) / (ideal * ideal).sum(1).clamp_min(1e-300)
     out = {"untrained": int((net.control.weight == 0).sum())}
     for name, mask in (("interior", ~border), ("border", border)):
@@ -161,7 +161,7 @@ def train(
     for q, u, moved in babble(plant, samples, generator, batch, how, dtype):
         net.learn(q, u, moved)
         seen += len(q)
-        cos = _cosine(net.control.commands, ideal, ~border)
+        cos = float(cosines(net.control.commands, ideal)[~border].mean())
         curve.append((seen, cos))
         bar.set_postfix(cos=f"{cos:.4f}")
         bar.update(len(q))
@@ -175,9 +175,7 @@ def train(
 def node_error(net: PDAController, ideal: Tensor) -> Tensor:
     """``(K,)`` mean angle (degrees) between learnt and ideal commands over each node's connections."""
     g = net.geometry.graph
-    c = net.control.commands.to(torch.float64)
-    cos = (c * ideal).sum(1) / (c.norm(dim=1) * ideal.norm(dim=1)).clamp_min(1e-300)
-    angle = torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+    angle = torch.rad2deg(torch.acos(cosines(net.control.commands, ideal).clamp(-1, 1)))
     total = torch.zeros(g.num_nodes, dtype=torch.float64).index_add_(0, g.source, angle)
     return total / torch.bincount(g.source, minlength=g.num_nodes).clamp_min(1)
 
