@@ -10,7 +10,7 @@ from pda.controller import PDAController
 from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.interneurons import Interneurons
-from pda.planner import DiffusionPlanner, Plan, PlanStatus, steepest_descent
+from pda.planner import DiffusionPlanner, Plan, PlanStatus, descend, steepest_descent
 from pda.retina import Retina
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "Plan",
     "PlanStatus",
     "Retina",
+    "descend",
     "steepest_descent",
 ]
 __version__ = "0.1.0"

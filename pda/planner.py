@@ -14,25 +14,39 @@ descent cannot get stuck. The flow along a directed edge ``a → b`` is ``w_ab (
 Two solvers give the same map:
 
 * ``"direct"``: an exact solve of the grounded system ``A = L_free + Σ_g e_g e_gᵀ``. The
-  factorisation (a dense inverse for small graphs, a sparse LU for large ones) is cached per
+  factorisation (a dense inverse for small graphs, a sparse Cholesky factor for large ones) is cached per
   blocked set and reused for every right-hand side while graph and obstacles stay the same.
 * ``"spreading"``: the papers' iterative activity spreading, damped Jacobi sweeps
   ``φ ← φ + ω D⁻¹ (s − L φ)``, warm-started from a previous map for on-line replanning.
 
 The plant's component is the one holding its most strongly occupied free node. A goal with no
 occupancy in that component is **unreachable**: a status, with ``φ = 0`` and no flow.
+
+**Leaky spreading** (``leak = κ > 0``; SPEC §6, beyond the papers). Activity is lost as it spreads,
+the screened Poisson problem of the goal alone::
+
+    (L + κ I) φ = −s_goal
+
+``φ < 0`` on the goal's component and, at every other node, ``(deg_a + κ) φ_a = Σ_b w_ab φ_b``:
+each node has a strictly lower neighbour, so descent still cannot get stuck and ends at the goal.
+``−log(−φ)/√κ`` approaches the geodesic distance as κ grows (Varadhan's formula), so the descent
+follows near-shortest paths instead of the wide detours of the unit map; the price is dynamic
+range: ``|φ|`` falls like ``exp(−√(κ/D) d)`` with distance ``d`` (``D`` the lattice's diffusivity).
+The map no longer depends on the plant, whose occupancy only decides reachability.
 """
 
 from __future__ import annotations
 
 import enum
 import functools
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse.linalg as spla
+import scipy.sparse as sp
 import torch
+from cholespy import CholeskySolverD, MatrixType
 from torch import Tensor, nn
 
 from pda import _checks
@@ -71,6 +85,13 @@ class Plan:
     iterations: Tensor
     graph: LateralGraph
     weight: Tensor
+    leak: float = 0.0
+
+    @property
+    def rhs(self) -> Tensor:
+        """``(B, K)`` the right-hand side solved: ``s_plant − s_goal``, or ``−s_goal`` with a leak."""
+        rhs = -self.sink if self.leak else self.source - self.sink
+        return rhs * self.reachable[:, None]
 
     @functools.cached_property
     def flow(self) -> Tensor:
@@ -79,9 +100,8 @@ class Plan:
 
     @functools.cached_property
     def residual(self) -> Tensor:
-        """``(B,)`` ``max |s − L φ|`` over the nodes (computed on first use)."""
-        rhs = (self.source - self.sink) * self.reachable[:, None]
-        return (rhs - self.graph.divergence(self.flow)).abs().amax(1)
+        """``(B,)`` ``max |s − (L + κ) φ|`` over the nodes (computed on first use)."""
+        return (self.rhs - self.graph.divergence(self.flow) - self.leak * self.potential).abs().amax(1)
 
     @property
     def reachable(self) -> Tensor:
@@ -91,6 +111,10 @@ class Plan:
     def status_names(self) -> list[str]:
         """The status of every plan as a lower-case name."""
         return [PlanStatus(int(s)).name.lower() for s in self.status]
+
+    def descend(self, start: Tensor) -> Tensor:
+        """Steepest-descent paths of every map from node ``start (B,)``; see :func:`descend`."""
+        return descend(self.graph, self.potential, start, self.blocked, relative=self.leak > 0)
 
 
 @dataclass
@@ -102,41 +126,64 @@ class _Factor:
     connected: bool  # the free nodes form a single component
     weight: Tensor  # (E,) conductance of every edge, zero where a node is blocked
     inverse: Tensor | None  # (K, K) dense A⁻¹, or None
-    lu: spla.SuperLU | None  # sparse LU of A, or None
+    cholesky: CholeskySolverD | None  # sparse Cholesky factor of A (float64), or None
+    adjacency: Tensor | None  # (K, K) sparse CSR conductances of the free edges, for spreading
+
+
+def descend(
+    graph: LateralGraph, potential: Tensor, start: Tensor, blocked: Tensor | None = None, relative: bool = False
+) -> Tensor:
+    """Follow the steepest descent of each map ``φ`` along free edges, all maps at once.
+
+    Each step moves to the free neighbour with the largest drop ``(φ_a − φ_b) / ℓ_ab`` (ties go to
+    the first edge). A walk ends at a node with no neighbour lower by more than ``1e-9`` of the
+    map's range (the goal of a converged unit map: flow-free dead ends beside it hold its value up
+    to rounding) or, with ``relative`` (leaky maps, whose values span many decades), by more than
+    ``1e-9 |φ_a|``. Values fall strictly along a walk, so it ends within ``K`` steps.
+
+    Args:
+        potential: ``(B, K)`` activity maps.
+        start: ``(B,)`` start node of each walk.
+        blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes (default none).
+
+    Returns:
+        ``(B, T)`` visited nodes, ``start`` first, padded with ``−1`` after each walk's end.
+    """
+    phi = potential.detach()
+    b, k = phi.shape
+    device = phi.device
+    e = graph.num_edges
+    out = graph.out_edges  # (K, D), padded with E
+    head = torch.cat([graph.target, graph.target.new_zeros(1)])
+    length = torch.cat([graph.lengths().to(phi.dtype), phi.new_ones(1)])
+    free = None if blocked is None else ~blocked.to(device).expand(b, k)
+    rows = torch.arange(b, device=device)[:, None]
+    tol = None if relative else 1e-9 * (phi.amax(1) - phi.amin(1))
+    node = start.to(device=device, dtype=torch.long).reshape(b)
+    walking = torch.ones(b, dtype=torch.bool, device=device)
+    steps = [node]
+    for _ in range(k):
+        edges = out[node]  # (B, D)
+        heads = head[edges]
+        valid = edges < e
+        if free is not None:
+            valid &= free[rows, heads]
+        here = phi[rows[:, 0], node]
+        drop = here[:, None] - phi.gather(1, heads)
+        best = torch.where(valid, drop / length[edges], -torch.inf).argmax(1, keepdim=True)
+        limit = 1e-9 * here.abs() if relative else tol
+        walking &= valid.gather(1, best)[:, 0] & (drop.gather(1, best)[:, 0] > limit)
+        if not bool(walking.any()):
+            break
+        node = torch.where(walking, heads.gather(1, best)[:, 0], node)
+        steps.append(torch.where(walking, node, -1))
+    return torch.stack(steps, 1)
 
 
 def steepest_descent(graph: LateralGraph, potential: Tensor, start: int, blocked: Tensor | None = None) -> list[int]:
-    """Follow the steepest descent of ``φ`` along free edges from node ``start``.
-
-    Each step moves to the free neighbour with the largest drop ``(φ_a − φ_b) / ℓ_ab``; the walk
-    ends at a node with no neighbour lower by more than ``1e-9`` of the map's range (the goal, for
-    a converged map: flow-free dead ends beside it hold its value up to rounding).
-
-    Args:
-        potential: ``(K,)`` activity map.
-        blocked: ``(K,)`` bool blocked nodes (default none).
-
-    Returns:
-        The visited node indices, ``start`` first.
-    """
-    phi = potential.detach().double().cpu().numpy()
-    free = np.ones(graph.num_nodes, bool) if blocked is None else ~blocked.cpu().numpy()
-    length = graph.lengths().detach().double().cpu().numpy()
-    target = graph.target.cpu().numpy()
-    out = graph.neighbours()
-    path = [int(start)]
-    tol = 1e-9 * float(phi.max() - phi.min())
-    for _ in range(graph.num_nodes):
-        a = path[-1]
-        edges = out[a][free[target[out[a]]]]
-        if edges.size == 0:
-            break
-        drop = (phi[a] - phi[target[edges]]) / length[edges]
-        best = int(np.argmax(drop))
-        if drop[best] * length[edges[best]] <= tol:
-            break
-        path.append(int(target[edges[best]]))
-    return path
+    """One descent path of the map ``potential (K,)`` from node ``start``, as a list of node indices."""
+    nodes = descend(graph, potential[None], torch.tensor([int(start)]), None if blocked is None else blocked[None])
+    return [int(n) for n in nodes[0] if n >= 0]
 
 
 class DiffusionPlanner(nn.Module):
@@ -146,7 +193,7 @@ class DiffusionPlanner(nn.Module):
         graph: the lateral graph (``K`` nodes, ``E`` directed edges).
         method: ``"direct"`` (exact, cached factorisation) or ``"spreading"`` (iterative).
         backend: for ``"direct"``: ``"dense"`` (cached ``A⁻¹``, one matrix product per batch, any
-            device), ``"sparse"`` (cached scipy SuperLU, CPU) or ``"auto"`` (dense up to
+            device), ``"sparse"`` (cached sparse Cholesky factor, float64, CPU or CUDA) or ``"auto"`` (dense up to
             ``dense_limit`` nodes). Dense pays off when one blocked set serves many plans; for a
             new obstacle map at every call, sparse factorises faster.
         tol: convergence tolerance on ``max |s − L φ|`` for spreading (default
@@ -154,6 +201,8 @@ class DiffusionPlanner(nn.Module):
         max_sweeps: spreading stops here with status ``NOT_CONVERGED``.
         relaxation: Jacobi damping ``ω`` in (0, 1].
         cache_size: how many blocked sets keep their factorisation.
+        leak: ``κ >= 0``; above zero the planner solves the leaky map ``(L + κ) φ = −s_goal``
+            (see the module docstring).
     """
 
     METHODS = ("direct", "spreading")
@@ -169,6 +218,7 @@ class DiffusionPlanner(nn.Module):
         relaxation: float = 0.9,
         dense_limit: int = 2500,
         cache_size: int = 32,
+        leak: float = 0.0,
     ):
         super().__init__()
         self.graph = graph
@@ -180,6 +230,9 @@ class DiffusionPlanner(nn.Module):
             raise ValueError(f"max_sweeps must be positive, got {max_sweeps}")
         self.tol, self.max_sweeps, self.relaxation = tol, int(max_sweeps), float(relaxation)
         self.dense_limit, self.cache_size = int(dense_limit), int(cache_size)
+        if not 0 <= leak < float("inf"):
+            raise ValueError(f"leak must be a finite number >= 0, got {leak}")
+        self.leak = float(leak)
         self._cache: OrderedDict[tuple, _Factor] = OrderedDict()
 
     def _apply(self, fn, recurse=True):  # buffers move or change dtype: factorisations are stale
@@ -195,26 +248,39 @@ class DiffusionPlanner(nn.Module):
     def factor(self, blocked: Tensor) -> _Factor:
         """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
         g = self.graph
-        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, g.positions.dtype, g.positions.device)
+        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype, g.positions.device)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
         a, labels, first = g.grounded_laplacian(blocked)
-        inverse = lu = None
-        if self.method == "direct":
+        if self.leak:  # (L + κ I) is positive definite without grounding
+            a = (g.laplacian(blocked) + self.leak * sp.identity(g.num_nodes)).tocsc()
+        inverse = cholesky = adjacency = None
+        device = g.positions.device
+        weight = g.conductance * g.free_edges(blocked.to(device))
+        if self.method == "spreading":
+            live = weight > 0
+            k = g.num_nodes
+            with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
+                warnings.simplefilter("ignore", UserWarning)
+                adjacency = torch.sparse_coo_tensor(g.edges[live].T, weight[live], (k, k)).coalesce().to_sparse_csr()
+        else:
             if self.dense:
                 a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
                 inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)
             else:
-                lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        device = g.positions.device
+                coo = a.tocoo()
+                ij = [torch.as_tensor(v.astype(np.int64), device=g.positions.device) for v in (coo.row, coo.col)]
+                values = torch.as_tensor(coo.data, dtype=torch.float64, device=g.positions.device)
+                cholesky = CholeskySolverD(g.num_nodes, *ij, values, MatrixType.COO)
         entry = _Factor(
             labels=torch.as_tensor(labels, device=device),
             ground_of=torch.as_tensor(first[labels], device=device),
             connected=len(np.unique(labels[~blocked.cpu().numpy()])) <= 1,
-            weight=g.conductance * g.free_edges(blocked.to(device)),
+            weight=weight,
             inverse=inverse,
-            lu=lu,
+            cholesky=cholesky,
+            adjacency=adjacency,
         )
         self._cache[key] = entry
         if len(self._cache) > self.cache_size:
@@ -287,70 +353,82 @@ class DiffusionPlanner(nn.Module):
         reachable = totals[1] > 0
         source = source * (1 / totals[0])[:, None]  # a product with the reciprocal is faster than a quotient
         sink = sink * (1 / totals[1].clamp_min(torch.finfo(dtype).tiny))[:, None]
-        rhs = (source - sink) * reachable[:, None] if not bool(reachable.all()) else source - sink
+        rhs = -sink if self.leak else source - sink
+        rhs = rhs * reachable[:, None] if not bool(reachable.all()) else rhs
         weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
 
+        if initial is not None:
+            initial = _checks.as_batch("initial", initial, k).to(dtype).expand(b, k)
+        potential, iterations, converged = self._solve(rhs, factors, which, initial)
+        if self.method == "spreading" and not self.leak:
+            potential = potential - potential.gather(1, per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k))
         status = torch.full((b,), int(PlanStatus.OK), dtype=torch.long, device=device)
-        if self.method == "direct":
-            potential = self._solve(rhs, factors, which)
-            iterations = torch.zeros(b, dtype=torch.long, device=device)
-        else:
-            ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)
-            potential, iterations, converged = self._spread(rhs, weight, ground_of, initial)
-            status[~converged] = int(PlanStatus.NOT_CONVERGED)
+        status[~converged] = int(PlanStatus.NOT_CONVERGED)
         status[~reachable] = int(PlanStatus.UNREACHABLE)
-        return Plan(potential, source, sink, blocked.expand(b, k), status, iterations, g, weight)
+        return Plan(potential, source, sink, blocked.expand(b, k), status, iterations, g, weight, self.leak)
 
-    def _solve(self, rhs: Tensor, factors: list[_Factor], which: Tensor) -> Tensor:
-        """Exact solve ``A φ = s`` with the cached factorisation of each blocked set."""
+    def _solve(
+        self, rhs: Tensor, factors: list[_Factor], which: Tensor, initial: Tensor | None
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Solve ``(L + κ) φ = s`` with each blocked set's cached factor: ``φ (B, K)``, sweeps and
+        convergence per plan ``(B,)``."""
+        solve = self._exact if self.method == "direct" else self._spread
         if len(factors) == 1:
-            return self._solve_one(rhs, factors[0])
+            return solve(rhs, factors[0], initial)
         potential = torch.empty_like(rhs)
+        iterations = torch.zeros(rhs.shape[0], dtype=torch.long, device=rhs.device)
+        converged = torch.ones(rhs.shape[0], dtype=torch.bool, device=rhs.device)
         for m, f in enumerate(factors):
             rows = (which == m).nonzero().squeeze(1)
-            potential[rows] = self._solve_one(rhs[rows], f)
-        return potential
+            potential[rows], iterations[rows], converged[rows] = solve(
+                rhs[rows], f, None if initial is None else initial[rows]
+            )
+        return potential, iterations, converged
 
     @staticmethod
-    def _solve_one(rhs: Tensor, f: _Factor) -> Tensor:
+    def _exact(rhs: Tensor, f: _Factor, initial: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+        b = rhs.shape[0]
+        done = torch.zeros(b, dtype=torch.long, device=rhs.device), torch.ones(b, dtype=torch.bool, device=rhs.device)
         if f.inverse is not None:
-            return rhs @ f.inverse  # A⁻¹ is symmetric
-        solved = f.lu.solve(rhs.detach().double().cpu().numpy().T).T
-        return torch.as_tensor(solved, dtype=rhs.dtype, device=rhs.device)
+            return rhs @ f.inverse, *done  # A⁻¹ is symmetric
+        columns = rhs.detach().T.to(torch.float64).contiguous()  # (K, B)
+        solved = torch.zeros_like(columns)
+        f.cholesky.solve(columns, solved)
+        return solved.T.to(rhs.dtype), *done
 
     def _tolerance(self, dtype: torch.dtype) -> float:
         return self.tol if self.tol is not None else max(1e-9, 1000 * float(torch.finfo(dtype).eps))
 
-    def _spread(
-        self, rhs: Tensor, weight: Tensor, ground_of: Tensor, initial: Tensor | None
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """Damped Jacobi spreading ``φ ← φ + ω D⁻¹ (s − L φ)``, checked every 8 sweeps.
+    def _spread(self, rhs: Tensor, f: _Factor, initial: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+        """Damped Jacobi spreading ``φ ← φ + ω (D + κ)⁻¹ (s − (L + κ) φ)``, checked every 8 sweeps.
 
-        Returns the grounded map ``(B, K)``, the sweeps per plan ``(B,)`` and whether each
-        plan converged ``(B,)``.
+        One sweep is one sparse product with the free conductances. Returns the (ungrounded)
+        map ``(B, K)``, the sweeps per plan ``(B,)`` and whether each plan converged ``(B,)``.
         """
-        g = self.graph
-        b, k = rhs.shape
-        degree = g.divergence(weight.expand(b, -1))
+        b = rhs.shape[0]
+        s = rhs.T  # (K, B): the sparse product wants nodes first
+        connected = self.graph.divergence(f.weight[None]).T.to(rhs.dtype)  # (K, 1) free conductance per node
+        degree = connected + self.leak
         step = self.relaxation / degree.clamp_min(torch.finfo(rhs.dtype).tiny) * (degree > 0)
-        if initial is None:
-            phi = torch.zeros_like(rhs)
-        else:
-            phi = _checks.as_batch("initial", initial, k).to(rhs.dtype).expand(b, k).clone()
+
+        def residual(phi: Tensor) -> Tensor:  # s + W φ − (D + κ) φ
+            return s + f.adjacency @ phi - degree * phi
+
+        phi = torch.zeros_like(s) if initial is None else initial.T * (connected > 0)  # blocked nodes hold nothing
         tol = self._tolerance(rhs.dtype)
         iterations = torch.zeros(b, dtype=torch.long, device=rhs.device)
         done = torch.zeros(b, dtype=torch.bool, device=rhs.device)
         sweeps = 0
         while sweeps < self.max_sweeps and not bool(done.all()):
             for _ in range(8):
-                # φ ← φ + ω D⁻¹ (s − L φ)       (000 §5.1: activity spreads along free connections)
-                phi = phi + step * (rhs - g.divergence(g.difference(phi) * weight))
+                # φ ← φ + ω (D + κ)⁻¹ (s − (L + κ) φ)       (000 §5.1: activity spreads along free connections)
+                phi = phi + step * residual(phi)
             sweeps += 8
-            now = ((rhs - g.divergence(g.difference(phi) * weight)).abs().amax(1) <= tol) & ~done
+            now = (residual(phi).abs().amax(0) <= tol) & ~done
             iterations[now] = sweeps
             done |= now
         iterations[~done] = sweeps
-        return phi - phi.gather(1, ground_of), iterations, done
+        return phi.T, iterations, done
 
     def extra_repr(self) -> str:
         backend = ("dense" if self.dense else "sparse") if self.method == "direct" else "-"

@@ -1,0 +1,144 @@
+"""Planning on a map's own grid: every free cell a node, the diffusion planner, descent paths.
+
+The planner is :class:`pda.DiffusionPlanner` on the map's 8-neighbour graph (no corner cutting,
+conductance ``1/ℓ``), solved exactly with one sparse factorisation reused for every scenario.
+A path is the steepest descent of the equilibrium map from start to goal along 8-neighbour moves:
+the papers' method, which cannot get stuck (SPEC §4). With ``leak = 0`` the map is the papers'
+unit source/sink map; with ``leak > 0`` it is the leaky goal field (SPEC §6), whose descent
+follows near-shortest paths.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pda import DiffusionPlanner, Plan, PlanStatus
+from sensorimotor.maps.grid import GridMap, octile_length
+
+#: smallest |φ| at the start that the leaky map's descent trusts; below it the leak is reduced
+UNDERFLOW = 1e-250
+
+
+@dataclass
+class GridPath:
+    """One planned path on a grid map.
+
+    Attributes:
+        start, goal: cells ``(x, y)``.
+        status: ``"reached"``, ``"unreachable"`` (no free path joins them) or ``"stuck"`` (the
+            descent ended elsewhere: never seen for a converged map, reported if it happens).
+        path: ``(N, 2)`` cells ``(x, y)`` from start (to goal when reached), 8-adjacent.
+        length: octile length of ``path``.
+        leak: the leak of the map this path descends (lower than asked if the map underflowed).
+    """
+
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    status: str
+    path: np.ndarray
+    length: float
+    leak: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict: ``start``, ``goal``, ``status``, ``length``, ``leak`` and ``path`` (lists)."""
+        return {
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "status": self.status,
+            "length": self.length,
+            "leak": self.leak,
+            "path": self.path.tolist(),
+        }
+
+
+class GridPlanner:
+    """The diffusion planner on a grid map's free cells.
+
+    Args:
+        grid: the map.
+        leak: ``κ >= 0`` of the leaky goal field (0: the papers' unit source/sink map).
+        dtype: float64 by default: the leaky map spans many decades.
+
+    Example:
+        >>> import numpy as np
+        >>> from sensorimotor.maps.grid import GridMap
+        >>> free = np.ones((5, 7), bool); free[:4, 3] = False  # a wall open at the bottom
+        >>> [p] = GridPlanner(GridMap(free)).plan([(0, 0)], [(6, 0)])
+        >>> p.status, round(p.length, 3)
+        ('reached', 11.657)
+    """
+
+    def __init__(self, grid: GridMap, leak: float = 1.0, dtype: torch.dtype = torch.float64):
+        self.grid = grid
+        self.graph = grid.graph(dtype)
+        self.leak = float(leak)
+        self._planners: dict[float, DiffusionPlanner] = {}
+        self.planner(self.leak)  # validates the leak
+
+    def planner(self, leak: float) -> DiffusionPlanner:
+        """The (cached) sparse direct planner with this leak."""
+        if leak not in self._planners:
+            self._planners[leak] = DiffusionPlanner(self.graph, backend="sparse", leak=leak, cache_size=1)
+        return self._planners[leak]
+
+    def solve(self, starts, goals, leak: float | None = None) -> Plan:
+        """The equilibrium maps for cells ``starts, goals (B, 2)`` (checked): a :class:`~pda.Plan`."""
+        starts, goals = np.asarray(starts).reshape(-1, 2), np.asarray(goals).reshape(-1, 2)
+        if len(starts) != len(goals):
+            raise ValueError(f"got {len(starts)} starts but {len(goals)} goals")
+        k, b = self.graph.num_nodes, len(starts)
+        dtype = self.graph.positions.dtype
+        source, sink = torch.zeros(b, k, dtype=dtype), torch.zeros(b, k, dtype=dtype)
+        rows = torch.arange(b)
+        for name, cells, occupancy in (("start", starts, source), ("goal", goals, sink)):
+            nodes = [self.grid.index[y, x] for x, y in (self.grid.check_cell(name, c) for c in cells)]
+            occupancy[rows, torch.as_tensor(nodes)] = 1.0
+        return self.planner(self.leak if leak is None else leak)(source, sink)
+
+    def plan(self, starts, goals, batch: int = 64, progress: bool = False) -> list[GridPath]:
+        """Plan every ``starts[i] → goals[i]`` (cells ``(x, y)``), ``batch`` maps per solve.
+
+        A leaky map whose value at the start underflows (``|φ| < 1e-250``: a start very far from
+        the goal) is solved again with a quarter of the leak until it does not.
+        """
+        starts, goals = np.asarray(starts).reshape(-1, 2), np.asarray(goals).reshape(-1, 2)
+        out: list[GridPath] = []
+        bar = tqdm(total=len(starts), desc="planning", unit="plan", disable=not progress, leave=False)
+        for lo in range(0, len(starts), batch):
+            out += self._plan_batch(starts[lo : lo + batch], goals[lo : lo + batch], self.leak)
+            bar.update(min(batch, len(starts) - lo))
+        bar.close()
+        return out
+
+    def _plan_batch(self, starts: np.ndarray, goals: np.ndarray, leak: float) -> list[GridPath]:
+        plan = self.solve(starts, goals, leak)
+        start_nodes = plan.source.argmax(1)
+        low = leak > 0 and plan.reachable & (plan.potential.gather(1, start_nodes[:, None])[:, 0].abs() < UNDERFLOW)
+        walks = plan.descend(start_nodes)
+        goal_nodes = plan.sink.argmax(1)
+        paths = []
+        for i, (walk, status) in enumerate(zip(walks, plan.status.tolist())):
+            if leak > 0 and bool(low[i]):
+                paths += self._plan_batch(starts[i : i + 1], goals[i : i + 1], leak / 4)
+                continue
+            nodes = walk[walk >= 0].numpy()
+            cells = self.grid.cells(nodes)
+            if status == PlanStatus.UNREACHABLE:
+                state = "unreachable"
+            else:
+                state = "reached" if nodes[-1] == int(goal_nodes[i]) else "stuck"
+            start, goal = tuple(int(v) for v in starts[i]), tuple(int(v) for v in goals[i])
+            paths.append(GridPath(start, goal, state, cells, octile_length(cells), leak))
+        return paths
+
+
+def timed_plan(planner: GridPlanner, starts, goals, progress: bool = False) -> tuple[list[GridPath], float]:
+    """:meth:`GridPlanner.plan` and its wall time in seconds."""
+    t0 = time.perf_counter()
+    paths = planner.plan(starts, goals, progress=progress)
+    return paths, time.perf_counter() - t0
