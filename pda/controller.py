@@ -156,6 +156,7 @@ class PDAController(nn.Module):
         obstacles: Tensor | None = None,
         initial: Tensor | None = None,
         clearance: int = 0,
+        planner: DiffusionPlanner | None = None,
     ) -> Plan:
         """Plan from plant positions ``(B, 2)`` to goal positions ``(B, 2)`` around obstacles.
 
@@ -164,14 +165,15 @@ class PDAController(nn.Module):
             initial: ``(B, K)`` previous activity map, to warm-start ``"spreading"``.
             clearance: safety margin in pixels around obstacles (see :meth:`blocked`); plant and
                 goal are checked against the obstacles themselves.
+            planner: another planner on the same graph (e.g. a leaky one) instead of the network's.
 
         Raises:
             ValueError: positions outside the state space or inside an obstacle, bad shapes.
         """
         plant = self._positions("plant position", plant)
-        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance)
+        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance, planner)
 
-    def _plan(self, plant, occupancy, goal, obstacles, initial, clearance) -> Plan:
+    def _plan(self, plant, occupancy, goal, obstacles, initial, clearance, planner=None) -> Plan:
         """:meth:`plan` with the plant's occupancy ``(B, K)`` already sensed."""
         goal = self._positions("goal position", goal)
         if goal.shape[0] != plant.shape[0]:
@@ -190,7 +192,7 @@ class PDAController(nn.Module):
                 if bool(inside.any()):
                     row = int(inside.nonzero()[0])
                     raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
-        return self.planner(occupancy, self.occupancy(goal), blocked, initial)
+        return (planner or self.planner)(occupancy, self.occupancy(goal), blocked, initial)
 
     def command_from_plan(
         self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0, edges: Tensor | None = None

@@ -32,6 +32,7 @@ def plot_plan(
     goal: Sequence[float] | None = None,
     title: str | None = None,
     solid: Tensor | None = None,
+    label: str = "activity φ",
 ) -> None:
     """Draw one plan of a 2-D graph on a matplotlib axis.
 
@@ -44,6 +45,7 @@ def plot_plan(
         trajectory: ``(n, 2)`` positions of a plant trajectory (red line).
         start: the plant's position, marked with a circle.
         goal: the goal's position, marked with a star.
+        label: the colour bar's label (e.g. when ``potential`` is ``log10 |φ|`` of a leaky map).
     """
     pos = graph.positions.detach().cpu().double().numpy()
     phi = potential.detach().cpu().double().numpy()
@@ -86,6 +88,6 @@ def plot_plan(
     ax.set_aspect("equal")
     ax.set_xlim(pos[:, 0].min() - spacing / 2, pos[:, 0].max() + spacing / 2)
     ax.set_ylim(pos[:, 1].min() - spacing / 2, pos[:, 1].max() + spacing / 2)
-    ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label="activity φ")
+    ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label=label)
     if title:
         ax.set_title(title)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from sensorimotor.cli import demo, reproduce, train
+from sensorimotor.cli import demo, plan, reproduce, train
 
-COMMANDS = {"demo": demo, "train": train, "reproduce": reproduce}
+COMMANDS = {"demo": demo, "plan": plan, "train": train, "reproduce": reproduce}
 
 
 def main(argv: list[str] | None = None) -> int:

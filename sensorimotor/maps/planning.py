@@ -10,7 +10,6 @@ follows near-shortest paths.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,8 +136,20 @@ class GridPlanner:
         return paths
 
 
-def timed_plan(planner: GridPlanner, starts, goals, progress: bool = False) -> tuple[list[GridPath], float]:
-    """:meth:`GridPlanner.plan` and its wall time in seconds."""
-    t0 = time.perf_counter()
-    paths = planner.plan(starts, goals, progress=progress)
-    return paths, time.perf_counter() - t0
+def summarise(paths: list[GridPath], optimal: list[float], seconds: float) -> dict:
+    """Success rate, ``length / optimal`` (mean and worst over reached scenarios) and plans per second.
+
+    A scenario with ``optimal == 0`` (start on the goal) counts as ratio 1.
+    """
+    reached = [p for p in paths if p.status == "reached"]
+    ratios = [p.length / o if o > 0 else 1.0 for p, o in zip(paths, optimal) if p.status == "reached"]
+    return {
+        "scenarios": len(paths),
+        "reached": len(reached),
+        "unreachable": sum(p.status == "unreachable" for p in paths),
+        "success_rate": len(reached) / len(paths) if paths else 0.0,
+        "mean_length_ratio": float(np.mean(ratios)) if ratios else None,
+        "worst_length_ratio": float(np.max(ratios)) if ratios else None,
+        "seconds": seconds,
+        "plans_per_second": len(paths) / seconds if seconds > 0 else None,
+    }

@@ -1,0 +1,168 @@
+"""Plan paths on an obstacle map: one start and goal (a picture), or every scenario of a .scen file."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sensorimotor.cli._parser import Parser
+from sensorimotor.io import atomic_write, write_json
+from sensorimotor.maps.files import read_map, read_scen
+from sensorimotor.maps.grid import GridMap
+from sensorimotor.maps.planning import GridPlanner, summarise
+from sensorimotor.maps.procedural import MAPS, make_map
+
+
+def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
+    """A map file (``.map`` or an image), or a built-in procedural map by name (``rooms``, ``maze``, ``blocks``)."""
+    if spec in MAPS and not Path(spec).exists():
+        return make_map(spec, size, seed)
+    return read_map(spec, threshold=threshold)
+
+
+def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -> Path:
+    import matplotlib.pyplot as plt
+
+    from sensorimotor.maps.plotting import plot_grid_plan
+
+    plan = planner.solve([path.start], [path.goal], path.leak)
+    side = 7.5 * max(grid.width / grid.height, 0.6)
+    fig, ax = plt.subplots(figsize=(side, 7.0), layout="constrained")
+    plot_grid_plan(ax, grid, plan, 0, path.path, title)
+    target = atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pda plan --map FILE (--start X Y --goal X Y | --scen FILE [--limit N]) [--out DIR] [--json FILE]``."""
+    p = Parser(prog="pda plan", description=__doc__)
+    p.add_argument("--map", required=True, help="a Moving AI .map file, an image (dark = obstacle), or rooms|maze|blocks")
+    p.add_argument("--start", type=int, nargs=2, metavar=("X", "Y"), help="start cell (x = column, y = row)")
+    p.add_argument("--goal", type=int, nargs=2, metavar=("X", "Y"), help="goal cell (x = column, y = row)")
+    p.add_argument("--scen", type=Path, help="a Moving AI .scen file: plan every scenario on the map's grid")
+    p.add_argument("--limit", type=int, help="only the first N scenarios")
+    p.add_argument("--leak", type=float, default=1.0, help="κ of the leaky map (default 1; 0: the papers' unit map)")
+    p.add_argument("--size", type=int, default=64, help="size of a procedural map (default 64)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a procedural map (default 0)")
+    p.add_argument("--threshold", type=int, default=128, help="images: gray value >= this is free (default 128)")
+    p.add_argument("--out", type=Path, help="folder for plan.png (the plan, or the worst scenario)")
+    p.add_argument("--json", type=Path, help="write scenarios (start, goal, status, length, path) and a summary")
+    p.add_argument(
+        "--via", choices=("grid", "retina"), default="grid",
+        help="plan on the map's own grid (default), or steer a plant with the PDA network through the retina",
+    )  # fmt: skip
+    p.add_argument("--checkpoint", type=Path, help="--via retina: a trained network (pda train) instead of the pre-wired")
+    p.add_argument("--clearance", type=int, default=1, help="--via retina: margin around obstacles in pixels (1)")
+    p.add_argument("--retina", type=int, default=20, help="--via retina: size R of the pre-wired network (20)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = p.parse_args(argv)
+    if args.via == "retina":
+        if args.scen is not None:
+            p.error("--scen plans on the map's own grid; --via retina steers one plant (give --start and --goal)")
+        if args.clearance < 0 or args.retina < 4:
+            p.error("--clearance must be >= 0 and --retina at least 4")
+    elif args.checkpoint is not None:
+        p.error("--checkpoint needs --via retina")
+    if args.scen is None and (args.start is None or args.goal is None):
+        p.error("give --start X Y and --goal X Y, or --scen FILE")
+    if args.scen is not None and (args.start is not None or args.goal is not None):
+        p.error("--scen plans its own starts and goals: drop --start and --goal")
+    if args.limit is not None and (args.scen is None or args.limit < 1):
+        p.error("--limit needs --scen and a positive number")
+    if not 0 <= args.leak < float("inf") or args.size < 8:
+        p.error("--leak must be a finite number >= 0 and --size at least 8")
+    if args.via == "retina" and args.start is not None and args.goal is not None:
+        return _via_retina(args)
+    try:
+        grid = load(args.map, args.size, args.seed, args.threshold)
+        if args.scen is None:
+            scenarios, optimal = [(tuple(args.start), tuple(args.goal))], None
+            for what, cell in zip(("start", "goal"), scenarios[0]):
+                grid.check_cell(what, cell)
+        else:
+            found = read_scen(args.scen, grid, None if args.map in MAPS else args.map)[: args.limit]
+            scenarios, optimal = [(s.start, s.goal) for s in found], [s.optimal for s in found]
+        t0 = time.perf_counter()
+        planner = GridPlanner(grid, leak=args.leak)
+        starts, goals = np.array([s for s, _ in scenarios]), np.array([g for _, g in scenarios])
+        paths = planner.plan(starts, goals, progress=not args.no_progress and len(scenarios) > 64)
+        seconds = time.perf_counter() - t0
+    except (ValueError, OSError) as err:
+        print(f"pda plan: error: {err}", file=sys.stderr)
+        return 2
+    if optimal is None:  # one plan: compare with Dijkstra's shortest octile path
+        optimal = [float(grid.distances(paths[0].goal)[paths[0].start[1], paths[0].start[0]])]
+        optimal = [o if np.isfinite(o) else 0.0 for o in optimal]
+    summary = summarise(paths, optimal, seconds) | {"map": args.map, "leak": args.leak}
+    if args.json is not None:
+        rows = [p.to_dict() | {"optimal": o} for p, o in zip(paths, optimal)]
+        write_json(args.json, {"scenarios": rows, "summary": summary})
+    if len(paths) == 1:
+        one = paths[0]
+        ratio = f", shortest {optimal[0]:.3f} (ratio {one.length / optimal[0]:.4f})" if optimal[0] > 0 else ""
+        print(f"{one.status}: length {one.length:.3f} over {len(one.path)} cells{ratio}, {seconds * 1e3:.1f} ms")
+    else:
+        print(
+            f"{summary['scenarios']} scenarios on {grid.name} ({grid.width}x{grid.height}, leak {args.leak:g}): "
+            f"{100 * summary['success_rate']:.1f}% reached, length/optimal mean {summary['mean_length_ratio']:.4f} "
+            f"worst {summary['worst_length_ratio']:.4f}, {summary['plans_per_second']:.0f} plans/s ({seconds:.2f} s)"
+        )
+    if args.out is not None:
+        ratios = [p.length / o if o > 0 and p.status == "reached" else -1 for p, o in zip(paths, optimal)]
+        worst = paths[int(np.argmax(ratios))]
+        kind = "plan" if len(paths) == 1 else "worst scenario"
+        title = f"{grid.name}: {kind}, {worst.status}, length {worst.length:.1f}"
+        print(f"wrote {_picture(args.out, grid, planner, worst, title)}")
+    if args.json is not None:
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _via_retina(args) -> int:
+    """``--via retina``: steer a point plant with the PDA network, print and draw the run."""
+    import matplotlib.pyplot as plt
+    import torch
+
+    from pda.checkpoint import load as load_network
+    from pda.controller import PDAController
+    from sensorimotor.navigation import navigate
+
+    torch.set_default_dtype(torch.float64)
+    try:
+        grid = load(args.map, args.size, args.seed, args.threshold)
+        net = PDAController.prewired(args.retina) if args.checkpoint is None else load_network(args.checkpoint)
+        t0 = time.perf_counter()
+        nav = navigate(grid, tuple(args.start), tuple(args.goal), net, args.leak or 1.0, args.clearance,
+                       progress=not args.no_progress)  # fmt: skip
+        seconds = time.perf_counter() - t0
+    except (ValueError, OSError) as err:
+        print(f"pda plan: error: {err}", file=sys.stderr)
+        return 2
+    result = nav.summary()
+    shortest = float(grid.distances(nav.goal)[nav.start[1], nav.start[0]])
+    result["status"] = "reached" if result["status"] == "reached goal" else result["status"]
+    result["optimal"] = shortest if np.isfinite(shortest) else None
+    ratio = f", shortest grid path {shortest:.3f}" if np.isfinite(shortest) else ""
+    if result["status"] == "unreachable" and np.isfinite(shortest):
+        print(f"note: the map's doors close on the {net.retina.size}x{net.retina.size} retina with clearance "
+              f"{args.clearance}; try a larger --retina or --clearance 0")  # fmt: skip
+    print(
+        f"{result['status']}: trajectory {result['length']:.3f} cells in {result['seconds']:.2f} s of plant time, "
+        f"{result['nodes_visited']} retina nodes, {result['revisits']} revisited{ratio}; {seconds:.1f} s"
+    )
+    if args.json is not None:
+        summary = {"map": args.map, "via": "retina", "leak": args.leak or 1.0, "seconds": seconds}
+        write_json(args.json, {"scenarios": [result], "summary": summary})
+        print(f"wrote {args.json}")
+    if args.out is not None:
+        fig, ax = plt.subplots(figsize=(7.5, 6.8), layout="constrained")
+        nav.plot(ax, f"{grid.name} on the {net.retina.size}×{net.retina.size} retina: {result['status']}")
+        ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+        target = atomic_write(args.out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+        plt.close(fig)
+        print(f"wrote {target}")
+    return 0
