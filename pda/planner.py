@@ -248,7 +248,8 @@ class DiffusionPlanner(nn.Module):
     def factor(self, blocked: Tensor) -> _Factor:
         """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
         g = self.graph
-        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype, g.positions.device)
+        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype)
+        key += (g.positions.device,)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
@@ -361,7 +362,8 @@ class DiffusionPlanner(nn.Module):
             initial = _checks.as_batch("initial", initial, k).to(dtype).expand(b, k)
         potential, iterations, converged = self._solve(rhs, factors, which, initial)
         if self.method == "spreading" and not self.leak:
-            potential = potential - potential.gather(1, per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k))
+            ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)
+            potential = potential - potential.gather(1, ground_of)
         status = torch.full((b,), int(PlanStatus.OK), dtype=torch.long, device=device)
         status[~converged] = int(PlanStatus.NOT_CONVERGED)
         status[~reachable] = int(PlanStatus.UNREACHABLE)

@@ -40,7 +40,7 @@ def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -
 def main(argv: list[str] | None = None) -> int:
     """``pda plan --map FILE (--start X Y --goal X Y | --scen FILE [--limit N]) [--out DIR] [--json FILE]``."""
     p = Parser(prog="pda plan", description=__doc__)
-    p.add_argument("--map", required=True, help="a Moving AI .map file, an image (dark = obstacle), or rooms|maze|blocks")
+    p.add_argument("--map", required=True, help="a Moving AI .map, an image (dark = obstacle) or rooms|maze|blocks")
     p.add_argument("--start", type=int, nargs=2, metavar=("X", "Y"), help="start cell (x = column, y = row)")
     p.add_argument("--goal", type=int, nargs=2, metavar=("X", "Y"), help="goal cell (x = column, y = row)")
     p.add_argument("--scen", type=Path, help="a Moving AI .scen file: plan every scenario on the map's grid")
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         "--via", choices=("grid", "retina"), default="grid",
         help="plan on the map's own grid (default), or steer a plant with the PDA network through the retina",
     )  # fmt: skip
-    p.add_argument("--checkpoint", type=Path, help="--via retina: a trained network (pda train) instead of the pre-wired")
+    p.add_argument("--checkpoint", type=Path, help="--via retina: a trained network (pda train)")
     p.add_argument("--clearance", type=int, default=1, help="--via retina: margin around obstacles in pixels (1)")
     p.add_argument("--retina", type=int, default=20, help="--via retina: size R of the pre-wired network (20)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

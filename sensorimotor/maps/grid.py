@@ -157,4 +157,3 @@ def check_path(grid: GridMap, path) -> None:
             raise ValueError(f"path step {i}: {tuple(a)} -> {tuple(b)} is not a move to one of the 8 neighbours")
         if dx and dy and not (grid.free[a[1], a[0] + dx] and grid.free[a[1] + dy, a[0]]):
             raise ValueError(f"path step {i}: {tuple(a)} -> {tuple(b)} cuts the corner of an obstacle")
-

@@ -42,7 +42,7 @@ def plot_grid_plan(
     free = np.isfinite(image)
     low, high = np.percentile(image[free], [1, 99.5]) if free.any() else (0, 1)
     art = ax.imshow(image, cmap=cmap, vmin=low, vmax=high, interpolation="nearest", origin="upper")
-    label = "log10 |φ| (leaky map, κ = %g)" % plan.leak if plan.leak else "activity φ (unit source/sink map)"
+    label = f"log10 |φ| (leaky map, κ = {plan.leak:g})" if plan.leak else "activity φ (unit source/sink map)"
     ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label=label)
 
     vec = node_flow(plan.graph, plan.flow[row]).detach().cpu().double().numpy()
