@@ -16,7 +16,7 @@ from sensorimotor.maps.files import Scenario, read_map, read_scen, write_image, 
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.maps.procedural import MAPS, blocks, make_map, maze, random_free_pair, rooms
 
-MOVINGAI = Path(__file__).resolve().parents[2] / "shared/external/movingai"
+MOVINGAI = Path(__file__).resolve().parent / "data/movingai"
 
 
 def _real_maps() -> list[Path]:

@@ -37,8 +37,7 @@ def plot_grid_plan(
     import matplotlib as mpl
 
     image = activity_image(grid, plan.potential[row], plan.leak)
-    cmap = mpl.colormaps["viridis"].copy()
-    cmap.set_bad("black")
+    cmap = mpl.colormaps["viridis"].with_extremes(bad="black")
     free = np.isfinite(image)
     low, high = np.percentile(image[free], [1, 99.5]) if free.any() else (0, 1)
     art = ax.imshow(image, cmap=cmap, vmin=low, vmax=high, interpolation="nearest", origin="upper")

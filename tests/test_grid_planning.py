@@ -1,0 +1,181 @@
+"""Planning on a map's own grid: the leaky map, descent paths, every Moving AI scenario, random maps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pda import DiffusionPlanner, LateralGraph, PlanStatus
+from sensorimotor.maps.files import read_map, read_scen
+from sensorimotor.maps.grid import GridMap, check_path, octile_length
+from sensorimotor.maps.planning import GridPlanner, summarise
+from sensorimotor.maps.procedural import make_map, random_free_pair
+from tests.conftest import random_obstacle_grid
+from tests.test_maps import MOVINGAI, _real_maps, _scen_for
+from tests.test_planner import one_hot, random_graph
+
+
+# ---------------------------------------------------------------- the leaky map
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("method", ["dense", "sparse", "spreading"])
+def test_leaky_map_solves_the_screened_poisson_problem(seed, method):
+    """(L + κ) φ = −s_goal on the free subgraph, against scipy's spsolve of the same system."""
+    rng = np.random.default_rng(seed)
+    graph = random_graph(rng)
+    k, leak = graph.num_nodes, float(rng.uniform(0.2, 3.0))
+    blocked = rng.random(k) < 0.2
+    a, b = (int(x) for x in rng.choice(np.flatnonzero(~blocked), 2, replace=False))
+    if method == "spreading":
+        planner = DiffusionPlanner(graph, "spreading", leak=leak, tol=1e-13)
+    else:
+        planner = DiffusionPlanner(graph, backend=method, leak=leak)
+    plan = planner(one_hot(k, a), one_hot(k, b), torch.tensor(blocked))
+    lap = graph.laplacian(torch.tensor(blocked)) + leak * sp.identity(k)
+    rhs = -one_hot(k, b)[0].numpy()
+    if graph.components(torch.tensor(blocked))[a] != graph.components(torch.tensor(blocked))[b]:
+        assert plan.status.item() == PlanStatus.UNREACHABLE and plan.potential.abs().max() == 0
+        return
+    expected = spla.spsolve(lap.tocsc(), rhs)
+    np.testing.assert_allclose(plan.potential[0].numpy(), expected, rtol=1e-9, atol=1e-12)
+    assert plan.residual.item() < 1e-10
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.4), st.floats(0.05, 4.0))
+def test_every_node_of_a_leaky_map_but_the_goal_has_a_strictly_lower_neighbour(seed, density, leak):
+    """No local minimum but the goal (SPEC §6): the descent cannot get stuck."""
+    rng = np.random.default_rng(seed)
+    graph, blocked = random_obstacle_grid(rng, 12, density)
+    free = np.flatnonzero(~blocked.numpy())
+    if len(free) < 2:
+        return
+    a, b = (int(x) for x in rng.choice(free, 2, replace=False))
+    plan = DiffusionPlanner(graph, leak=leak)(one_hot(144, a), one_hot(144, b), blocked)
+    phi = plan.potential[0].numpy()
+    labels = graph.components(blocked)
+    src, dst = graph.source.numpy(), graph.target.numpy()
+    live = ~blocked.numpy()[src] & ~blocked.numpy()[dst]
+    for n in np.flatnonzero((labels == labels[b]) & ~blocked.numpy()):
+        if n != b:
+            assert phi[dst[(src == n) & live]].min() < phi[n]
+
+
+def plain_descent(graph: LateralGraph, phi: np.ndarray, start: int, blocked: np.ndarray, relative: bool) -> list[int]:
+    """A plain-loop reference of the descent rule, one node at a time."""
+    src, dst = graph.source.numpy(), graph.target.numpy()
+    pos = graph.positions.numpy()
+    path, scale = [start], 1e-9 * (phi.max() - phi.min())
+    while True:
+        a = path[-1]
+        best, best_rate = None, -np.inf
+        for e in np.flatnonzero(src == a):
+            b = dst[e]
+            rate = (phi[a] - phi[b]) / np.linalg.norm(pos[b] - pos[a])
+            if not blocked[b] and rate > best_rate:
+                best, best_rate = b, rate
+        limit = 1e-9 * abs(phi[a]) if relative else scale
+        if best is None or phi[a] - phi[best] <= limit:
+            return path
+        path.append(int(best))
+
+
+@pytest.mark.parametrize("leak", [0.0, 1.0])
+def test_batched_descent_matches_a_plain_loop(leak):
+    rng = np.random.default_rng(3)
+    graph, blocked = random_obstacle_grid(rng, 14, 0.25)
+    free = np.flatnonzero(~blocked.numpy())
+    pairs = rng.choice(free, (12, 2))
+    src, snk = torch.zeros(12, 196), torch.zeros(12, 196)
+    src[torch.arange(12), torch.tensor(pairs[:, 0])] = 1
+    snk[torch.arange(12), torch.tensor(pairs[:, 1])] = 1
+    plan = DiffusionPlanner(graph, leak=leak)(src, snk, blocked)
+    walks = plan.descend(torch.tensor(pairs[:, 0]))
+    for i in range(12):
+        expected = plain_descent(graph, plan.potential[i].numpy(), int(pairs[i, 0]), blocked.numpy(), leak > 0)
+        assert walks[i][walks[i] >= 0].tolist() == expected
+
+
+# ------------------------------------------------------------- Moving AI benchmarks
+MAPS = _real_maps()
+
+
+@pytest.fixture(scope="module", params=MAPS, ids=[m.stem for m in MAPS])
+def benchmark(request):
+    grid = read_map(request.param)
+    scenarios = read_scen(_scen_for(request.param), grid, request.param)
+    return grid, scenarios
+
+
+def _run(grid: GridMap, scenarios, leak: float):
+    paths = GridPlanner(grid, leak=leak).plan([s.start for s in scenarios], [s.goal for s in scenarios])
+    return paths, summarise(paths, [s.optimal for s in scenarios], 1.0)
+
+
+@pytest.mark.parametrize("leak", [0.0, 1.0], ids=["unit-map", "leaky-map"])
+def test_every_moving_ai_scenario_is_solved_with_a_valid_path(benchmark, leak):
+    grid, scenarios = benchmark
+    paths, summary = _run(grid, scenarios, leak)
+    assert summary["success_rate"] == 1.0
+    for p, s in zip(paths, scenarios):
+        assert tuple(p.path[0]) == s.start and tuple(p.path[-1]) == s.goal
+        check_path(grid, p.path)  # free cells, 8-moves, no corner cutting
+        assert p.length == pytest.approx(octile_length(p.path))
+        assert p.length >= s.optimal - 1e-3  # nothing beats the benchmark's optimum
+    if leak:  # the leaky map closes the gap to the optimal length (SPEC §6)
+        assert summary["mean_length_ratio"] <= 1.15 and summary["worst_length_ratio"] <= 2.0
+
+
+def test_the_unit_maps_descent_takes_detours_on_room_maps():
+    """The gap the leaky map closes is real: the papers' map wanders through rooms and doors."""
+    path = MOVINGAI / "LayeredMAPF/room-32-32-4.map"
+    if not path.exists():
+        pytest.skip(f"{path} is not in this checkout")
+    grid = read_map(path)
+    scenarios = read_scen(_scen_for(path), grid, path)
+    _, unit = _run(grid, scenarios, 0.0)
+    _, leaky = _run(grid, scenarios, 1.0)
+    assert unit["worst_length_ratio"] > 4 and unit["mean_length_ratio"] > 1.3
+    assert leaky["worst_length_ratio"] < unit["worst_length_ratio"] / 4
+
+
+# ------------------------------------------------------------------ random maps
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from(["rooms", "maze", "blocks"]), st.integers(16, 40), st.integers(0, 9999), st.sampled_from([0, 1]))
+def test_on_random_procedural_maps_the_path_reaches_the_goal_legally(kind, size, seed, leak):
+    grid = make_map(kind, size, seed)
+    rng = np.random.default_rng(seed)
+    pairs = [random_free_pair(grid, rng) for _ in range(4)]
+    paths = GridPlanner(grid, leak=leak).plan([s for s, _ in pairs], [g for _, g in pairs])
+    for p, (s, g) in zip(paths, pairs):
+        assert p.status == "reached" and tuple(p.path[0]) == s and tuple(p.path[-1]) == g
+        check_path(grid, p.path)
+        assert p.length >= grid.distances(g)[s[1], s[0]] - 1e-9
+
+
+def test_an_unreachable_goal_is_a_status_and_a_one_cell_path():
+    free = np.ones((6, 9), bool)
+    free[:, 4] = False
+    [p] = GridPlanner(GridMap(free)).plan([(0, 0)], [(8, 5)])
+    assert p.status == "unreachable" and p.path.tolist() == [[0, 0]]
+
+
+def test_a_leaky_map_that_would_underflow_is_solved_with_a_smaller_leak():
+    """A serpentine corridor some 900 cells long: |φ| at the start falls below 1e-250 with κ = 1."""
+    free = np.zeros((41, 42), bool)
+    free[0::2, :] = True
+    free[1::4, -1] = True
+    free[3::4, 0] = True
+    free[1::4, :-1] = free[3::4, 1:] = False
+    grid = GridMap(free)
+    start, goal = (0, 0), (41, 40) if free[40, 41] else (0, 40)
+    plan = GridPlanner(grid, leak=1.0).solve([start], [goal])
+    assert plan.potential[0, grid.index[0, 0]].abs() < 1e-250
+    [p] = GridPlanner(grid, leak=1.0).plan([start], [goal])
+    assert p.status == "reached" and p.leak < 1.0
+    check_path(grid, p.path)
+    assert p.length == pytest.approx(grid.distances(goal)[0, 0])
