@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pda import DiffusionPlanner, PDAController, PlanStatus
+from pda import DiffusionPlanner, PDAController, PlanStatus, _checks
 from sensorimotor.loop import Run, simulate
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.models import PDAModel
@@ -135,8 +135,9 @@ def navigate(
     speed: float = 1.0,
     duration: float = 20.0,
     period: float = 0.02,
+    steering: str = "path",
     progress: bool = False,
-):
+) -> Navigation:
     """Steer a point plant from cell ``start`` to cell ``goal`` of ``grid`` with the PDA network.
 
     The map is rasterised onto the state space (:class:`MapFrame`), the plant ``q̇ = u`` is sensed
@@ -146,6 +147,8 @@ def navigate(
         net: the network (default: the pre-wired 20×20 one).
         clearance: safety margin in retina pixels around obstacles (1 keeps the continuous plant
             off the corners that the 8-neighbour retina graph cuts).
+        steering: ``"path"`` (:class:`PathFollowingModel`) or ``"flow"``: the papers' command,
+            the interneurons firing with the unit map's flow at the plant (:class:`PDAModel`).
 
     Returns:
         A :class:`Navigation`.
@@ -156,7 +159,8 @@ def navigate(
     q0, target = frame.to_state(cells).unbind(0)
     tolerance = net.retina.spacing / 2
     task = Task.reach(target, speed, tolerance, obstacles=frame.obstacles(), clearance=clearance)
-    model = PathFollowingModel(net, leak)
+    model = PathFollowingModel(net, leak) if _checks.choice("steering", steering, ("path", "flow")) == "path" else None
+    model = model or PDAModel(net)
     run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0[None], duration, period, substeps=1,
                    progress=progress, desc="navigating")  # fmt: skip
     return Navigation(run[0], model, frame, task, cells[0], cells[1])
@@ -167,22 +171,25 @@ class Navigation:
     """A closed-loop run on a grid map: the run, the model (its tracked ``visits``), frame and task."""
 
     run: Run
-    model: PathFollowingModel
+    model: PDAModel
     frame: MapFrame
     task: Task
     start: tuple[int, int]
     goal: tuple[int, int]
 
     @property
-    def nodes(self) -> Tensor:
-        """``(n,)`` the retina-graph nodes the plant committed to, in order (repeats removed)."""
+    def nodes(self) -> Tensor | None:
+        """``(n,)`` the retina-graph nodes the plant committed to, in order (repeats removed);
+        None when steered by the flow."""
+        if not isinstance(self.model, PathFollowingModel) or not self.model.visits:
+            return None
         nodes = torch.stack(self.model.visits)[:, 0]
         return nodes[torch.cat([torch.ones(1, dtype=torch.bool, device=nodes.device), nodes[1:] != nodes[:-1]])]
 
     def summary(self) -> dict:
         """Status, length of the trajectory in map cells, and whether a node was visited twice."""
         cells = self.frame.to_cells(self.run.q[:, 0])
-        nodes = self.nodes.tolist()
+        nodes = [] if self.nodes is None else self.nodes.tolist()
         return {
             "start": list(self.start),
             "goal": list(self.goal),
@@ -190,7 +197,7 @@ class Navigation:
             "seconds": float(self.run.end[0]),
             "length": float(np.linalg.norm(np.diff(cells, axis=0), axis=1).sum()),
             "nodes_visited": len(nodes),
-            "revisits": len(nodes) - len(set(nodes)),
+            "revisits": len(nodes) - len(set(nodes)) if self.nodes is not None else None,
             "trajectory": cells.round(3).tolist(),
         }
 
@@ -200,10 +207,14 @@ class Navigation:
 
         net, obstacles = self.model.net, self.task.obstacles
         q0 = self.run.q[0, :1]
-        plan = net.plan(q0, self.task.goal.to(q0)[None], obstacles, clearance=self.task.clearance,
-                        planner=self.model.planner)  # fmt: skip
-        decades = plan.potential[0].abs().clamp_min(torch.finfo(plan.potential.dtype).tiny).log10()
-        path = plan.graph.positions[self.nodes].double().numpy()
-        plot_plan(ax, plan.graph, decades, plan.flow[0], plan.blocked[0], path, self.run.q[:, 0].double().numpy(),
-                  q0[0].tolist(), self.task.goal.tolist(), title, net.blocked(obstacles)[0],
-                  label=f"log10 |φ| (leaky map, κ = {self.model.planner.leak:g})")  # fmt: skip
+        planner = getattr(self.model, "planner", net.planner)
+        plan = net.plan(q0, self.task.goal.to(q0)[None], obstacles, clearance=self.task.clearance, planner=planner)
+        colour, label = plan.potential[0], "activity φ (unit map, plant → goal)"
+        if planner.leak:  # decades; nodes the goal's activity never reaches take the lowest value seen
+            reached = colour != 0
+            colour = colour.abs().clamp_min(torch.finfo(colour.dtype).tiny).log10()
+            colour = torch.where(reached, colour, colour[reached].min() if bool(reached.any()) else 0.0)
+            label = f"log10 |φ| (leaky map, κ = {planner.leak:g})"
+        path = None if self.nodes is None else plan.graph.positions[self.nodes].double().numpy()
+        plot_plan(ax, plan.graph, colour, plan.flow[0], plan.blocked[0], path, self.run.q[:, 0].double().numpy(),
+                  q0[0].tolist(), self.task.goal.tolist(), title, net.blocked(obstacles)[0], label)  # fmt: skip

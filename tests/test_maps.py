@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csgraph
 
-from sensorimotor.maps.files import Scenario, read_map, read_scen, write_image, write_map
+from sensorimotor.maps.files import Scenario, read_map, read_scen, scenario_file, write_image, write_map
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.maps.procedural import MAPS, blocks, make_map, maze, random_free_pair, rooms
 
@@ -24,10 +24,9 @@ def _real_maps() -> list[Path]:
 
 
 def _scen_for(map_path: Path) -> Path:
-    for scen in (map_path.with_name(map_path.name + ".scen"), map_path.with_name(map_path.stem + "-random-1.scen")):
-        if scen.exists():
-            return scen
-    raise AssertionError(f"no scenario file next to {map_path}")
+    scen = scenario_file(map_path)
+    assert scen is not None, f"no scenario file next to {map_path}"
+    return scen
 
 
 def _components(grid: GridMap) -> int:

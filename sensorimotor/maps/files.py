@@ -328,3 +328,12 @@ def read_scen(path: str | Path, grid: GridMap | None = None, map_path: str | Pat
     if not scenarios:
         raise ValueError(f"{path}: no scenario: the file holds only its version line")
     return scenarios
+
+
+def scenario_file(map_path: str | Path) -> Path | None:
+    """The Moving AI scenario file next to a map: ``X.map.scen`` or ``X-random-1.scen`` (None if neither)."""
+    map_path = Path(map_path)
+    for scen in (map_path.with_name(map_path.name + ".scen"), map_path.with_name(map_path.stem + "-random-1.scen")):
+        if scen.exists():
+            return scen
+    return None
