@@ -1,0 +1,26 @@
+"""The demo scripts run headless (small sizes) so they cannot go stale."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import cv2
+
+DEMOS = Path(__file__).resolve().parents[1] / "demos"
+
+
+def load_demo(name: str):
+    spec = importlib.util.spec_from_file_location(f"demo_{name}", DEMOS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_navigation_demo(tmp_path):
+    summary = load_demo("navigation").main(["--maps", "2", "--out", str(tmp_path), "--no-progress"])
+    assert summary["flow_steering_at_the_wall"]["status"] != "reached goal"  # the balanced flows stall it
+    assert all(r["status"] == "reached goal" and r["revisits"] == 0 for r in summary["committed_path"])
+    assert json.loads((tmp_path / "navigation.json").read_text()) == summary
+    assert cv2.imread(str(tmp_path / "navigation.png")) is not None
