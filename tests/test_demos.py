@@ -24,3 +24,9 @@ def test_navigation_demo(tmp_path):
     assert all(r["status"] == "reached goal" and r["revisits"] == 0 for r in summary["committed_path"])
     assert json.loads((tmp_path / "navigation.json").read_text()) == summary
     assert cv2.imread(str(tmp_path / "navigation.png")) is not None
+
+
+def test_path_quality_demo(tmp_path):
+    summary = load_demo("path_quality").main(["--out", str(tmp_path)])
+    assert summary["leak=1"]["worst"] < 1.15 < summary["leak=0"]["worst"]
+    assert cv2.imread(str(tmp_path / "path_quality.png")) is not None
