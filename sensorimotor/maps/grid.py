@@ -8,6 +8,7 @@ moves length √2.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,12 +81,18 @@ class GridMap:
             raise ValueError(f"{what} ({x}, {y}) lies inside an obstacle of map {self.name!r}")
         return x, y
 
-    @property
+    @functools.cached_property
     def index(self) -> np.ndarray:
-        """``(H, W)`` node index of every free cell (row-major), −1 on obstacles."""
+        """``(H, W)`` node index of every free cell (row-major), −1 on obstacles (read-only)."""
         index = -np.ones(self.free.shape, np.int64)
         index[self.free] = np.arange(int(self.free.sum()))
+        index.setflags(write=False)
         return index
+
+    @functools.cached_property
+    def _cells(self) -> np.ndarray:
+        ys, xs = np.nonzero(self.free)
+        return np.stack([xs, ys], 1)
 
     def nodes(self, cells) -> np.ndarray:
         """``(N,)`` node index of cells ``(N, 2)`` given as ``(x, y)`` (checked)."""
@@ -96,9 +103,7 @@ class GridMap:
 
     def cells(self, nodes) -> np.ndarray:
         """``(N, 2)`` cell ``(x, y)`` of node indices ``(N,)``."""
-        ys, xs = np.nonzero(self.free)
-        nodes = np.asarray(nodes, np.int64)
-        return np.stack([xs[nodes], ys[nodes]], -1)
+        return self._cells[np.asarray(nodes, np.int64)]
 
     # ------------------------------------------------------------------ graph
     def graph(self, dtype: torch.dtype = torch.float64) -> LateralGraph:
@@ -116,7 +121,11 @@ class GridMap:
         return LateralGraph(positions, pairs, conductance=1.0 / length)
 
     def lengths_matrix(self) -> sp.csr_matrix:
-        """``(K, K)`` sparse matrix of octile move lengths between adjacent free cells."""
+        """``(K, K)`` sparse matrix of octile move lengths between adjacent free cells (cached)."""
+        return self._lengths
+
+    @functools.cached_property
+    def _lengths(self) -> sp.csr_matrix:
         g = self.graph()
         k = g.num_nodes
         src, dst = g.source.numpy(), g.target.numpy()
