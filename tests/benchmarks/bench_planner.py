@@ -99,7 +99,7 @@ def new_map_each_call(rng) -> None:
 
 
 def scaling(rng) -> None:
-    print("\n3. scaling: one plan (φ and status) on an n×n grid with 10% obstacles (float64, sparse LU)")
+    print("\n3. scaling: one plan (φ and status) on an n×n grid with 10% obstacles (float64, sparse Cholesky)")
     print(
         f"   {'grid':>8s} {'ours 1st':>10s} {'ours cached':>12s} {'spsolve':>10s} "
         f"{'scipy splu.solve':>17s} {'ratio':>7s}"
@@ -142,18 +142,14 @@ def peak_memory_child() -> None:
     planner = DiffusionPlanner(graph)
     planner(s, g, blocked)
     peak = status_kib("VmHWM")
-    lu = planner.factor(blocked).lu
-    print(f"{base / 1024:.1f} {peak / 1024:.1f} {(lu.L.nnz + lu.U.nnz) * 12 / 2**20:.1f}")
+    print(f"{base / 1024:.1f} {peak / 1024:.1f}")
 
 
 def peak_memory() -> None:
     print("\n4. peak memory of the 256² solve (fresh process, peak resident set size, Linux)")
     out = subprocess.run([sys.executable, __file__, "--child-memory"], capture_output=True, text=True, check=True)
-    base, peak, factor = map(float, out.stdout.split())
-    print(
-        f"   after imports {base:.0f} MiB, peak {peak:.0f} MiB: the solve adds {peak - base:.0f} MiB "
-        f"(the cached LU factor holds {factor:.0f} MiB)"
-    )
+    base, peak = map(float, out.stdout.split())
+    print(f"   after imports {base:.0f} MiB, peak {peak:.0f} MiB: the solve adds {peak - base:.0f} MiB")
 
 
 def main() -> None:
