@@ -9,6 +9,7 @@ nav:
   - Architecture: architecture.md
   - Training the map: training.md
   - Fig. 4 reproduced: reproduce.md
+  - Path planning: planning.md
   - API reference: api.md
 plugins:
   - search

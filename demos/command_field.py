@@ -21,10 +21,10 @@ from sensorimotor.io import atomic_write  # noqa: E402
 from sensorimotor.obstacle_demo import wall_and_shelf  # noqa: E402
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("pda-demo"))
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     net = PDAController.prewired()
     obstacles = wall_and_shelf()

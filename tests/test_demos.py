@@ -30,3 +30,8 @@ def test_path_quality_demo(tmp_path):
     summary = load_demo("path_quality").main(["--out", str(tmp_path)])
     assert summary["leak=1"]["worst"] < 1.15 < summary["leak=0"]["worst"]
     assert cv2.imread(str(tmp_path / "path_quality.png")) is not None
+
+
+def test_command_field_demo(tmp_path):
+    load_demo("command_field").main(["--out", str(tmp_path)])
+    assert cv2.imread(str(tmp_path / "command_field.png")) is not None
