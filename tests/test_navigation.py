@@ -92,3 +92,15 @@ def test_on_random_maps_the_plant_reaches_every_reachable_goal(net, trial):
     else:
         assert summary["status"] == "unreachable"
     assert summary["revisits"] == 0
+
+
+def test_a_trained_network_navigates_the_wall_map_too(trained_map):
+    from pda.checkpoint import load
+
+    net = load(trained_map[0])
+    size = net.retina.size
+    wall = np.ones((size, size), bool)
+    wall[size // 2, size // 4 : size - size // 4] = False
+    nav = navigate(GridMap(wall, "wall"), (size // 2, size - 3), (size // 2, 2), net, duration=15.0)
+    summary = nav.summary()
+    assert summary["status"] == "reached goal" and summary["revisits"] == 0
