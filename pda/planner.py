@@ -112,9 +112,9 @@ class Plan:
         """The status of every plan as a lower-case name."""
         return [PlanStatus(int(s)).name.lower() for s in self.status]
 
-    def descend(self, start: Tensor) -> Tensor:
+    def descend(self, start: Tensor, max_steps: int | None = None) -> Tensor:
         """Steepest-descent paths of every map from node ``start (B,)``; see :func:`descend`."""
-        return descend(self.graph, self.potential, start, self.blocked, relative=self.leak > 0)
+        return descend(self.graph, self.potential, start, self.blocked, self.leak > 0, max_steps)
 
 
 @dataclass
@@ -128,10 +128,16 @@ class _Factor:
     inverse: Tensor | None  # (K, K) dense A⁻¹, or None
     cholesky: CholeskySolverD | None  # sparse Cholesky factor of A (float64), or None
     adjacency: Tensor | None  # (K, K) sparse CSR conductances of the free edges, for spreading
+    degree: Tensor | None  # (K, 1) total free conductance of every node, for spreading
 
 
 def descend(
-    graph: LateralGraph, potential: Tensor, start: Tensor, blocked: Tensor | None = None, relative: bool = False
+    graph: LateralGraph,
+    potential: Tensor,
+    start: Tensor,
+    blocked: Tensor | None = None,
+    relative: bool = False,
+    max_steps: int | None = None,
 ) -> Tensor:
     """Follow the steepest descent of each map ``φ`` along free edges, all maps at once.
 
@@ -145,6 +151,7 @@ def descend(
         potential: ``(B, K)`` activity maps.
         start: ``(B,)`` start node of each walk.
         blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes (default none).
+        max_steps: stop every walk after this many steps (default ``K``: the whole descent).
 
     Returns:
         ``(B, T)`` visited nodes, ``start`` first, padded with ``−1`` after each walk's end.
@@ -155,22 +162,23 @@ def descend(
     e = graph.num_edges
     out = graph.out_edges  # (K, D), padded with E
     head = torch.cat([graph.target, graph.target.new_zeros(1)])
-    length = torch.cat([graph.lengths().to(phi.dtype), phi.new_ones(1)])
+    positions = graph.positions.to(phi.dtype)
     free = None if blocked is None else ~blocked.to(device).expand(b, k)
     rows = torch.arange(b, device=device)[:, None]
     tol = None if relative else 1e-9 * (phi.amax(1) - phi.amin(1))
     node = start.to(device=device, dtype=torch.long).reshape(b)
     walking = torch.ones(b, dtype=torch.bool, device=device)
     steps = [node]
-    for _ in range(k):
+    for _ in range(k if max_steps is None else max_steps):
         edges = out[node]  # (B, D)
         heads = head[edges]
+        length = (positions[heads] - positions[node][:, None]).norm(dim=2)  # (B, D); padding: 0, masked below
         valid = edges < e
         if free is not None:
             valid &= free[rows, heads]
         here = phi[rows[:, 0], node]
         drop = here[:, None] - phi.gather(1, heads)
-        best = torch.where(valid, drop / length[edges], -torch.inf).argmax(1, keepdim=True)
+        best = torch.where(valid, drop / length.clamp_min(torch.finfo(phi.dtype).tiny), -torch.inf).argmax(1, True)
         limit = 1e-9 * here.abs() if relative else tol
         walking &= valid.gather(1, best)[:, 0] & (drop.gather(1, best)[:, 0] > limit)
         if not bool(walking.any()):
@@ -196,8 +204,10 @@ class DiffusionPlanner(nn.Module):
             device), ``"sparse"`` (cached sparse Cholesky factor, float64, CPU or CUDA) or ``"auto"`` (dense up to
             ``dense_limit`` nodes). Dense pays off when one blocked set serves many plans; for a
             new obstacle map at every call, sparse factorises faster.
-        tol: convergence tolerance on ``max |s − L φ|`` for spreading (default
-            ``max(1e-9, 1000 eps)`` of the dtype: 1.2e-4 in float32, 1e-9 in float64).
+        tol: convergence tolerance of spreading on ``max |s − (L + κ) φ|``; with a leak, spreading
+            also goes on until the activity has reached every node of the goal's component (its
+            far values are tiny, far below any absolute tolerance). Default
+            ``max(1e-9, 1000 eps)`` of the dtype: 1.2e-4 in float32, 1e-9 in float64.
         max_sweeps: spreading stops here with status ``NOT_CONVERGED``.
         relaxation: Jacobi damping ``ω`` in (0, 1].
         cache_size: how many blocked sets keep their factorisation.
@@ -234,9 +244,11 @@ class DiffusionPlanner(nn.Module):
             raise ValueError(f"leak must be a finite number >= 0, got {leak}")
         self.leak = float(leak)
         self._cache: OrderedDict[tuple, _Factor] = OrderedDict()
+        self._pattern: tuple[Tensor, Tensor, Tensor] | None = None  # the graph's CSR layout, for spreading
 
     def _apply(self, fn, recurse=True):  # buffers move or change dtype: factorisations are stale
         self._cache.clear()
+        self._pattern = None
         return super()._apply(fn, recurse)
 
     @property
@@ -253,19 +265,17 @@ class DiffusionPlanner(nn.Module):
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        a, labels, first = g.grounded_laplacian(blocked)
-        if self.leak:  # (L + κ I) is positive definite without grounding
-            a = (g.laplacian(blocked) + self.leak * sp.identity(g.num_nodes)).tocsc()
-        inverse = cholesky = adjacency = None
+        inverse = cholesky = adjacency = degree = None
         device = g.positions.device
         weight = g.conductance * g.free_edges(blocked.to(device))
         if self.method == "spreading":
-            live = weight > 0
-            k = g.num_nodes
-            with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
-                warnings.simplefilter("ignore", UserWarning)
-                adjacency = torch.sparse_coo_tensor(g.edges[live].T, weight[live], (k, k)).coalesce().to_sparse_csr()
+            adjacency, labels = self._adjacency(weight)
+            first = np.unique(labels, return_index=True)[1]
+            degree = g.divergence(weight[None]).T
         else:
+            a, labels, first = g.grounded_laplacian(blocked)
+            if self.leak:  # (L + κ I) is positive definite without grounding
+                a = (g.laplacian(blocked) + self.leak * sp.identity(g.num_nodes)).tocsc()
             if self.dense:
                 a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
                 inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)
@@ -282,11 +292,32 @@ class DiffusionPlanner(nn.Module):
             inverse=inverse,
             cholesky=cholesky,
             adjacency=adjacency,
+            degree=degree,
         )
         self._cache[key] = entry
         if len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
         return entry
+
+    def _adjacency(self, weight: Tensor) -> tuple[Tensor, np.ndarray]:
+        """The ``(K, K)`` CSR matrix of edge conductances ``weight (E,)`` and its component labels.
+
+        The CSR layout of the graph is built once; each blocked set only fills in its values.
+        """
+        g, k = self.graph, self.graph.num_nodes
+        if self._pattern is None:
+            order = torch.argsort(g.source * k + g.target)
+            crow = torch.zeros(k + 1, dtype=torch.long, device=weight.device)
+            crow[1:] = torch.cumsum(torch.bincount(g.source, minlength=k), 0)
+            self._pattern = order, crow, g.target[order]
+        order, crow, col = self._pattern
+        values = weight[order]
+        with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
+            warnings.simplefilter("ignore", UserWarning)
+            adjacency = torch.sparse_csr_tensor(crow, col, values, (k, k))
+        live = sp.csr_matrix(((values > 0).cpu().numpy(), col.cpu().numpy(), crow.cpu().numpy()), shape=(k, k))
+        live.eliminate_zeros()
+        return adjacency, sp.csgraph.connected_components(live, directed=False)[1]
 
     # ------------------------------------------------------------------------ solving
     def forward(
@@ -402,33 +433,51 @@ class DiffusionPlanner(nn.Module):
         return self.tol if self.tol is not None else max(1e-9, 1000 * float(torch.finfo(dtype).eps))
 
     def _spread(self, rhs: Tensor, f: _Factor, initial: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
-        """Damped Jacobi spreading ``φ ← φ + ω (D + κ)⁻¹ (s − (L + κ) φ)``, checked every 8 sweeps.
+        """Spreading sweeps from ``initial`` (or zero), convergence checked first and every 8 sweeps.
 
-        One sweep is one sparse product with the free conductances. Returns the (ungrounded)
-        map ``(B, K)``, the sweeps per plan ``(B,)`` and whether each plan converged ``(B,)``.
+        Without a leak, damped Jacobi ``φ ← φ + ω D⁻¹ (s − L φ)``. With a leak the Jacobi
+        operator ``(D + κ)⁻¹ W`` has spectral radius at most ``ρ = max deg / (deg + κ) < 1``, and
+        the sweeps are Chebyshev-accelerated with that bound (about √ of the sweeps). One sweep is
+        one sparse product with the free conductances. Returns the (ungrounded) map ``(B, K)``,
+        the sweeps per plan ``(B,)`` and whether each plan converged ``(B,)``.
         """
         b = rhs.shape[0]
         s = rhs.T  # (K, B): the sparse product wants nodes first
-        connected = self.graph.divergence(f.weight[None]).T.to(rhs.dtype)  # (K, 1) free conductance per node
+        connected = f.degree.to(rhs.dtype)  # (K, 1) free conductance per node
         degree = connected + self.leak
-        step = self.relaxation / degree.clamp_min(torch.finfo(rhs.dtype).tiny) * (degree > 0)
+        inverse = 1 / degree.clamp_min(torch.finfo(rhs.dtype).tiny) * (degree > 0)
+        rho2 = float((connected / degree.clamp_min(torch.finfo(rhs.dtype).tiny)).max()) ** 2 if self.leak else 0.0
 
         def residual(phi: Tensor) -> Tensor:  # s + W φ − (D + κ) φ
             return s + f.adjacency @ phi - degree * phi
 
+        def error(phi: Tensor) -> Tensor:  # (B,) max |r|; with a leak, inf while activity has not reached a node
+            r = residual(phi).abs()
+            if self.leak:  # φ = 0 beside activity (values deep in the underflow range are left alone)
+                r = torch.where((phi == 0) & (r > torch.finfo(phi.dtype).tiny * 1e12), torch.inf, r)
+            return r.amax(0)
+
         phi = torch.zeros_like(s) if initial is None else initial.T * (connected > 0)  # blocked nodes hold nothing
+        previous, omega = phi, 1.0
         tol = self._tolerance(rhs.dtype)
         iterations = torch.zeros(b, dtype=torch.long, device=rhs.device)
         done = torch.zeros(b, dtype=torch.bool, device=rhs.device)
         sweeps = 0
-        while sweeps < self.max_sweeps and not bool(done.all()):
-            for _ in range(8):
-                # φ ← φ + ω (D + κ)⁻¹ (s − (L + κ) φ)       (000 §5.1: activity spreads along free connections)
-                phi = phi + step * residual(phi)
-            sweeps += 8
-            now = (residual(phi).abs().amax(0) <= tol) & ~done
+        while True:
+            now = (error(phi) <= tol) & ~done
             iterations[now] = sweeps
             done |= now
+            if sweeps >= self.max_sweeps or bool(done.all()):
+                break
+            for _ in range(8):
+                if self.leak:
+                    # φ⁺ = φ⁻ + ω (φ + (D + κ)⁻¹ r − φ⁻),  ω ← 1 / (1 − ρ² ω / 4)      (Chebyshev semi-iteration)
+                    omega = 1.0 if sweeps == 0 else 1 / (1 - rho2 / 2) if sweeps == 1 else 1 / (1 - rho2 * omega / 4)
+                    phi, previous = previous + omega * (phi + inverse * residual(phi) - previous), phi
+                else:
+                    # φ ← φ + ω D⁻¹ (s − L φ)       (000 §5.1: activity spreads along free connections)
+                    phi = phi + self.relaxation * inverse * residual(phi)
+                sweeps += 1
         iterations[~done] = sweeps
         return phi.T, iterations, done
 
