@@ -103,7 +103,8 @@ class GridPlanner:
         """Plan every ``starts[i] → goals[i]`` (cells ``(x, y)``), ``batch`` maps per solve.
 
         A leaky map whose value at the start underflows (``|φ| < 1e-250``: a start very far from
-        the goal) is solved again with a quarter of the leak until it does not.
+        the goal) is solved again with a quarter of the leak until it does not (below 1e-4 the
+        unit map, which never underflows, takes over).
         """
         starts, goals = np.asarray(starts).reshape(-1, 2), np.asarray(goals).reshape(-1, 2)
         out: list[GridPath] = []
@@ -123,7 +124,8 @@ class GridPlanner:
         paths = []
         for i, (walk, status) in enumerate(zip(walks, plan.status.tolist())):
             if leak > 0 and bool(low[i]):
-                paths += self._plan_batch(starts[i : i + 1], goals[i : i + 1], leak / 4)
+                smaller = leak / 4 if leak / 4 >= 1e-4 else 0.0  # the unit map never underflows
+                paths += self._plan_batch(starts[i : i + 1], goals[i : i + 1], smaller)
                 continue
             nodes = walk[walk >= 0].numpy()
             cells = self.grid.cells(nodes)
