@@ -82,6 +82,16 @@ class PDAController(nn.Module):
         net.control.commands.mul_(net._interior_gain())
         return net
 
+    @classmethod
+    def from_geometry(
+        cls, retina: Retina, geometry: GeometryLayer, controls: int = 2, method: str = "direct", **planner_options
+    ) -> PDAController:
+        """A network on a given (e.g. self-organised) geometry layer with every command zero, to be
+        trained by Hebbian association (:meth:`learn`)."""
+        graph = geometry.graph
+        return cls(retina, geometry, DiffusionPlanner(graph, method, **planner_options), Interneurons(graph),
+                   ControlLayer.blank(graph, controls))  # fmt: skip
+
     def _interior_gain(self) -> float:
         """Least-squares ``κ`` with ``κ · Φ(q, v) ≈ v`` over interior positions and unit directions."""
         margin = self.retina.low + 3.5 * self.retina.spacing, self.retina.high - 3.5 * self.retina.spacing

@@ -91,3 +91,21 @@ def plot_plan(
     ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label=label)
     if title:
         ax.set_title(title)
+
+
+def plot_geometry(ax: Axes, graph: LateralGraph, retina, title: str | None = None, widths: Tensor | None = None):
+    """Draw a geometry layer: filter centres (dots, sized by ``widths (K,)`` if given), the lateral
+    connections between them, and the retina's pixel centres (faint crosses) for reference."""
+    pos = graph.positions.detach().cpu().double().numpy()
+    pairs = graph.edges[: graph.num_edges // 2].cpu().numpy()
+    pixels = retina.centres.detach().cpu().double().numpy()
+    ax.plot(pixels[:, 0], pixels[:, 1], "+", color="0.75", ms=4, label="pixel centres")
+    segments = np.stack([pos[pairs[:, 0]], pos[pairs[:, 1]]], 1)
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(segments, colors="tab:blue", linewidths=0.8, alpha=0.8, label="connections"))
+    size = 12 if widths is None else 40 * (widths.detach().cpu().double().numpy() / retina.spacing) ** 2
+    ax.scatter(pos[:, 0], pos[:, 1], s=size, color="tab:red", zorder=3, label="filter centres")
+    ax.set(xlim=(retina.low, retina.high), ylim=(retina.low, retina.high), aspect="equal")
+    if title:
+        ax.set_title(title)

@@ -1,15 +1,24 @@
-"""Train the PDA map by motor babbling and Hebbian learning: ``pda train --samples N --out FILE``."""
+"""Train the PDA map by motor babbling and Hebbian learning: ``pda train --samples N --out FILE``.
+
+``--stage geometry`` learns the geometry-discretising layer itself (self-organisation on retinal
+images); ``--geometry FILE`` then trains the commands on that learnt layer.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import torch
 
 from pda._files import atomic_write_all
 from pda.checkpoint import load, read_info, save_to
+from pda.control import ControlLayer
+from pda.controller import PDAController
+from pda.retina import Retina
+from pda.self_organisation import DENSITIES, SIMILARITIES, SelfOrganisingLayer, sample_positions
 from sensorimotor.babbling import Babbling
 from sensorimotor.cli._parser import Parser
 from sensorimotor.io import dump_json
@@ -49,13 +58,22 @@ def _grid(text: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``pda train [--samples N] [--seed S] [--out FILE] [--plant P] [--grid R] [--json FILE] [--plot DIR]``."""
     p = Parser(prog="pda train", description=__doc__)
-    p.add_argument("--samples", type=_positive_int, default=200_000, help="babbling samples (default 200000)")
+    p.add_argument(
+        "--stage", choices=("commands", "geometry"), default="commands",
+        help="commands (Hebbian, default) or geometry (self-organise the filters and connections)",
+    )  # fmt: skip
+    p.add_argument("--samples", type=_positive_int, help="samples (default 200000 babbling, 320000 images)")
     p.add_argument("--seed", type=_seed, default=None, help="seed of the babbling generator (default 0)")
     p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
     p.add_argument("--plant", choices=tuple(PLANTS), default=None, help="plant to babble with (default point)")
     p.add_argument("--grid", type=_grid, default=None, help="retina and grid size R (default 20)")
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
-    p.add_argument("--batch", type=_positive_int, default=2048, help="samples per Hebbian step (default 2048)")
+    p.add_argument("--geometry", type=Path, help="train the commands on this learnt layer (pda train --stage geometry)")
+    p.add_argument("--batch", type=_positive_int, help="samples per step (default 2048 babbling, 256 images)")
+    p.add_argument("--neurons", type=_positive_int, help="geometry: discretising neurons K (default R²)")
+    p.add_argument("--similarity", choices=SIMILARITIES, default="cosine", help="geometry: matching (default cosine)")
+    p.add_argument("--density", choices=DENSITIES, default="uniform",
+                   help="geometry: where objects appear (uniform, or right: 3x denser in the right half)")  # fmt: skip
     p.add_argument("--duration", type=float, default=0.2, help="seconds of motion per sample (default 0.2)")
     p.add_argument("--control", type=float, default=1.0, help="commands drawn from [-c, c]² (default 1)")
     p.add_argument("--walk", action="store_true", help="babble along random walks instead of fresh positions")
@@ -64,6 +82,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
+    geometry_only = (
+        ("--neurons", args.neurons),
+        ("--similarity", args.similarity != "cosine" or None),
+    )
+    geometry_only += (("--density", args.density != "uniform" or None),)
+    if args.stage == "commands" and any(v is not None for _, v in geometry_only):
+        p.error(f"{next(o for o, v in geometry_only if v is not None)} needs --stage geometry")
+    if args.stage == "geometry" and (args.resume or args.geometry or args.plant or args.walk):
+        p.error("--stage geometry learns from retinal images: --resume, --geometry, --plant and --walk do not apply")
+    if args.geometry is not None and (args.resume is not None or args.grid is not None):
+        p.error("--geometry brings its own retina and layer: drop --resume and --grid")
     if args.resume is not None and args.seed is not None:
         p.error("--seed cannot be given with --resume: a resumed run continues its stored random stream")
     for option, path, folder in (("--out", args.out, False), ("--json", args.json, False), ("--plot", args.plot, True)):
@@ -72,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{option} {path} is {'a file' if folder else 'a folder'}; give {'a folder' if folder else 'a file'}"
             )
     try:
+        if args.stage == "geometry":
+            return _report_geometry(run_geometry(args), args)
         how = Babbling(args.duration, args.control, args.walk)
         report = run(args, how)
     except (ValueError, OSError) as err:
@@ -113,10 +144,15 @@ def run(args: argparse.Namespace, how: Babbling) -> dict:
             raise ValueError(f"--resume {args.resume}: the stored random generator state is unusable ({err})") from None
     else:
         plant_name, seed, before = args.plant or "point", 0 if args.seed is None else args.seed, 0
-        net = blank_network(args.grid or 20)
+        if args.geometry is None:
+            net = blank_network(args.grid or 20)
+        else:  # the learnt layer, every command zero
+            net = load(args.geometry)
+            net.control = ControlLayer.blank(net.geometry.graph, 2).to(net.retina.centres.dtype)
         generator.manual_seed(seed)
     plant = make_plant(plant_name)
-    stats = train(net, plant, args.samples, generator, args.batch, how, progress=not args.no_progress)
+    samples, batch = args.samples or 200_000, args.batch or 2048
+    stats = train(net, plant, samples, generator, batch, how, progress=not args.no_progress)
     kappa = None if args.no_calibrate else calibrate(net, plant, generator, how)
     report = {
         "plant": plant_name,
@@ -126,7 +162,8 @@ def run(args: argparse.Namespace, how: Babbling) -> dict:
         "samples_total": before + stats.samples,
         "seconds": stats.seconds,
         "samples_per_second": stats.samples_per_second,
-        "babbling": {"duration": how.duration, "control": how.control, "walk": how.walk, "batch": args.batch},
+        "geometry": "pre-wired" if args.geometry is None else str(args.geometry),
+        "babbling": {"duration": how.duration, "control": how.control, "walk": how.walk, "batch": batch},
         "gain_calibration": kappa,
         "quality": quality(net, ideal_commands(net, plant), border_mask(net)),
         "curve": [{"samples": before + n, "cos_mean": c} for n, c in stats.curve],
@@ -140,3 +177,90 @@ def run(args: argparse.Namespace, how: Babbling) -> dict:
         files.append((args.json, lambda tmp: dump_json(tmp, report)))
     atomic_write_all(files)
     return report
+
+
+def run_geometry(args: argparse.Namespace) -> dict:
+    """Self-organise the geometry layer as ``args`` say; write the checkpoint (every command zero),
+    the report and the picture (all or none)."""
+    seed = 0 if args.seed is None else args.seed
+    size = args.grid or 20
+    previous = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)  # the same seed gives the same layer whatever the session's dtype
+    try:
+        retina = Retina(size)
+        layer = SelfOrganisingLayer(retina, args.neurons or size * size, args.similarity, seed=seed)
+        samples, batch = args.samples or 320_000, args.batch or 256
+        t0 = time.perf_counter()
+        layer.fit(samples, batch, torch.Generator().manual_seed(seed), args.density, progress=not args.no_progress)
+        seconds = time.perf_counter() - t0
+        held_out = retina(sample_positions(5000, torch.Generator().manual_seed(seed + 1), args.density)).flatten(1)
+        net = PDAController.from_geometry(retina, layer.geometry())
+    finally:
+        torch.set_default_dtype(previous)
+    report = {
+        "stage": "geometry",
+        "grid": size,
+        "neurons": layer.num_neurons,
+        "seed": seed,
+        "samples": samples,
+        "batch": batch,
+        "similarity": args.similarity,
+        "density": args.density,
+        "seconds": seconds,
+        "samples_per_second": samples / seconds,
+        "quantisation_error": layer.quantisation_error(held_out),
+        "topographic_error": layer.topographic_error(held_out),
+        "width_mean": float(layer.widths().mean() / retina.spacing),
+        "against_grid": layer.against_grid(),
+        "files": [],
+    }
+    figures = []
+    if args.plot is not None:
+        figures.append((args.plot / "geometry.png", _geometry_picture(layer, report)))
+    report["files"] = [str(path) for path, _ in figures] + ([str(args.json)] if args.json is not None else [])
+    metadata = {k: v for k, v in report.items() if k != "files"}
+    files = [(args.out, lambda tmp: save_to(net, tmp, metadata)), *figures]
+    if args.json is not None:
+        files.append((args.json, lambda tmp: dump_json(tmp, report)))
+    atomic_write_all(files)
+    return report
+
+
+def _geometry_picture(layer: SelfOrganisingLayer, report: dict):
+    import matplotlib.pyplot as plt
+
+    from pda.plotting import plot_geometry
+
+    g = report["against_grid"]
+    fig, ax = plt.subplots(figsize=(6.5, 6.8), layout="constrained")
+    title = (f"self-organised layer: {report['neurons']} filters, {g['connections']} connections\n"
+             f"{100 * g['share_within_1_5']:.1f}% within 1.5 spacings, longest {g['longest']:.2f}; "
+             f"topographic error {report['topographic_error']:.4f}")  # fmt: skip
+    plot_geometry(ax, layer.graph(), layer.retina, title, layer.widths())
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+
+    def write(tmp: str) -> None:
+        fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+
+    return write
+
+
+def _report_geometry(report: dict, args: argparse.Namespace) -> int:
+    g = report["against_grid"]
+    print(
+        f"self-organised {report['neurons']} neurons from {report['samples']:,} images in {report['seconds']:.1f} s "
+        f"({report['samples_per_second']:,.0f} images/s)"
+    )
+    print(
+        f"  quantisation error {report['quantisation_error']:.4f} (mean distance), topographic error "
+        f"{report['topographic_error']:.4f}; {g['connections']} connections, {100 * g['share_within_1_5']:.1f}% "
+        f"within 1.5 spacings, longest {g['longest']:.2f}, connected: {g['connected']}"
+    )
+    print(
+        f"  against the 8-neighbour grid: precision {g['precision']:.3f}, recall {g['recall']:.3f}; 4-adjacent "
+        f"pixels joined {100 * g['adjacent_pixels']:.1f}%; centre displacement mean {g['displacement_mean']:.3f}, "
+        f"max {g['displacement_max']:.3f} spacings"
+    )
+    print(f"wrote {args.out}" + "".join(f", {x}" for x in report["files"]))
+    return 0
