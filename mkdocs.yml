@@ -8,6 +8,7 @@ nav:
   - Quickstart: quickstart.md
   - Architecture: architecture.md
   - Training the map: training.md
+  - Self-organising layer: geometry.md
   - Fig. 4 reproduced: reproduce.md
   - Path planning: planning.md
   - API reference: api.md

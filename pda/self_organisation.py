@@ -57,8 +57,10 @@ def exponential_decay(start: float, end: float, progress: float) -> float:
 
 
 def neighbourhood(ranks: Tensor, width: float) -> Tensor:
-    """Rank neighbourhood ``h = exp(−r / λ)`` of ranks ``(B, K)`` (0 = best match)."""
-    return torch.exp(-ranks / width)
+    """Rank neighbourhood ``h = exp(−r / λ)`` of ranks ``(B, K)`` (0 = best match), cut to 0 below
+    ``e^−30 ≈ 1e-13`` (denormal numbers would slow every later product many times over)."""
+    x = ranks / width
+    return torch.where(x < 30, torch.exp(-x.clamp(max=30)), 0.0)
 
 
 def sample_positions(n: int, generator: torch.Generator, density: str = "uniform", low=-1.0, high=1.0) -> Tensor:
@@ -145,10 +147,14 @@ class SelfOrganisingLayer(nn.Module):
 
     def ranks(self, images: Tensor) -> Tensor:
         """``(B, K)`` rank of every neuron for each image (0 = best match)."""
+        return self._ranked(images)[0]
+
+    def _ranked(self, images: Tensor) -> tuple[Tensor, Tensor]:
+        """Ranks ``(B, K)`` and the neurons in order of match ``(B, K)``."""
         order = self.similarity(images).argsort(dim=1, descending=True)
         ranks = torch.empty_like(order)
         ranks.scatter_(1, order, torch.arange(order.shape[1], device=order.device).expand_as(order))
-        return ranks.to(self.weights.dtype)
+        return ranks.to(self.weights.dtype), order
 
     # ---------------------------------------------------------------------- learning
     @torch.no_grad()
@@ -157,15 +163,26 @@ class SelfOrganisingLayer(nn.Module):
         if not self.training:
             raise RuntimeError("the layer is in eval mode: call .train() before learning")
         images = images.flatten(1).to(self.weights.dtype)
-        eps = exponential_decay(*self.rate, progress)
-        h = neighbourhood(self.ranks(images), exponential_decay(*self.width, progress))  # (B, K)
-        mass = h.sum(0)  # (K,)
-        target = (h.T @ images) / mass.clamp_min(torch.finfo(h.dtype).tiny)[:, None]
+        eps, width = exponential_decay(*self.rate, progress), exponential_decay(*self.width, progress)
+        k = self.num_neurons
+        reach = min(k, math.ceil(30 * width) + 2)  # ranks beyond this have h = 0
+        if reach > k // 4:  # a wide neighbourhood: every neuron moves
+            ranks, order = self._ranked(images)  # against the weights at the start of the step
+            h = neighbourhood(ranks, width)  # (B, K)
+            mass, weighted = h.sum(0), h.T @ images  # (K,), (K, P)
+        else:  # only the best `reach` neurons of each image move: their h depends on the rank alone
+            order = self.similarity(images).topk(reach, dim=1).indices  # (B, reach), best first
+            h = neighbourhood(torch.arange(reach, dtype=images.dtype, device=images.device), width)
+            rows = order.reshape(-1)
+            mass = torch.zeros(k, dtype=images.dtype, device=images.device).index_add_(0, rows, h.repeat(len(order)))
+            weighted = torch.zeros_like(self.weights).index_add_(
+                0, rows, (h[None, :, None] * images[:, None]).flatten(0, 1)
+            )
+        target = weighted / mass.clamp_min(torch.finfo(images.dtype).tiny)[:, None]
         # w_k ← w_k + (1 − (1 − ε)^{Σ_b h_bk}) (x̄_k − w_k)      (Σ_b h_bk online steps towards x̄_k)
         step = 1 - (1 - eps) ** mass
         self.weights += step[:, None] * (target - self.weights)
-        best, second = self.winners(images)
-        self._connect(best, second, exponential_decay(*self.lifetime, progress))
+        self._connect(order[:, 0], order[:, 1], exponential_decay(*self.lifetime, progress))
 
     def _connect(self, best: Tensor, second: Tensor, lifetime: float) -> None:
         """Competitive Hebbian learning: age the winners' connections, join the pairs, prune."""

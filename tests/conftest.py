@@ -33,3 +33,38 @@ def trained_map(tmp_path_factory):
     assert main(["train", "--samples", "200000", "--seed", "0", "--out", str(path), "--json", str(report),
                  "--no-progress"]) == 0  # fmt: skip
     return path, json.loads(report.read_text())
+
+
+@pytest.fixture(scope="session")
+def learnt_layer():
+    """The self-organised 20×20 layer with the settings of ``pda train --stage geometry --seed 0``
+    (400 neurons, 320,000 images, batch 256, float64), learnt once for the whole session."""
+    from pda.retina import Retina
+    from pda.self_organisation import SelfOrganisingLayer
+
+    old, threads = torch.get_default_dtype(), torch.get_num_threads()
+    torch.set_default_dtype(torch.float64)
+    torch.set_num_threads(1)  # small products: a second thread waiting on a busy core costs more than it gives
+    try:
+        return SelfOrganisingLayer(Retina(20), 400, seed=0).fit(320_000, 256, torch.Generator().manual_seed(0))
+    finally:
+        torch.set_default_dtype(old)
+        torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="session")
+def learnt_map(tmp_path_factory, learnt_layer):
+    """The whole pipeline on the self-organised layer: its commands trained by ``pda train --geometry``
+    (200,000 babbling samples): the checkpoint path and the training report."""
+    import json
+
+    from pda.checkpoint import save
+    from pda.controller import PDAController
+    from sensorimotor.cli import main
+
+    out = tmp_path_factory.mktemp("learnt")
+    geo, map_, report = out / "geometry.pt", out / "map.pt", out / "map.json"
+    save(PDAController.from_geometry(learnt_layer.retina, learnt_layer.geometry()), geo)
+    assert main(["train", "--geometry", str(geo), "--seed", "0", "--out", str(map_), "--json", str(report),
+                 "--no-progress"]) == 0  # fmt: skip
+    return map_, json.loads(report.read_text())

@@ -35,3 +35,12 @@ def test_path_quality_demo(tmp_path):
 def test_command_field_demo(tmp_path):
     load_demo("command_field").main(["--out", str(tmp_path)])
     assert cv2.imread(str(tmp_path / "command_field.png")) is not None
+
+
+def test_learnt_pipeline_demo(tmp_path):
+    summary = load_demo("learnt_pipeline").main(["--images", "20000", "--samples", "20000", "--out", str(tmp_path),
+                                                  "--no-progress"])  # fmt: skip
+    assert set(summary) == {"pre-wired", "self-organised"}
+    assert summary["pre-wired"]["fig4c"]["status"] == "reached goal"
+    assert json.loads((tmp_path / "learnt_pipeline.json").read_text()) == summary
+    assert cv2.imread(str(tmp_path / "learnt_pipeline.png")) is not None

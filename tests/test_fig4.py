@@ -17,11 +17,13 @@ from sensorimotor.cli import main
 from sensorimotor.experiments.fig4 import Fig4Config, run_fig4
 
 
-@pytest.fixture(scope="module", params=["prewired", "trained"])
+@pytest.fixture(scope="module", params=["prewired", "trained", "learnt"])
 def fig4(request, tmp_path_factory):
-    """The command's outputs with the pre-wired map, and with a map trained by ``pda train``."""
+    """The command's outputs with the pre-wired map, a map trained by ``pda train``, and a map
+    trained on a self-organised layer (``pda train --stage geometry``, then ``--geometry``)."""
     out = tmp_path_factory.mktemp("fig4")
-    extra = ["--checkpoint", str(request.getfixturevalue("trained_map")[0])] if request.param == "trained" else []
+    fixture = {"trained": "trained_map", "learnt": "learnt_map"}.get(request.param)
+    extra = ["--checkpoint", str(request.getfixturevalue(fixture)[0])] if fixture else []
     assert main(["reproduce", "fig4", "--out", str(out), "--no-progress", *extra]) == 0
     data = json.loads((out / "fig4.json").read_text())
     return data, out, (load(extra[1]) if extra else PDAController.prewired()).double()

@@ -104,3 +104,15 @@ def test_a_trained_network_navigates_the_wall_map_too(trained_map):
     nav = navigate(GridMap(wall, "wall"), (size // 2, size - 3), (size // 2, 2), net, duration=15.0)
     summary = nav.summary()
     assert summary["status"] == "reached goal" and summary["revisits"] == 0
+
+
+def test_a_network_on_a_self_organised_layer_navigates_the_wall_map(learnt_map):
+    from pda.checkpoint import load
+
+    net = load(learnt_map[0])
+    size = net.retina.size
+    wall = np.ones((size, size), bool)
+    wall[size // 2, size // 4 : size - size // 4] = False
+    nav = navigate(GridMap(wall, "wall"), (size // 2, size - 3), (size // 2, 2), net, duration=15.0)
+    summary = nav.summary()
+    assert summary["status"] == "reached goal" and summary["revisits"] == 0
