@@ -44,3 +44,9 @@ def test_learnt_pipeline_demo(tmp_path):
     assert summary["pre-wired"]["fig4c"]["status"] == "reached goal"
     assert json.loads((tmp_path / "learnt_pipeline.json").read_text()) == summary
     assert cv2.imread(str(tmp_path / "learnt_pipeline.png")) is not None
+
+
+def test_self_organisation_demo(tmp_path):
+    summary = load_demo("self_organisation").main(["--samples", "20000", "--out", str(tmp_path), "--no-progress"])
+    assert json.loads((tmp_path / "self_organisation.json").read_text()) == summary
+    assert cv2.imread(str(tmp_path / "self_organisation.png")) is not None
