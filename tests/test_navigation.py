@@ -94,22 +94,12 @@ def test_on_random_maps_the_plant_reaches_every_reachable_goal(net, trial):
     assert summary["revisits"] == 0
 
 
-def test_a_trained_network_navigates_the_wall_map_too(trained_map):
+@pytest.mark.parametrize("fixture", ["trained_map", "learnt_map"])
+def test_trained_and_self_organised_networks_navigate_the_wall_map_too(request, fixture):
+    """A map trained by ``pda train``, and one trained on a self-organised layer."""
     from pda.checkpoint import load
 
-    net = load(trained_map[0])
-    size = net.retina.size
-    wall = np.ones((size, size), bool)
-    wall[size // 2, size // 4 : size - size // 4] = False
-    nav = navigate(GridMap(wall, "wall"), (size // 2, size - 3), (size // 2, 2), net, duration=15.0)
-    summary = nav.summary()
-    assert summary["status"] == "reached goal" and summary["revisits"] == 0
-
-
-def test_a_network_on_a_self_organised_layer_navigates_the_wall_map(learnt_map):
-    from pda.checkpoint import load
-
-    net = load(learnt_map[0])
+    net = load(request.getfixturevalue(fixture)[0])
     size = net.retina.size
     wall = np.ones((size, size), bool)
     wall[size // 2, size // 4 : size - size // 4] = False
