@@ -15,8 +15,9 @@ import argparse
 from pathlib import Path
 
 from sensorimotor.io import write_json
+from sensorimotor.maps.animation import plot_summary, render_animation
 from sensorimotor.maps.procedural import MAPS, make_map
-from sensorimotor.maps.replanning import make_scenario, plot_summary, render_animation, run_replanning
+from sensorimotor.maps.replanning import make_scenario, run_replanning
 
 
 def main(argv: list[str] | None = None) -> dict:

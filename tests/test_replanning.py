@@ -12,9 +12,10 @@ import pytest
 import torch
 
 from pda import DiffusionPlanner, descend
+from sensorimotor.maps.animation import plot_summary, render_animation
 from sensorimotor.maps.grid import GridMap, check_path
 from sensorimotor.maps.procedural import make_map
-from sensorimotor.maps.replanning import Scenario, make_scenario, plot_summary, render_animation, run_replanning
+from sensorimotor.maps.replanning import Scenario, make_scenario, run_replanning
 
 ROOT = Path(__file__).resolve().parents[1]
 
