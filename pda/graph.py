@@ -253,8 +253,11 @@ class LateralGraph(nn.Module):
         adj = self.laplacian(blocked)
         return sp.csgraph.connected_components(adj, directed=False)[1]
 
-    def grounded_laplacian(self, blocked: Tensor | None = None) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
-        """The free Laplacian grounded at the first node of every component: ``A = L + Σ_g e_g e_gᵀ``.
+    def grounded_laplacian(
+        self, blocked: Tensor | None = None, leak: float = 0.0
+    ) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
+        """The free Laplacian grounded at the first node of every component: ``A = L + Σ_g e_g e_gᵀ``,
+        or with ``leak = κ > 0`` the screened ``A = L + κ I`` (positive definite without grounding).
 
         ``A`` is symmetric positive definite, and ``A φ = s`` with ``s`` summing to zero on each
         component gives ``φ = 0`` at every ground node.
@@ -263,11 +266,15 @@ class LateralGraph(nn.Module):
             ``A`` (CSC, float64), the component label ``(K,)`` of every node and the ground node
             of every component.
         """
-        labels = self.components(blocked)
+        lap = self.laplacian(blocked)
+        labels = sp.csgraph.connected_components(lap, directed=False)[1]
         _, ground = np.unique(labels, return_index=True)
-        grounding = np.zeros(self.num_nodes)
-        grounding[ground] = 1.0
-        return (self.laplacian(blocked) + sp.diags(grounding)).tocsc(), labels, ground
+        if leak:
+            shift = np.full(self.num_nodes, float(leak))
+        else:
+            shift = np.zeros(self.num_nodes)
+            shift[ground] = 1.0
+        return (lap + sp.diags(shift)).tocsc(), labels, ground
 
     def neighbours(self) -> list[np.ndarray]:
         """For every node, the array of edge indices leaving it (CPU, for path following)."""

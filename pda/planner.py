@@ -273,9 +273,7 @@ class DiffusionPlanner(nn.Module):
             first = np.unique(labels, return_index=True)[1]
             degree = g.divergence(weight[None]).T
         else:
-            a, labels, first = g.grounded_laplacian(blocked)
-            if self.leak:  # (L + κ I) is positive definite without grounding
-                a = (g.laplacian(blocked) + self.leak * sp.identity(g.num_nodes)).tocsc()
+            a, labels, first = g.grounded_laplacian(blocked, self.leak)
             if self.dense:
                 a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
                 inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)

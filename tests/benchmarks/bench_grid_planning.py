@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
 
@@ -63,13 +62,10 @@ def throughput(baseline: int) -> None:
         t0 = time.perf_counter()
         for s in scenarios[:baseline]:
             a, b = index[s.start[1], s.start[0]], index[s.goal[1], s.goal[0]]
-            if leak:
-                system, rhs = graph.laplacian() + leak * sp.identity(graph.num_nodes), np.zeros(graph.num_nodes)
-                rhs[b] = -1.0
-            else:
-                system = graph.grounded_laplacian()[0]
-                rhs = np.zeros(graph.num_nodes)
-                rhs[a], rhs[b] = 1.0, -1.0
+            system, rhs = graph.grounded_laplacian(leak=leak)[0], np.zeros(graph.num_nodes)
+            rhs[b] = -1.0
+            if not leak:
+                rhs[a] = 1.0
             phi = torch.as_tensor(spla.spsolve(system.tocsc(), rhs))[None]
             descend(graph, phi, torch.tensor([a]), relative=leak > 0)  # the same descent as ours
         theirs = baseline / (time.perf_counter() - t0)
