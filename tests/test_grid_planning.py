@@ -56,6 +56,9 @@ def test_every_node_of_a_leaky_map_but_the_goal_has_a_strictly_lower_neighbour(s
         return
     a, b = (int(x) for x in rng.choice(free, 2, replace=False))
     plan = DiffusionPlanner(graph, leak=leak)(one_hot(144, a), one_hot(144, b), blocked)
+    if plan.status.item() == PlanStatus.UNREACHABLE:  # the plant's component has no goal: no map at all
+        assert plan.potential.abs().max() == 0
+        return
     phi = plan.potential[0].numpy()
     labels = graph.components(blocked)
     src, dst = graph.source.numpy(), graph.target.numpy()
