@@ -94,12 +94,10 @@ class GridMap:
         ys, xs = np.nonzero(self.free)
         return np.stack([xs, ys], 1)
 
-    def nodes(self, cells) -> np.ndarray:
-        """``(N,)`` node index of cells ``(N, 2)`` given as ``(x, y)`` (checked)."""
-        cells = np.asarray(cells, np.int64).reshape(-1, 2)
-        for c in cells:
-            self.check_cell("cell", tuple(int(v) for v in c))
-        return self.index[cells[:, 1], cells[:, 0]]
+    def nodes(self, cells, what: str = "cell") -> np.ndarray:
+        """``(N,)`` node index of cells ``(N, 2)`` given as ``(x, y)``, each checked (errors name ``what``)."""
+        cells = [self.check_cell(what, c) for c in np.asarray(cells).reshape(-1, 2).tolist()]
+        return self.index[[y for _, y in cells], [x for x, _ in cells]]
 
     def cells(self, nodes) -> np.ndarray:
         """``(N, 2)`` cell ``(x, y)`` of node indices ``(N,)``."""

@@ -95,8 +95,7 @@ class GridPlanner:
         source, sink = torch.zeros(b, k, dtype=dtype), torch.zeros(b, k, dtype=dtype)
         rows = torch.arange(b)
         for name, cells, occupancy in (("start", starts, source), ("goal", goals, sink)):
-            nodes = [self.grid.index[y, x] for x, y in (self.grid.check_cell(name, c) for c in cells)]
-            occupancy[rows, torch.as_tensor(nodes)] = 1.0
+            occupancy[rows, torch.as_tensor(self.grid.nodes(cells, name))] = 1.0
         return self.planner(self.leak if leak is None else leak)(source, sink)
 
     def plan(self, starts, goals, batch: int = 64, progress: bool = False) -> list[GridPath]:
