@@ -84,6 +84,7 @@ class PathFollowingModel(PDAModel):
     def __init__(self, net: PDAController, leak: float = 1.0, method: str = "direct"):
         super().__init__(net)
         self.planner = DiffusionPlanner(net.geometry.graph, method, leak=leak)
+        self._spacing = float(net.geometry.graph.lengths().min())  # a plant farther from its node is lost
 
     def reset(self) -> None:
         super().reset()
@@ -103,10 +104,9 @@ class PathFollowingModel(PDAModel):
         distance = torch.cdist(q, positions).masked_fill(plan.blocked, torch.inf)  # (B, K)
         nearest = distance.argmin(1)
         node = nearest if self._node is None or len(self._node) != len(q) else self._node
-        spacing = float(plan.graph.lengths().min())
-        lost = plan.blocked.gather(1, node[:, None])[:, 0] | (distance.gather(1, node[:, None])[:, 0] > 1.5 * spacing)
-        node = torch.where(lost, nearest, node)
-        walk = plan.descend(node)  # (B, T)
+        far = distance.gather(1, node[:, None])[:, 0] > 1.5 * self._spacing
+        node = torch.where(plan.blocked.gather(1, node[:, None])[:, 0] | far, nearest, node)
+        walk = plan.descend(node, max_steps=2)  # (B, ≤ 3): the node, the next and the one after
         ahead = torch.where(walk[:, 1:2] >= 0, walk[:, 1:2], walk[:, :1])[:, 0] if walk.shape[1] > 1 else node
         closer = distance.gather(1, ahead[:, None])[:, 0] < distance.gather(1, node[:, None])[:, 0]
         if walk.shape[1] > 2:  # the plant is past the midpoint: commit to the next node
