@@ -82,13 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
-    geometry_only = (
-        ("--neurons", args.neurons),
-        ("--similarity", args.similarity != "cosine" or None),
-    )
-    geometry_only += (("--density", args.density != "uniform" or None),)
-    if args.stage == "commands" and any(v is not None for _, v in geometry_only):
-        p.error(f"{next(o for o, v in geometry_only if v is not None)} needs --stage geometry")
+    changed = {"--neurons": args.neurons is not None, "--similarity": args.similarity != "cosine",
+               "--density": args.density != "uniform"}  # fmt: skip
+    if args.stage == "commands" and any(changed.values()):
+        p.error(f"{next(o for o, v in changed.items() if v)} needs --stage geometry")
     if args.stage == "geometry" and (args.resume or args.geometry or args.plant or args.walk):
         p.error("--stage geometry learns from retinal images: --resume, --geometry, --plant and --walk do not apply")
     if args.geometry is not None and (args.resume is not None or args.grid is not None):
