@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pda._files import atomic_write
+from pda._files import atomic_write, atomic_write_all
 
-__all__ = ["atomic_write", "dump_json", "write_json"]
+__all__ = ["atomic_write", "dump_json", "write_json", "write_outputs"]
 
 
 def dump_json(file: str, data) -> None:
@@ -20,3 +20,22 @@ def dump_json(file: str, data) -> None:
 def write_json(path: str | Path, data) -> Path:
     """Write ``data`` as indented JSON, atomically."""
     return atomic_write(path, lambda tmp: dump_json(tmp, data))
+
+
+def write_outputs(out: str | Path, figures: dict, data: dict) -> list[Path]:
+    """Write matplotlib ``figures`` as PNG and ``data`` as JSON into ``out``, all or none, then
+    close the figures. Keys are file names; a value that is not JSON fails before anything is written."""
+    import matplotlib.pyplot as plt
+
+    for value in data.values():
+        json.dumps(value, allow_nan=False)
+    out = Path(out)
+    files = [
+        (out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png")) for name, fig in figures.items()
+    ]
+    files += [(out / name, lambda tmp, value=value: dump_json(tmp, value)) for name, value in data.items()]
+    try:
+        return atomic_write_all(files)
+    finally:
+        for fig in figures.values():
+            plt.close(fig)

@@ -20,7 +20,7 @@ from pda import PlanStatus
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
 from sensorimotor.sds import SDS
-from sensorimotor.tasks import Task
+from sensorimotor.tasks import Schedule, Task
 
 STATUSES = (
     "running",
@@ -145,7 +145,7 @@ class Run:
 def simulate(
     plant: Plant,
     controller: SDS,
-    task: Task,
+    task: Task | Schedule,
     q0: Tensor,
     duration: float,
     period: float = 0.02,
@@ -154,18 +154,21 @@ def simulate(
     seed: int = 0,
     progress: bool = False,
     desc: str = "closed loop",
+    integrator: str = "rk4",
 ) -> Run:
     """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``ceil(duration / period)`` periods.
 
     Args:
         period: the control period ``T`` (zero-order hold).
         substeps: plant integration steps per control period.
+        integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, 002 §3).
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
             drawn from a generator seeded with ``seed``. A reading outside the state space is
             clipped to it; a reading inside an obstacle is rejected and the last one kept.
         progress: show a progress bar.
 
-    A plant ends when it reaches the goal (its path passes within ``task.tolerance``), leaves the
+    With a :class:`~sensorimotor.tasks.Schedule` the task in force at each control instant is
+    used. A plant ends when it reaches the goal (its path passes within ``task.tolerance``), leaves the
     state space, hits an obstacle, when the planner reports its goal unreachable (or fails to
     converge), or when time runs out. Ended plants are sensed at their last reading (their
     outputs are not used), so one plant's end never disturbs the others.
@@ -183,10 +186,13 @@ def simulate(
             "need a finite duration > 0 and period > 0, an integer substeps >= 1 and a finite sensor_noise >= 0; "
             f"got {duration}, {period}, {substeps}, {sensor_noise}"
         )
+    if integrator not in ("rk4", "euler"):
+        raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4' or 'euler'")
     low, high = plant.low.to(q), plant.high.to(q)
-    if task.goal is not None:
-        plant.check_state("goal", task.goal.to(q)[None])
-    inside = task.collides(q, low, high)
+    for _, phase in task.phases if isinstance(task, Schedule) else ((0.0, task),):
+        if phase.goal is not None:
+            plant.check_state("goal", phase.goal_state(q)[None])
+    inside = task.at(0.0).collides(q, low, high)
     if bool(inside.any()):
         row = int(inside.nonzero()[0])
         raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
@@ -202,14 +208,15 @@ def simulate(
     rows: list[tuple[Tensor, ...]] = []
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
         t = k * period
-        status[(status == _RUNNING) & task.reached(q)] = _REACHED
+        active = task.at(t)
+        status[(status == _RUNNING) & active.reached(q)] = _REACHED
         running = status == _RUNNING
         if bool(running.any()):
             noise = torch.randn(q.shape, generator=generator, device=q.device, dtype=q.dtype)
             sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
-            accept = running & ~task.collides(sensed, low, high)
+            accept = running & ~active.collides(sensed, low, high)
             reading = torch.where(accept[:, None], sensed, reading)
-            out = controller(reading, period, task)
+            out = controller(reading, period, active)
             status[running & (out.status == PlanStatus.UNREACHABLE)] = _UNREACHABLE
             status[running & (out.status == PlanStatus.NOT_CONVERGED)] = _NOT_CONVERGED
             if k == steps:
@@ -227,12 +234,12 @@ def simulate(
         if not bool(running.any()):
             break
         for s in range(substeps):
-            moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt), q)
-            arrival = task.arrival(q, moved)
+            moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt, method=integrator), q)
+            arrival = active.arrival(q, moved)
             reached = running & (arrival <= 1)
             q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
             left = running & ~reached & ~plant.contains(q)
-            hit = running & ~reached & ~left & task.collides(q, low, high)
+            hit = running & ~reached & ~left & active.collides(q, low, high)
             status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
             end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
             end = torch.where(left | hit, t + (s + 1) * dt, end)

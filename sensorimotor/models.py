@@ -2,7 +2,8 @@
 
 Any object with the two methods of :class:`InverseModel` works. Two are provided:
 
-* :class:`AnalyticModel` — the exact inverse of a (nominal) plant, ``u = Φ*(q, q̇)``.
+* :class:`AnalyticModel` — the exact inverse of a (nominal) plant, ``u = Φ*(q, q̇)``, or its
+  simplified inverse dynamics ``φ₀(θ, θ̈)`` for a second-order plant (002 §3.2).
 * :class:`PDAModel` — the PDA network. The planned use is the planner's descent to the task's
   goal (planner on) or the interneurons preset from ``v(q)`` (planner off, 000 §5.3–5.4). The
   experienced use senses the plant through the retina twice, at the start and end of the last
@@ -43,16 +44,28 @@ def _ok(q: Tensor) -> Tensor:
 
 
 class AnalyticModel:
-    """The exact inverse model of ``plant`` (usually the nominal, unperturbed plant)."""
+    """The inverse model of ``plant`` (usually the nominal, unperturbed plant).
 
-    def __init__(self, plant: Plant):
+    Args:
+        plant: the plant whose inverse is the model.
+        simplified: use ``plant.simplified_inverse`` (``φ₀(θ, θ̈) = M(θ) θ̈ + V(θ, 0)`` for the arm)
+            instead of the exact inverse.
+
+    For a state ``q = (θ, θ̇)`` the experienced velocity ``(q_k − q_{k−1}) / T`` holds the
+    accelerations measured from the sensed speeds, ``(θ̇_k − θ̇_{k−1}) / T``.
+    """
+
+    def __init__(self, plant: Plant, simplified: bool = False):
+        if simplified and not hasattr(plant, "simplified_inverse"):
+            raise ValueError(f"{type(plant).__name__} has no simplified inverse dynamics")
         self.plant = plant
+        self.inverse = plant.simplified_inverse if simplified else plant.inverse
 
     def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
-        return self.plant.inverse(q, task.velocity(q)), _ok(q)
+        return self.inverse(q, task.velocity(q)), _ok(q)
 
     def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
-        return self.plant.inverse(before, (after - before) / period)
+        return self.inverse(before, (after - before) / period)
 
     def reset(self) -> None:
         pass

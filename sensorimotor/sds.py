@@ -1,10 +1,17 @@
-"""Static and dynamic state feedback (SDS, SPEC §2; 000 §3, Fig. 1).
+"""Static and dynamic state feedback (SDS, SPEC §2–3; 000 §3, Fig. 1; 002 §2, Figs. 1–3).
 
 One inverse model ``Φ`` is used twice, at the planned and at the experienced speed, and the
-difference is integrated into the compensatory signal ``w``::
+difference ``D = Φ(q, v(q)) − Φ(q, q̇)`` is integrated into the compensatory signal ``w``::
 
-    u = Φ(q, v(q)) + w
-    ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w,    ‖w‖ ≤ w_max
+    u = u_f + w,    ẇ = λ D − σ w,    ‖w‖ ≤ w_max
+
+The feedforward ``u_f`` is the model at the planned speed, ``u_f = Φ(q, v(q))`` (first-order
+plants, 002 Theorem 2.3, Fig. 2), or, with ``differencing=Λ_f``, the difference itself,
+``u_f = Λ_f D`` (plants of any order, 002 Theorem 2.4, Fig. 3: no estimate of the drift is
+needed). For a second-order plant with state ``q = (θ, θ̇)`` the task's field is ``v(q) = (s, a)``
+and the model is the simplified inverse dynamics ``φ₀(θ, θ̈)``, so ``D = φ₀(θ, a) − φ₀(θ, θ̈)``
+with ``θ̈`` measured from the sensed speeds. Non-adaptive computed torque is the same object
+with the feedback off (:func:`computed_torque`).
 
 With ``learning_rate=η`` the model also learns while it controls (SPEC §2): every period the
 movement ``q_{k-1} → q_k`` is associated with the **total** control ``u_{k-1}`` (feedforward plus
@@ -22,6 +29,12 @@ sample ``q_{k-1}``: what was planned there against what the inverse model says t
     w_k = w_{k-1} + T (λ [Φ(q_{k-1}, v(q_{k-1})) − Φ(q_{k-1}, (q_k − q_{k-1}) / T)] − σ w_{k-1})
 
 For constant fields and an exact model this gives Proposition 2's limits for ``0 < λT < 2``.
+The differencing feedforward uses the latest difference, ``u_k = Λ_f D_k + w_k`` (0 in the first
+period, before anything was sensed).
+
+Two conventions for the gain (SPEC §5.3): a continuous-time ``λ`` (1/s) adds ``λ T D`` per control
+period, so the controller does not change with the sampling rate; ``per_step=True`` adds ``λ D``
+per control step, as the chapter's integrator did, so faster sampling means a stronger controller.
 """
 
 from __future__ import annotations
@@ -57,6 +70,8 @@ class SDS:
         bound: ``w_max``; ``w`` is projected onto the ball of this radius (None: unbounded).
         learning_rate: ``η`` of on-line Hebbian learning (None: the model does not learn); the
             model must have a ``learn(before, after, command, rate)`` method.
+        differencing: ``Λ_f`` of the differencing feedforward ``u_f = Λ_f D`` (None: ``u_f = Φ(q, v)``).
+        per_step: the gain is per control step (dimensionless) rather than per second.
     """
 
     def __init__(
@@ -66,6 +81,8 @@ class SDS:
         leak: float = 0.0,
         bound: float | None = None,
         learning_rate: float | None = None,
+        differencing: float | None = None,
+        per_step: bool = False,
     ):
         gain = torch.as_tensor(gain, dtype=torch.get_default_dtype())
         if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or bool((gain < 0).any()):
@@ -79,15 +96,19 @@ class SDS:
                 f"learning_rate must be positive and finite with a model that learns; got {learning_rate} "
                 f"for {type(model).__name__}"
             )
+        if differencing is not None and not 0 <= differencing < float("inf"):
+            raise ValueError(f"the differencing gain Λ_f must be a finite number >= 0 or None, got {differencing}")
         self.model, self.gain, self.leak, self.bound = model, gain, leak, bound
+        self.differencing, self.per_step = differencing, per_step
         self.learning_rate = learning_rate
-        self.feedback = bool((gain > 0).any())  # False: no need to evaluate Φ(q, q̇)
+        self.feedback = bool((gain > 0).any()) or differencing is not None  # False: Φ(q, q̇) not needed
         self.reset()
 
     def reset(self) -> None:
         """Start afresh: ``w = 0`` and no previous sample."""
         self.w: Tensor | None = None
         self._previous: tuple[Tensor, Tensor, Tensor] | None = None  # q_{k-1}, Φ(q_{k-1}, v(q_{k-1})), u_{k-1}
+        self.difference: Tensor | None = None  # the latest D
         self.model.reset()
 
     def __call__(self, q: Tensor, period: float, task: Task) -> SDSOutput:
@@ -96,27 +117,42 @@ class SDS:
             raise ValueError(f"the control period must be positive, got {period}")
         if self.gain.ndim == 1 and len(self.gain) != len(q):
             raise ValueError(f"{len(self.gain)} gains were given for a batch of {len(q)} plants")
-        if float(self.gain.max()) * period >= 2:
+        step = 1.0 if self.per_step else period  # the integrator adds gain · step · D
+        if float(self.gain.max()) * step >= 2:
+            unit = "λ" if self.per_step else f"λ·T = {float(self.gain.max()):g} · {period:g}"
             raise ValueError(
-                f"λ·T = {float(self.gain.max()):g} · {period:g} >= 2: the sampled integrator is unstable "
-                "(it needs 0 <= λT < 2); lower the gain or the control period"
+                f"{unit} >= 2: the sampled integrator is unstable (it needs 0 <= λT < 2, or λ < 2 per step); "
+                "lower the gain or the control period"
             )
         if self._previous is not None and self._previous[0].shape != q.shape:  # another batch: start afresh
-            self.w = self._previous = None
+            self.w = self._previous = self.difference = None
         if self.learning_rate is not None and self._previous is not None:
             before, _, applied = self._previous
             self.model.learn(before, q, applied, self.learning_rate)  # the total control with its movement
-        feedforward, status = self.model.planned(q, task)
+        planned_here, status = self.model.planned(q, task)
         if self.w is None:
-            self.w = torch.zeros_like(feedforward)
+            self.w = torch.zeros_like(planned_here)
+            self.difference = torch.zeros_like(planned_here)
         if self.feedback and self._previous is not None:
             before, planned, _ = self._previous
-            experienced = self.model.experienced(before, q, period)
-            # ẇ = λ (Φ(q, v(q)) − Φ(q, q̇)) − σ w, held over the period
+            # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
+            self.difference = planned - self.model.experienced(before, q, period)
             gain = self.gain.to(q).reshape(-1, 1)
-            self.w = self.w + period * (gain * (planned - experienced) - self.leak * self.w)
+            self.w = self.w + step * gain * self.difference - period * self.leak * self.w
             if self.bound is not None:
                 norm = self.w.norm(dim=1, keepdim=True)
                 self.w = self.w * (self.bound / norm.clamp_min(self.bound))
-        self._previous = (q, feedforward, feedforward + self.w)
+        feedforward = planned_here if self.differencing is None else self.differencing * self.difference
+        self._previous = (q, planned_here, feedforward + self.w)
         return SDSOutput(feedforward + self.w, self.w, feedforward, status)
+
+
+def computed_torque(model: InverseModel) -> SDS:
+    """Non-adaptive computed torque ``u = Φ̂(q, v(q))`` (002 §3.2), the baseline of SDS.
+
+    For a second-order task ``v = (s, a)`` with ``s = Λ_p (θ_d − θ)`` and ``a = Λ_a (s − θ̇)`` this is
+    ``u = φ̂₀(θ, k_v (0 − θ̇) + k_p (θ_d − θ))`` with ``k_v = Λ_a`` and ``k_p = Λ_a Λ_p``: SDS's own
+    feedforward with the feedback off, so both controllers share the model and the field. An
+    under-estimated model is the simplified inverse of a lighter arm, ``ArmParams.scaled(f < 1)``.
+    """
+    return SDS(model, gain=0.0)

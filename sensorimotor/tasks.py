@@ -1,8 +1,18 @@
-"""Control tasks: a speed field to track, or a goal to reach (SPEC §1).
+"""Control tasks: a speed field to track, or a goal to reach (SPEC §1, §3).
 
 A :class:`Task` gives the speed field ``v(q)`` that the analytic inverse model follows. With a
 goal, the PDA network plans its own field instead (the planner's descent, SPEC §4); the task's
-explicit field is then the straight line to the goal, ``v(q) ∝ goal − q`` (000 §5.5).
+explicit field is then one of
+
+* the straight line to the goal at constant ``speed``, ``v(q) = speed · (goal − q)/‖goal − q‖``
+  (000 §5.5);
+* with ``gain=Λ``, the proportional field ``v(q) = Λ (goal − q)`` (the bioreactor's, 002 §3.1);
+* with ``acceleration_gain=Λ_a`` as well, a second-order task for a plant with state
+  ``q = (θ, θ̇)`` and a configuration ``goal = θ_d``: the configuration-space speed field
+  ``s(θ) = Λ (θ_d − θ)`` and the acceleration field ``a(θ, θ̇) = Λ_a (s(θ) − θ̇)`` make the
+  state-space field ``v(q) = (s, a)`` (002 §3.2, SPEC §3). The goal state is ``(θ_d, 0)``.
+
+A :class:`Schedule` switches between tasks at given times (set-point changes).
 """
 
 from __future__ import annotations
@@ -23,18 +33,23 @@ class Task:
     Attributes:
         velocity_field: ``(n,)`` constant speed field, or None for a goal task.
         goal: ``(n,)`` goal position, or None for a speed-field task.
-        speed: the speed of the field towards the goal.
-        tolerance: the goal counts as reached within this distance.
+        speed: the speed of the straight field towards the goal.
+        tolerance: the goal counts as reached within this distance of the goal state (None: never;
+            a set point to hold).
         obstacles: ``(1, H, W)`` occupancy image over the state space (1 = obstacle), or None.
         clearance: safety margin around obstacles, in retina pixels, for the planner.
+        gain: ``Λ`` of the proportional field ``Λ (goal − q)`` (None: the straight field).
+        acceleration_gain: ``Λ_a`` of a second-order task (None: first order).
     """
 
     velocity_field: Tensor | None = None
     goal: Tensor | None = None
     speed: float = 1.0
-    tolerance: float = 0.05
+    tolerance: float | None = 0.05
     obstacles: Tensor | None = None
     clearance: int = 0
+    gain: float | None = None
+    acceleration_gain: float | None = None
 
     def __post_init__(self):
         if (self.velocity_field is None) == (self.goal is None):
@@ -45,8 +60,17 @@ class Task:
                 value = torch.as_tensor(value, dtype=torch.get_default_dtype())
                 _checks.as_batch(name, value.reshape(1, -1))
                 object.__setattr__(self, name, value.reshape(-1))
-        if not (0 < self.speed < math.inf and 0 < self.tolerance < math.inf):
-            raise ValueError(f"speed and tolerance must be positive and finite, got {self.speed} and {self.tolerance}")
+        if not (0 < self.speed < math.inf and (self.tolerance is None or 0 < self.tolerance < math.inf)):
+            raise ValueError(
+                f"speed and tolerance must be positive and finite (tolerance may be None), "
+                f"got {self.speed} and {self.tolerance}"
+            )
+        for name in ("gain", "acceleration_gain"):
+            value = getattr(self, name)
+            if value is not None and not (self.goal is not None and 0 < value < math.inf):
+                raise ValueError(f"{name} must be positive and finite, and needs a goal; got {value}")
+        if self.acceleration_gain is not None and self.gain is None:
+            raise ValueError("a second-order task (acceleration_gain) needs the position gain `gain` too")
         if self.obstacles is not None:
             obstacles = torch.as_tensor(self.obstacles, dtype=torch.get_default_dtype())
             if obstacles.ndim == 2:
@@ -63,37 +87,70 @@ class Task:
         return cls(velocity_field=torch.as_tensor(velocity, dtype=torch.get_default_dtype()))
 
     @classmethod
-    def reach(cls, goal: Tensor | list[float], speed: float = 1.0, tolerance: float = 0.05, **kwargs) -> Task:
-        """Move to ``goal`` at ``speed`` (000 §5.5), optionally around ``obstacles``."""
+    def reach(cls, goal: Tensor | list[float], speed: float = 1.0, tolerance: float | None = 0.05, **kwargs) -> Task:
+        """Move to ``goal`` at ``speed`` (000 §5.5), optionally around ``obstacles``; ``gain`` and
+        ``acceleration_gain`` choose the proportional or the second-order field instead."""
         goal = torch.as_tensor(goal, dtype=torch.get_default_dtype())
         return cls(goal=goal, speed=speed, tolerance=tolerance, **kwargs)
 
+    @classmethod
+    def hold(cls, setpoint: Tensor | list[float], gain: float) -> Task:
+        """Drive to and hold ``setpoint`` along ``v(q) = gain · (setpoint − q)``; never ends."""
+        return cls.reach(setpoint, tolerance=None, gain=gain)
+
+    @property
+    def order(self) -> int:
+        """1, or 2 for a second-order task."""
+        return 1 if self.acceleration_gain is None else 2
+
+    def at(self, t: float) -> Task:
+        """The task in force at time ``t``: this one (a :class:`Schedule` switches)."""
+        return self
+
+    def goal_state(self, q: Tensor) -> Tensor:
+        """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task."""
+        goal = self.goal.to(q)
+        if self.order == 2:
+            goal = torch.cat([goal, torch.zeros_like(goal)])
+        if goal.shape[0] != q.shape[1]:
+            raise ValueError(f"the task's goal state has {goal.shape[0]} components, the states have {q.shape[1]}")
+        return goal
+
     def velocity(self, q: Tensor) -> Tensor:
         """The explicit speed field ``v(q) (B, n)`` at ``q (B, n)`` (zero on the goal)."""
-        target = self.velocity_field if self.goal is None else self.goal
-        if target.shape[0] != q.shape[1]:
-            kind = "velocity field" if self.goal is None else "goal"
-            raise ValueError(f"the task's {kind} has {target.shape[0]} components, the states have {q.shape[1]}")
         if self.goal is None:
+            if self.velocity_field.shape[0] != q.shape[1]:
+                raise ValueError(
+                    f"the task's velocity field has {self.velocity_field.shape[0]} components, "
+                    f"the states have {q.shape[1]}"
+                )
             return self.velocity_field.to(q).expand_as(q)
-        d = self.goal.to(q) - q
+        goal = self.goal_state(q)
+        if self.order == 2:
+            n = self.goal.shape[0]
+            s = self.gain * (goal[:n] - q[:, :n])  # s(θ) = Λ (θ_d − θ)
+            return torch.cat([s, self.acceleration_gain * (s - q[:, n:])], dim=1)  # a = Λ_a (s − θ̇)
+        d = goal - q
+        if self.gain is not None:
+            return self.gain * d
         return self.speed * d / d.norm(dim=1, keepdim=True).clamp_min(torch.finfo(q.dtype).tiny)
 
     def reached(self, q: Tensor) -> Tensor:
-        """``(B,)`` True where ``q (B, n)`` is within ``tolerance`` of the goal (never for a field task)."""
-        if self.goal is None:
+        """``(B,)`` True where ``q (B, n)`` is within ``tolerance`` of the goal state (never for a
+        field task or a set point)."""
+        if self.goal is None or self.tolerance is None:
             return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        return (q - self.goal.to(q)).norm(dim=1) <= self.tolerance
+        return (q - self.goal_state(q)).norm(dim=1) <= self.tolerance
 
     def arrival(self, before: Tensor, after: Tensor) -> Tensor:
         """``(B,)`` fraction ``s ∈ [0, 1]`` of the straight segment ``before → after (B, n)`` at which
         it first comes within ``tolerance`` of the goal, ``inf`` where it does not (so a fast plant
         cannot jump over the goal between samples)."""
         never = torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
-        if self.goal is None:
+        if self.goal is None or self.tolerance is None:
             return never
         # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
-        d, step = before - self.goal.to(before), after - before
+        d, step = before - self.goal_state(before), after - before
         a, b, c = (step * step).sum(1), 2 * (d * step).sum(1), (d * d).sum(1) - self.tolerance**2
         disc = b * b - 4 * a * c
         root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
@@ -111,3 +168,26 @@ class Task:
         col = (frac[:, 0] * w).long().clamp(0, w - 1)
         row = ((1 - frac[:, 1]) * h).long().clamp(0, h - 1)  # row 0 is the top, as on the retina
         return image[row, col] >= 0.5
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Tasks that take over at given times: ``Schedule(((0, a), (50, b)))`` runs ``a`` until
+    ``t = 50``, then ``b`` (set-point changes, 002 §3.1).
+
+    Attributes:
+        phases: ``(start, task)`` pairs, the first starting at 0, starts increasing.
+    """
+
+    phases: tuple[tuple[float, Task], ...]
+
+    def __post_init__(self):
+        starts = [start for start, _ in self.phases]
+        if not starts or starts[0] != 0 or any(b <= a for a, b in zip(starts, starts[1:])):
+            raise ValueError(f"a schedule needs phases starting at 0 with increasing start times, got {starts}")
+        if not all(isinstance(task, Task) for _, task in self.phases):
+            raise TypeError("every phase of a schedule must be a Task")
+
+    def at(self, t: float) -> Task:
+        """The task in force at time ``t``."""
+        return [task for start, task in self.phases if start <= t + 1e-9][-1]

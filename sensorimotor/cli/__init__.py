@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from sensorimotor.cli import demo, plan, reproduce, train
+from sensorimotor.cli import demo, plan, reproduce, sign_proper, train
 
-COMMANDS = {"demo": demo, "plan": plan, "train": train, "reproduce": reproduce}
+COMMANDS = {"demo": demo, "plan": plan, "train": train, "reproduce": reproduce, "sign-proper": sign_proper}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -15,7 +15,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: pda <command> [options]\n\ncommands:")
         for name, module in COMMANDS.items():
-            print(f"  {name:10s} {module.__doc__.strip().splitlines()[0]}")
+            print(f"  {name:12s} {module.__doc__.strip().splitlines()[0]}")
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:

@@ -1,4 +1,4 @@
-"""Reproduce a figure of the papers: ``pda reproduce fig4 --out DIR``."""
+"""Reproduce a figure of the papers: ``pda reproduce fig4|bioreactor|arm --out DIR``."""
 
 from __future__ import annotations
 
@@ -8,26 +8,66 @@ import time
 from pathlib import Path
 
 from sensorimotor.cli._parser import Parser
-from sensorimotor.experiments.fig4 import Fig4Config, reproduce, table
+from sensorimotor.experiments import arm, bioreactor, fig4
 
-FIGURES = ("fig4",)
+FIGURES = {
+    "fig4": "000 Fig. 4: SDS on the point plant with the PDA network",
+    "bioreactor": "002 Figs. 5–6: first-order SDS on the bioreactor with a wrong model",
+    "arm": "002 Figs. 7–8: SDS against computed torque on the 3-joint arm",
+}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``pda reproduce fig4 [--out DIR] [--lambda L] [--dt T] [--seed S] [--checkpoint FILE] [--model M]``."""
-    d = Fig4Config()
-    p = Parser(prog="pda reproduce", description=__doc__)
-    p.add_argument("figure", choices=FIGURES, help="the figure to reproduce (fig4: 000 Fig. 4, SDS on the point plant)")
-    p.add_argument("--out", type=Path, default=Path("pda-fig4"), help="output folder (default: pda-fig4)")
-    p.add_argument("--lambda", dest="gain", type=float, help="SDS gain λ of the compensated runs of all panels")
-    p.add_argument("--dt", type=float, default=d.period, help=f"control period in seconds (default {d.period})")
-    p.add_argument("--seed", type=int, default=d.seed, help="seed of the sensing noise (default 0)")
-    p.add_argument("--noise", type=float, default=d.noise, help="sensing noise std in state units (default 0)")
-    p.add_argument("--model", choices=("pda", "analytic"), default=d.model, help="inverse model (default pda)")
-    p.add_argument("--checkpoint", type=Path, help="a trained network instead of the pre-wired one")
+def _common(p: Parser, figure: str) -> None:
+    p.add_argument("--out", type=Path, default=Path(f"pda-{figure}"), help=f"output folder (default: pda-{figure})")
     p.add_argument("--json", action="store_true", help="print the summaries as JSON instead of the table")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    args = p.parse_args(argv)
+
+
+def _parser() -> Parser:
+    p = Parser(prog="pda reproduce", description=__doc__)
+    sub = p.add_subparsers(dest="figure", required=True, metavar="FIGURE", parser_class=Parser)
+
+    d = fig4.Fig4Config()
+    f = sub.add_parser("fig4", help=FIGURES["fig4"], description=FIGURES["fig4"])
+    _common(f, "fig4")
+    f.add_argument("--lambda", dest="gain", type=float, help="SDS gain λ of the compensated runs of all panels")
+    f.add_argument("--dt", type=float, default=d.period, help=f"control period in seconds (default {d.period})")
+    f.add_argument("--seed", type=int, default=d.seed, help="seed of the sensing noise (default 0)")
+    f.add_argument("--noise", type=float, default=d.noise, help="sensing noise std in state units (default 0)")
+    f.add_argument("--model", choices=("pda", "analytic"), default=d.model, help="inverse model (default pda)")
+    f.add_argument("--checkpoint", type=Path, help="a trained network instead of the pre-wired one")
+
+    b = bioreactor.BioreactorConfig()
+    f = sub.add_parser("bioreactor", help=FIGURES["bioreactor"], description=FIGURES["bioreactor"])
+    _common(f, "bioreactor")
+    f.add_argument(
+        "--gamma-error", type=float, default=b.gamma_error, help=f"model's γ̂ = γ (1 + E) (default {b.gamma_error})"
+    )
+    f.add_argument("--lambda", dest="gain", type=float, default=b.gain, help=f"SDS gain λ, 1/s (default {b.gain})")
+    f.add_argument("--hold", type=float, default=b.hold, help=f"control period (zero-order hold), s (default {b.hold})")
+    f.add_argument(
+        "--field-gain", type=float, default=b.field_gain, help=f"Λ of the speed field (default {b.field_gain})"
+    )
+    f.add_argument(
+        "--integrator", choices=("euler", "rk4"), default=b.integrator, help="plant integrator (default euler)"
+    )
+
+    a = arm.ArmConfig()
+    f = sub.add_parser("arm", help=FIGURES["arm"], description=FIGURES["arm"])
+    _common(f, "arm")
+    f.add_argument("--lambda", dest="gain", type=float, default=a.gain, help=f"SDS gain λ, 1/s (default {a.gain})")
+    f.add_argument(
+        "--model-scale", type=float, default=a.model_scale, help=f"model masses / true (default {a.model_scale})"
+    )
+    f.add_argument("--fast", type=float, default=a.fast, help=f"fast control period, s (default {a.fast})")
+    f.add_argument("--slow", type=float, default=a.slow, help=f"slow control period, s (default {a.slow})")
+    f.add_argument(
+        "--integrator", choices=("euler", "rk4"), default=a.integrator, help="plant integrator (default euler)"
+    )
+    return p
+
+
+def _fig4(args, p: Parser):
     if args.gain is not None and not args.gain > 0:
         p.error(f"--lambda must be positive, got {args.gain}")
     if not 0 < args.dt <= 0.2:
@@ -36,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--noise must be non-negative, got {args.noise}")
     if args.checkpoint is not None and args.model != "pda":
         p.error("--checkpoint needs --model pda")
-    config = Fig4Config(
+    config = fig4.Fig4Config(
         model=args.model,
         period=args.dt,
         noise=args.noise,
@@ -45,15 +85,54 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.gain is not None:
         config.set_gain(args.gain)
+    results = fig4.reproduce(config, args.out, progress=not args.no_progress)
+    summary = {k: results[k]["summary"] for k in ("additive", "multiplicative", "inhomogeneous")}
+    return summary, fig4.table(results), ("fig4.png", "fig4_lambda.png", "fig4.json")
+
+
+def _bioreactor(args, p: Parser):
+    config = bioreactor.BioreactorConfig(
+        gamma_error=args.gamma_error,
+        gain=args.gain,
+        hold=args.hold,
+        field_gain=args.field_gain,
+        integrator=args.integrator,
+    )
+    results = bioreactor.reproduce(config, args.out, progress=not args.no_progress)
+    summary = {name: results[name]["summary"] for name in bioreactor.RUNS}
+    summary.update(lambda_sweep=results["lambda_sweep"], hopf=results["hopf"])
+    return summary, bioreactor.table(results), ("bioreactor.png", "bioreactor_lambda.png", "bioreactor.json")
+
+
+def _arm(args, p: Parser):
+    config = arm.ArmConfig(
+        gain=args.gain, model_scale=args.model_scale, fast=args.fast, slow=args.slow, integrator=args.integrator
+    )
+    results = arm.reproduce(config, args.out, progress=not args.no_progress)
+    summary = {
+        name: {
+            s: {k: {x: v[x] for x in ("status", "end", "final_theta")} for k, v in arms.items()}
+            for s, arms in runs.items()
+        }
+        for name, runs in results["runs"].items()
+    }
+    summary["lambda_sweep"] = results["lambda_sweep"]
+    return summary, arm.table(results), ("arm.png", "arm_lambda.png", "arm.json")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pda reproduce FIGURE [--out DIR] [--json] [figure options]``; ``pda reproduce FIGURE --help`` lists them."""
+    p = _parser()
+    args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
-        results = reproduce(config, args.out, progress=not args.no_progress)
+        summary, text, files = {"fig4": _fig4, "bioreactor": _bioreactor, "arm": _arm}[args.figure](args, p)
     except (ValueError, OSError) as err:
-        print(f"pda reproduce: error: {err}", file=sys.stderr)
+        print(f"pda reproduce {args.figure}: error: {err}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps({k: results[k]["summary"] for k in ("additive", "multiplicative", "inhomogeneous")}, indent=2))
+        print(json.dumps(summary, indent=2))
     else:
-        print(table(results))
-        print(f"{time.perf_counter() - t0:.1f} s; wrote {args.out / 'fig4.png'}, fig4_lambda.png and fig4.json")
+        print(text)
+        print(f"{time.perf_counter() - t0:.1f} s; wrote {args.out / files[0]}, {', '.join(files[1:])}")
     return 0

@@ -15,7 +15,6 @@ grid distorts the map, as the paper notes) and after ``3/λ`` seconds (``e⁻³`
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -378,15 +377,9 @@ def reproduce(config: Fig4Config, out: Path, progress: bool = True) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from sensorimotor.io import atomic_write, write_json
+    from sensorimotor.io import write_outputs
 
     results, runs = run_fig4(config, progress)
     figures = {"fig4.png": plot_fig4(results, runs), "fig4_lambda.png": plot_lambda_sweep(results, runs)}
-    json.dumps(results, allow_nan=False)  # fails here, before any file is written, if a value is not JSON
-    for name, fig in figures.items():
-        atomic_write(out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
-        plt.close(fig)
-    write_json(out / "fig4.json", results)
+    write_outputs(out, figures, {"fig4.json": results})
     return results

@@ -12,6 +12,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any
 
+import torch
 from torch import Tensor
 
 from pda import _checks
@@ -57,10 +58,29 @@ class Plant(ABC):
             raise ValueError(f"{name} row {row} = {q[row].tolist()} lies outside the state space {box}")
         return q
 
-    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None) -> Tensor:
-        """One classical Runge–Kutta step of length ``dt`` with ``u (B, m)`` held (zero-order hold)."""
+    #: The rows of ``q̇`` the controls act on: all of them for a first-order plant; the
+    #: accelerations for a mechanical one whose state is ``(θ, θ̇)``.
+    actuated: slice = slice(None)
+
+    def control_matrix(self, q: Tensor, params: Any = None) -> Tensor:
+        """``A(q) = ∂q̇_actuated/∂u (B, r, m)``, the effect of the controls on the actuated rows
+        (for a control-affine plant it does not depend on ``u``; taken at ``u = 0``)."""
+
+        u = q.new_zeros(q.shape[0], self.control_dim, requires_grad=True)
+        with torch.enable_grad():
+            rows = self.dynamics(0.0, q.detach(), u, params)[:, self.actuated]
+            grads = [torch.autograd.grad(rows[:, i].sum(), u, retain_graph=True)[0] for i in range(rows.shape[1])]
+        return torch.stack(grads, dim=1)  # rows of different plants do not mix, so the sums separate
+
+    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str = "rk4") -> Tensor:
+        """One integration step of length ``dt`` with ``u (B, m)`` held (zero-order hold):
+        classical Runge–Kutta (``"rk4"``) or forward Euler (``"euler"``, the chapter's 002 §3)."""
         f = self.dynamics
         k1 = f(t, q, u, params)
+        if method == "euler":
+            return q + dt * k1
+        if method != "rk4":
+            raise ValueError(f"unknown integration method {method!r}; choose 'rk4' or 'euler'")
         k2 = f(t + dt / 2, q + dt / 2 * k1, u, params)
         k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
         k4 = f(t + dt, q + dt * k3, u, params)

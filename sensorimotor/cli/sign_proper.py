@@ -1,0 +1,102 @@
+"""Is a perturbation sign-proper? Estimate ``Λ = inf λ_min(D + Dᵀ)`` for a plant against a model."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+from sensorimotor.cli._parser import Parser
+from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation
+from sensorimotor.plants.arm import NOMINAL, Arm, ArmParams
+from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
+from sensorimotor.sign_properness import payload_sweep, plot_payload, sign_properness
+
+KEYS = {
+    "point": ("alpha", "radial", "bx", "by"),
+    "bioreactor": tuple(f.name for f in fields(BioreactorParams)),
+    "arm": tuple(f.name for f in fields(ArmParams)),
+}
+
+
+def parse_settings(plant: str, items: list[str]) -> dict[str, float]:
+    """``["K=V", …]`` → ``{K: V}``, checking every key against the plant's parameters."""
+    settings = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in KEYS[plant]:
+            raise ValueError(f"{item!r}: expected K=V with K one of {', '.join(KEYS[plant])} for the {plant} plant")
+        try:
+            settings[key] = float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: {value!r} is not a number") from None
+        if not math.isfinite(settings[key]):
+            raise ValueError(f"{item!r}: the value must be finite")
+    return settings
+
+
+def build(plant: str, settings: dict[str, float]):
+    """The plant called ``plant`` with ``settings`` (see ``KEYS``) changed from the nominal one."""
+    if plant == "bioreactor":
+        return Bioreactor(BioreactorParams(**settings))
+    if plant == "arm":
+        return Arm(ArmParams(**{**NOMINAL.__dict__, **settings}))
+    pieces = []
+    if "bx" in settings or "by" in settings:
+        pieces.append(Additive([settings.get("bx", 0.0), settings.get("by", 0.0)]))
+    if "alpha" in settings:
+        pieces.append(Rotation(settings["alpha"]))
+    if "radial" in settings:
+        pieces.append(RadialRotation(settings["radial"]))
+    return PointPlant(*pieces)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pda sign-proper PLANT [--true K=V …] [--model K=V …] [--samples N] [--seed S] [--payload M …] [--out DIR]``."""
+    p = Parser(prog="pda sign-proper", description=__doc__)
+    p.add_argument("plant", choices=tuple(KEYS), help="the plant family")
+    p.add_argument(
+        "--true", nargs="*", default=[], metavar="K=V", help="parameters of the true plant (default: nominal)"
+    )
+    p.add_argument("--model", nargs="*", default=[], metavar="K=V", help="parameters of the model (default: nominal)")
+    p.add_argument("--samples", type=int, default=10_000, help="sampled states (default 10000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampled states (default 0)")
+    p.add_argument("--payload", type=float, nargs="+", metavar="M", help="arm only: sweep the end mass M₂ (000 App. C)")
+    p.add_argument("--out", type=Path, help="write sign_proper.json (and sign_proper_payload.png) here")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    args = p.parse_args(argv)
+    if args.samples < 1:
+        p.error(f"--samples must be positive, got {args.samples}")
+    if args.payload is not None and args.plant != "arm":
+        p.error("--payload needs the arm plant")
+    try:
+        if args.payload is not None:
+            result = payload_sweep(args.payload, args.samples, args.seed)
+            lines = ["end mass, kg   Λ = min λ(D + Dᵀ)   max λ(D + Dᵀ)   min Re λ(D)   M · min Re λ(D)   verdict"]
+            lines += [
+                f"{r['mass']:12g}   {r['value']:17.4f}   {r['largest']:13.4f}   {r['perturbation_smallest']:11.4f}"
+                f"   {r['mass_times_smallest']:15.4f}   {r['verdict'].split(':')[0]}"
+                for r in result["rows"]
+            ]
+            figures = {"sign_proper_payload.png": plot_payload(result)}
+        else:
+            plant = build(args.plant, parse_settings(args.plant, args.true))
+            model = build(args.plant, parse_settings(args.plant, args.model))
+            r = sign_properness(plant, model, args.samples, seed=args.seed)
+            result = {"plant": repr(plant), "model": repr(model), **r.to_dict()}
+            lines = [f"plant {plant!r} against model {model!r}", r.verdict(), f"largest eigenvalue {r.largest:.4g}"]
+            figures = {}
+        if args.out is not None:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            from sensorimotor.io import write_outputs
+
+            write_outputs(args.out, figures, {"sign_proper.json": result})
+    except (ValueError, TypeError, OSError) as err:
+        print(f"pda sign-proper: error: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2) if args.json else "\n".join(lines))
+    return 0

@@ -1,0 +1,256 @@
+"""The 3-joint arm experiment of 002 §3.2 (SPEC §5.3, the chapter's Figs. 7 and 8).
+
+Point-to-point motion from ``θ(0) = (0.0332, 0.0125, 1.0529)`` at rest to
+``θ_d = (0.1044, 1.1156, 0.6828)``, stopped when ``‖(θ − θ_d, θ̇)‖ < 0.05``. Both controllers use
+the same under-estimated model, the simplified inverse dynamics ``φ̂₀`` of the nominal arm with
+10 % lighter masses and base (``ArmParams.scaled(0.9)``), and the same field
+``s(θ) = Λ_p (θ_d − θ)``, ``a(θ, θ̇) = Λ_a (s(θ) − θ̇)``:
+
+* **SDS** (Theorem 2.4): ``D = φ̂₀(θ, a) − φ̂₀(θ, θ̈)``, ``u = Λ_f D + w``, ``ẇ = λ D``, with ``θ̈``
+  measured from the sensed speeds;
+* **computed torque**: ``u = φ̂₀(θ, a(θ, θ̇))``, i.e. ``k_v = Λ_a``, ``k_p = Λ_a Λ_p``.
+
+Each runs on the nominal and on the perturbed arm (doubled masses, ``J = 0.75``, ``k = 30``),
+with fast (10 ms) and slow (50 ms) control; the plant is integrated by Euler's method at 10 ms.
+
+Reading the gains (SPEC §5.3): ``Λ_p = 2, Λ_a = 8`` (with ``a = s − θ̇`` and ``Λ_p = 8`` the arm
+oscillates for tens of seconds); ``Λ_f = 0.3``; ``λ = 30 /s``, which adds ``0.3 D`` per 10 ms step
+like the chapter's integrator but does not weaken at slow sampling. The chapter's per-step
+convention (``0.3 D`` per control step, whatever its length) is run too, as ``sds_per_step``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sensorimotor.loop import Run, simulate
+from sensorimotor.models import AnalyticModel
+from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm
+from sensorimotor.sds import SDS, computed_torque
+from sensorimotor.tasks import Task
+
+CONTROLLERS = ("sds", "computed_torque", "sds_per_step")
+ARMS = {"nominal": NOMINAL, "perturbed": PERTURBED}
+_LABELS = {"sds": "SDS", "computed_torque": "computed torque", "sds_per_step": "SDS, gain per step"}
+
+
+@dataclass
+class ArmConfig:
+    """Resolved settings of the reproduction (saved in ``arm.json``).
+
+    Attributes:
+        position_gain: ``Λ_p`` of ``s(θ) = Λ_p (θ_d − θ)`` (1/s).
+        acceleration_gain: ``Λ_a`` of ``a = Λ_a (s − θ̇)`` (1/s).
+        differencing: ``Λ_f`` of the differencing feedforward.
+        gain: ``λ`` of SDS's integrator, 1/s.
+        step_gain: ``λ`` per control step of the ``sds_per_step`` runs.
+        model_scale: the model's masses and base inertia relative to the nominal arm's.
+        fast: the fast control period, s.
+        slow: the slow control period, s.
+        dt: the integration step, s.
+        duration: the longest run, s.
+        tolerance: the run stops when ``‖(θ − θ_d, θ̇)‖`` falls below it.
+    """
+
+    theta0: list[float] = field(default_factory=lambda: [0.0332, 0.0125, 1.0529])
+    theta_d: list[float] = field(default_factory=lambda: [0.1044, 1.1156, 0.6828])
+    position_gain: float = 2.0
+    acceleration_gain: float = 8.0
+    differencing: float = 0.3
+    gain: float = 30.0
+    step_gain: float = 0.3
+    model_scale: float = 0.9
+    fast: float = 0.01
+    slow: float = 0.05
+    dt: float = 0.01
+    integrator: str = "euler"
+    duration: float = 10.0
+    tolerance: float = 0.05
+
+    def __post_init__(self):
+        for period in (self.fast, self.slow):
+            if not (0 < self.dt <= period and abs(period / self.dt - round(period / self.dt)) < 1e-9):
+                raise ValueError(f"the control period {period} must be a positive multiple of the step dt {self.dt}")
+        if not 0 < self.model_scale < math.inf:
+            raise ValueError(f"model_scale must be positive, got {self.model_scale}")
+
+    def task(self) -> Task:
+        """The second-order point-to-point task."""
+        return Task.reach(
+            self.theta_d, tolerance=self.tolerance, gain=self.position_gain, acceleration_gain=self.acceleration_gain
+        )
+
+
+def controller(config: ArmConfig, name: str, gain=None) -> SDS:
+    """The controller called ``name`` (see ``CONTROLLERS``) around the under-estimated model;
+    ``gain`` overrides ``λ`` (a number or one per plant)."""
+    model = AnalyticModel(Arm(NOMINAL.scaled(config.model_scale)), simplified=True)
+    if name == "computed_torque":
+        return computed_torque(model)
+    if name == "sds_per_step":
+        return SDS(model, gain=config.step_gain, differencing=config.differencing, per_step=True)
+    return SDS(model, gain=config.gain if gain is None else gain, differencing=config.differencing)
+
+
+def arm_run(config: ArmConfig, name: str, arm: str, period: float, gain=None, progress: bool = False) -> Run:
+    """One batch of runs of controller ``name`` on arm ``arm`` (``"nominal"|"perturbed"``)."""
+    gains = torch.as_tensor(config.gain if gain is None else gain, dtype=torch.float64).reshape(-1)
+    q0 = torch.tensor([config.theta0 + [0.0, 0.0, 0.0]], dtype=torch.float64).expand(len(gains), 6).contiguous()
+    return simulate(
+        Arm(ARMS[arm]),
+        controller(config, name, gains if gain is not None else None),
+        config.task(),
+        q0,
+        duration=config.duration,
+        period=period,
+        substeps=round(period / config.dt),
+        integrator=config.integrator,
+        progress=progress,
+        desc=f"{name}, {arm}, {period:g} s",
+    )
+
+
+def state_error(config: ArmConfig, q: np.ndarray) -> np.ndarray:
+    """``‖(θ − θ_d, θ̇)‖`` for states ``q (..., 6)``."""
+    goal = np.array(config.theta_d + [0.0, 0.0, 0.0])
+    return np.linalg.norm(q - goal, axis=-1)
+
+
+def run_arm(config: ArmConfig, progress: bool = False) -> dict:
+    """All runs of Figs. 7–8 (and the per-step SDS) as a JSON-ready dict."""
+    runs: dict = {}
+    for name in CONTROLLERS:
+        for sampling, period in (("fast", config.fast), ("slow", config.slow)):
+            for arm in ARMS:
+                r = arm_run(config, name, arm, period, progress=progress)[0]
+                q = r.q[:, 0].numpy()
+                runs.setdefault(name, {}).setdefault(sampling, {})[arm] = {
+                    "t": r.t.tolist(),
+                    "theta": q[:, :3].tolist(),
+                    "status": r.status[0],
+                    "end": float(r.end[0]),
+                    "final_theta": q[-1, :3].tolist(),
+                    "final_angle_error": float(np.linalg.norm(q[-1, :3] - config.theta_d)),
+                    "final_state_error": float(state_error(config, q[-1])),
+                    "peak_torque": float(np.abs(r.u[:, 0].numpy()).max()),
+                }
+    return {"parameters": asdict(config), "theta_d": config.theta_d, "runs": runs}
+
+
+def ideal_trajectory(config: ArmConfig, t: np.ndarray) -> np.ndarray:
+    """``θ(t) (S, 3)`` of a perfectly tracked field, ``θ̈ = a(θ, θ̇)``, from ``θ(0)`` at rest: each
+    joint's error ``e = θ − θ_d`` obeys ``ë = −Λ_a Λ_p e − Λ_a ė`` (solved by the matrix exponential)."""
+    from scipy.linalg import expm
+
+    a, p = config.acceleration_gain, config.position_gain
+    system = np.array([[0.0, 1.0], [-a * p, -a]])
+    e0 = np.array(config.theta0) - np.array(config.theta_d)
+    first = np.array([expm(system * x)[0, 0] for x in t])  # e(t) = [expm(At)]₀₀ e(0) when ė(0) = 0
+    return np.array(config.theta_d) + first[:, None] * e0
+
+
+def run_sweep(config: ArmConfig, gains: list[float], progress: bool = False) -> dict:
+    """SDS on the perturbed arm with fast control for each ``λ`` in ``gains`` (one batch): the
+    largest distance ``max_t ‖θ(t) − θ_ideal(t)‖`` from the perfectly tracked motion (over the run;
+    a plant that ended keeps its last state), the status and the time each run ended."""
+    run = arm_run(config, "sds", "perturbed", config.fast, gain=gains, progress=progress)
+    ideal = ideal_trajectory(config, run.t.numpy())
+    deviation = np.linalg.norm(run.q[:, :, :3].numpy() - ideal[:, None], axis=2)
+    return {
+        "gain": gains,
+        "max_deviation": deviation.max(0).tolist(),
+        "status": run.status,
+        "end": run.end.tolist(),
+    }
+
+
+def plot_arm(results: dict):
+    """Figs. 7 (SDS) and 8 (computed torque): joint angles against time; rows fast/slow sampling,
+    columns nominal/perturbed arm. The per-step SDS is dotted in the SDS panels."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, sharey=True, constrained_layout=True)
+    theta_d, colors = results["theta_d"], ("C0", "C1", "C2")
+    p = results["parameters"]
+    for i, sampling in enumerate(("fast", "slow")):
+        for j, (name, arm) in enumerate((c, a) for c in ("sds", "computed_torque") for a in ARMS):
+            ax, r = axes[i, j], results["runs"][name][sampling][arm]
+            theta = np.array(r["theta"])
+            for k in range(3):
+                ax.plot(r["t"], theta[:, k], color=colors[k], label=f"θ{k + 1}")
+                ax.axhline(theta_d[k], color=colors[k], ls="--", lw=0.8)
+            if name == "sds":
+                other = results["runs"]["sds_per_step"][sampling][arm]
+                for k, row in enumerate(np.array(other["theta"]).T):
+                    ax.plot(other["t"], row, color=colors[k], ls=":", lw=1)
+            period = p[sampling]
+            ax.set_title(
+                f"{_LABELS[name]}, {arm}, T = {period * 1000:g} ms\n{r['status']}, error {r['final_angle_error']:.3f}"
+            )
+            if i == 1:
+                ax.set_xlabel("time, s")
+            if j == 0:
+                ax.set_ylabel("joint angle, rad")
+    axes[0, 0].legend(loc="center right")
+    fig.suptitle(
+        "3-joint arm, 002 Figs. 7 (SDS, dotted: gain per step) and 8 (computed torque); dashed: θ_d; "
+        f"model masses × {p['model_scale']}"
+    )
+    return fig
+
+
+def plot_sweep(sweep: dict):
+    """The λ sweep: the largest distance of SDS on the perturbed arm from the perfectly tracked
+    motion, against λ; runs that did not reach
+    ``θ_d`` are marked by their status."""
+    import matplotlib.pyplot as plt
+
+    gain, error = np.array(sweep["gain"]), np.array(sweep["max_deviation"])
+    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    ax.loglog(gain, error, "o-", label="SDS, perturbed arm, T = 10 ms")
+    for g, e, status in zip(gain, error, sweep["status"]):
+        if status != "reached goal":
+            ax.annotate(status, (g, e), textcoords="offset points", xytext=(4, 4), fontsize=8, color="C3")
+    ax.loglog(gain, error[-1] * gain[-1] / gain, "k:", label="∝ 1/λ")
+    ax.set(xlabel="λ (1/s)", ylabel="max ‖θ(t) − θ_ideal(t)‖", title="Arm: the error shrinks as the gain grows")
+    ax.legend()
+    return fig
+
+
+def table(results: dict) -> str:
+    """The outcome as a short text table."""
+    rows = ["controller           sampling  arm        status          time, s  final ‖θ − θ_d‖  peak |u|, N m"]
+    for name in CONTROLLERS:
+        for sampling in ("fast", "slow"):
+            for arm in ARMS:
+                r = results["runs"][name][sampling][arm]
+                rows.append(
+                    f"{_LABELS[name]:20s} {sampling:9s} {arm:10s} {r['status']:15s} {r['end']:7.2f}"
+                    f"  {r['final_angle_error']:15.4f}  {r['peak_torque']:12.1f}"
+                )
+    if "lambda_sweep" in results:
+        s = results["lambda_sweep"]
+        rows.append(
+            "λ sweep, max ‖θ − θ_ideal‖: "
+            + ", ".join(f"λ={g:g}: {e:.3f} ({st})" for g, e, st in zip(s["gain"], s["max_deviation"], s["status"]))
+        )
+    return "\n".join(rows)
+
+
+def reproduce(config: ArmConfig, out: Path, sweep: list[float] | None = None, progress: bool = True) -> dict:
+    """Run, then write ``arm.png``, ``arm_lambda.png`` and ``arm.json`` to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sensorimotor.io import write_outputs
+
+    results = run_arm(config, progress)
+    results["lambda_sweep"] = run_sweep(config, sweep or [3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 150.0], progress)
+    figures = {"arm.png": plot_arm(results), "arm_lambda.png": plot_sweep(results["lambda_sweep"])}
+    write_outputs(out, figures, {"arm.json": results})
+    return results

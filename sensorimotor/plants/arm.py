@@ -1,0 +1,183 @@
+"""The 3-joint robot arm (SPEC §5.3; 002 §3.2, its Fig. 6; 000 Appendix C).
+
+Joints: base rotation ``θ₁`` about the vertical axis, upper-arm elevation ``θ₂`` and forearm
+elevation ``θ₃``, both measured from the horizontal. A point mass ``M₁`` sits at the elbow, ``M₂``
+at the end (payload included); the base has inertia ``J``. With the horizontal reach
+``r₁ = L₁ cos θ₂`` of the elbow and ``r₂ = L₁ cos θ₂ + L₂ cos θ₃`` of the end, the Lagrangian
+``T − P`` is::
+
+    T = ½ (J + M₁ r₁² + M₂ r₂²) θ̇₁² + ½ (M₁ + M₂) L₁² θ̇₂² + M₂ L₁ L₂ cos(θ₂ − θ₃) θ̇₂ θ̇₃ + ½ M₂ L₂² θ̇₃²
+    P = g ((M₁ + M₂) L₁ sin θ₂ + M₂ L₂ sin θ₃)
+
+so the inertia matrix is block diagonal, ``M₁₁ = J + M₁ r₁² + M₂ r₂²`` and the elevation block
+``[(M₁+M₂) L₁², M₂ L₁ L₂ cos(θ₂ − θ₃); ·, M₂ L₂²]``. The equation of motion is::
+
+    u = M(θ) θ̈ + V(θ, θ̇) + k θ̇        V = C(θ, θ̇) θ̇ + G(θ)  (Coriolis, centripetal, gravity)
+
+with viscous friction opposing motion. The state is ``q = (θ, θ̇)``, so as a first-order plant
+``q̇ = (θ̇, M⁻¹(u − V − k θ̇))``. The *simplified* inverse dynamics ``φ₀(θ, θ̈) = M(θ) θ̈ + G(θ)``
+(002 §3.2) needs only configuration space; ``V(θ, θ̇) − V(θ, 0) + k θ̇`` is then an additive
+perturbation that SDS compensates.
+
+Example:
+    >>> import torch
+    >>> arm = Arm()
+    >>> q = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    >>> arm.forward_kinematics(q[:, :3])[0, 1].tolist()  # the end, arm stretched out along x
+    [1.4, 0.0, 0.0]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import torch
+from torch import Tensor
+
+from pda import _checks
+from sensorimotor.plants.base import Plant
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Physical constants of the arm (SPEC §5.3; 002 §3.2)."""
+
+    J: float = 0.5  # base inertia, kg m²
+    M1: float = 10.0  # elbow mass, kg
+    M2: float = 10.0  # end mass with payload, kg
+    L1: float = 0.6  # upper-arm length, m
+    L2: float = 0.8  # forearm length, m
+    k: float = 20.0  # viscous friction, kg m²/s (the scan is uncertain)
+    g: float = 9.81  # gravity, m/s²
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (math.isfinite(value) and (value > 0 or (f.name in ("k", "g") and value == 0))):
+                raise ValueError(f"arm parameter {f.name} must be finite and positive (k and g may be 0), got {value}")
+
+    def scaled(self, factor: float) -> ArmParams:
+        """The same arm with the inertial parameters ``J, M₁, M₂`` times ``factor``: ``φ₀`` scales by it,
+        so ``factor < 1`` is an under-estimated model."""
+        return replace(self, J=self.J * factor, M1=self.M1 * factor, M2=self.M2 * factor)
+
+
+#: The chapter's nominal arm and its perturbation (doubled masses, heavier base, more friction).
+NOMINAL = ArmParams()
+PERTURBED = ArmParams(J=0.75, M1=20.0, M2=20.0, k=30.0)
+
+
+class Arm(Plant):
+    """The 3-joint arm as a first-order plant on ``q = (θ, θ̇)``, torques ``u (B, 3)``.
+
+    Args:
+        params: the physical constants (default :data:`NOMINAL`).
+        max_speed: the state space's bound on every joint speed, rad/s (angles lie in ``[−π, π]``).
+    """
+
+    state_dim = 6
+    control_dim = 3
+    actuated = slice(3, 6)  # the torques act on the accelerations
+
+    def __init__(self, params: ArmParams = NOMINAL, max_speed: float = 20.0):
+        if not isinstance(params, ArmParams):
+            raise TypeError(f"params must be ArmParams, got {type(params).__name__}")
+        if not 0 < max_speed < math.inf:
+            raise ValueError(f"max_speed must be positive and finite, got {max_speed}")
+        self.params = params
+        self.low = torch.tensor([-math.pi] * 3 + [-max_speed] * 3)
+        self.high = -self.low
+
+    def _p(self, params: ArmParams | None) -> ArmParams:
+        return self.params if params is None else params
+
+    def inertia(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
+        p = self._p(params)
+        c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
+        reach = p.L1 * c2 + p.L2 * c3
+        m = theta.new_zeros(theta.shape[0], 3, 3)
+        m[:, 0, 0] = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
+        m[:, 1, 1] = (p.M1 + p.M2) * p.L1**2
+        m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
+        m[:, 2, 2] = p.M2 * p.L2**2
+        return m
+
+    def gravity(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``G(θ) = ∂P/∂θ (B, 3)``."""
+        p = self._p(params)
+        g2 = p.g * (p.M1 + p.M2) * p.L1 * theta[:, 1].cos()
+        g3 = p.g * p.M2 * p.L2 * theta[:, 2].cos()
+        return torch.stack([torch.zeros_like(g2), g2, g3], dim=1)
+
+    def bias(self, theta: Tensor, omega: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``,
+        and gravity."""
+        p = self._p(params)
+        s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
+        reach = p.L1 * c2 + p.L2 * c3
+        dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)  # ∂M₁₁/∂θ₂
+        dm11_3 = -2 * p.M2 * p.L2 * s3 * reach  # ∂M₁₁/∂θ₃
+        h = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
+        w1, w2, w3 = omega.unbind(dim=1)
+        coriolis = torch.stack(
+            [
+                (dm11_2 * w2 + dm11_3 * w3) * w1,
+                h * w3**2 - dm11_2 * w1**2 / 2,
+                -h * w2**2 - dm11_3 * w1**2 / 2,
+            ],
+            dim=1,
+        )
+        return coriolis + self.gravity(theta, p)
+
+    def simplified_inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``φ₀(θ, θ̈) = M(θ) θ̈ + V(θ, 0)``: torques ``(B, 3)`` from ``θ = q[:, :3]`` and the
+        accelerations ``θ̈ = qdot[:, 3:]`` (``q, qdot (B, 6)``); the speeds are ignored."""
+        self._check(q, qdot, "qdot")
+        theta = q[:, :3]
+        return (self.inertia(theta, params) @ qdot[:, 3:, None])[..., 0] + self.gravity(theta, params)
+
+    def dynamics(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``q̇ = (θ̇, M⁻¹(u − V(θ, θ̇) − k θ̇)) (B, 6)`` for ``q (B, 6)``, torques ``u (B, 3)``."""
+        self._check(q, u, "torques u")
+        p = self._p(params)
+        theta, omega = q[:, :3], q[:, 3:]
+        rhs = u - self.bias(theta, omega, p) - p.k * omega
+        return torch.cat([omega, torch.linalg.solve(self.inertia(theta, p), rhs)], dim=1)
+
+    def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
+        """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""
+        p = self._p(params)
+        theta, omega = q[:, :3], q[:, 3:]
+        return self.simplified_inverse(q, qdot, p) + self.bias(theta, omega, p) - self.gravity(theta, p) + p.k * omega
+
+    def control_matrix(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``∂θ̈/∂u = M(θ)⁻¹ (B, 3, 3)``."""
+        return torch.linalg.inv(self.inertia(q[:, :3], params))
+
+    def energy(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
+        """``T + P (B,)``, kinetic plus potential energy in joules."""
+        p = self._p(params)
+        theta, omega = q[:, :3], q[:, 3:]
+        kinetic = 0.5 * (omega[:, None, :] @ self.inertia(theta, p) @ omega[:, :, None])[:, 0, 0]
+        height = (p.M1 + p.M2) * p.L1 * theta[:, 1].sin() + p.M2 * p.L2 * theta[:, 2].sin()
+        return kinetic + p.g * height
+
+    def forward_kinematics(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
+        """Cartesian positions ``(B, 2, 3)`` of the elbow and the end, base pivot at the origin, z up."""
+        p = self._p(params)
+        r1, z1 = p.L1 * theta[:, 1].cos(), p.L1 * theta[:, 1].sin()
+        r2, z2 = r1 + p.L2 * theta[:, 2].cos(), z1 + p.L2 * theta[:, 2].sin()
+        c1, s1 = theta[:, 0].cos(), theta[:, 0].sin()
+        elbow = torch.stack([r1 * c1, r1 * s1, z1], dim=1)
+        end = torch.stack([r2 * c1, r2 * s1, z2], dim=1)
+        return torch.stack([elbow, end], dim=1)
+
+    def _check(self, q: Tensor, x: Tensor, name: str) -> None:
+        _checks.as_batch("state q", q, 6)
+        if x.shape[0] != q.shape[0]:
+            raise ValueError(f"{name} has {x.shape[0]} rows, the states {q.shape[0]}")
+
+    def __repr__(self) -> str:
+        return f"Arm({self.params})"

@@ -1,0 +1,160 @@
+"""The bioreactor (SPEC §5.2; 002 §3.1, its Figs. 4–6): a continuous-flow stirred-tank reactor.
+
+Cell mass ``c₁`` and substrate conversion ``c₂`` (dimensionless), controls ``u`` (flow rate) and
+``v`` (the feed that raises the substrate concentration)::
+
+    ċ₁ = −c₁ (u + v) + c₁ (1 − c₂) e^{c₂/γ}
+    ċ₂ = −c₂ (u + v) + S v + c₁ (1 − c₂) e^{c₂/γ} (1 + β) / (1 + β − c₂)
+
+With ``v = 0`` this is Ungar's benchmark. As a control-affine plant ``ċ = b(c) + A(c) (u, v)``
+with ``A(c) = [[−c₁, −c₁], [−c₂, S − c₂]]``, ``det A = −S c₁``: invertible wherever there are
+cells, so the inverse model is exact there. ``γ`` enters only ``b``: a model with a wrong ``γ̂`` is
+an *additive* perturbation of the inverse dynamics (002 §3.1), which SDS compensates.
+
+Equilibria: with ``g(c₂) = (1 − c₂) e^{c₂/γ}``, a state with cells is at rest iff ``u + v = g(c₂)``
+and ``c₁ = (c₂ g − S v)(1 + β − c₂) / (g (1 + β))``. Along this branch (for fixed ``v``) the
+Jacobian's trace changes sign at a Hopf bifurcation; :meth:`Bioreactor.hopf` finds it.
+
+Example:
+    >>> import torch
+    >>> reactor = Bioreactor()
+    >>> u = reactor.equilibrium_controls(torch.tensor([[0.1287, 0.8688]], dtype=torch.float64))
+    >>> [round(x, 4) for x in u[0].tolist()]  # the chapter's first set point: (0.8012, 0.0005)
+    [0.8012, 0.0005]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from scipy.optimize import brentq
+from torch import Tensor
+
+from pda import _checks
+from sensorimotor.plants.base import Plant
+
+
+@dataclass(frozen=True)
+class BioreactorParams:
+    """The constants of 002 eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``."""
+
+    beta: float = 0.02
+    gamma: float = 0.48
+    S: float = 1.0
+
+    def __post_init__(self):
+        for name in ("beta", "gamma", "S"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"bioreactor parameter {name} must be finite and positive, got {value}")
+
+
+@dataclass(frozen=True)
+class Hopf:
+    """A Hopf point on the equilibrium branch: controls ``(u, v)``, state ``c = (c₁, c₂)``, and the
+    angular frequency ``ω`` of the oscillation born there (rad/s)."""
+
+    u: float
+    v: float
+    c: tuple[float, float]
+    frequency: float
+
+
+class Bioreactor(Plant):
+    """The bioreactor on ``c ∈ [0.001, 1] × [0, 1]``, controls ``(u, v) (B, 2)``.
+
+    Args:
+        params: the constants (default: ``β = 0.02, γ = 0.48, S = 1``).
+    """
+
+    state_dim = 2
+    control_dim = 2
+
+    def __init__(self, params: BioreactorParams | None = None):
+        self.params = BioreactorParams() if params is None else params
+        if not isinstance(self.params, BioreactorParams):
+            raise TypeError(f"params must be BioreactorParams, got {type(self.params).__name__}")
+        self.low, self.high = torch.tensor([1e-3, 0.0]), torch.tensor([1.0, 1.0])
+
+    def _p(self, params: BioreactorParams | None) -> BioreactorParams:
+        return self.params if params is None else params
+
+    def drift(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """``b(c) (B, 2)``: growth and consumption with no flow."""
+        p = self._p(params)
+        c1, c2 = c[:, 0], c[:, 1]
+        growth = c1 * (1 - c2) * torch.exp(c2 / p.gamma)
+        return torch.stack([growth, growth * (1 + p.beta) / (1 + p.beta - c2)], dim=1)
+
+    def control_matrix(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """``A(c) (B, 2, 2)``, the effect of the controls on ``ċ``."""
+        p = self._p(params)
+        c1, c2 = c[:, 0], c[:, 1]
+        return torch.stack([torch.stack([-c1, -c1], 1), torch.stack([-c2, p.S - c2], 1)], dim=1)
+
+    def dynamics(self, t: float, q: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """``ċ (B, 2)`` for states ``q = c (B, 2)`` and controls ``u = (u, v) (B, 2)``."""
+        self._check(q, u, "controls u")
+        return self.drift(q, params) + (self.control_matrix(q, params) @ u[:, :, None])[..., 0]
+
+    def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """The controls ``(B, 2)`` that give ``ċ = qdot`` at ``c = q``: ``A(c)⁻¹ (ċ − b(c))``."""
+        self._check(q, qdot, "velocity")
+        rhs = qdot - self.drift(q, params)
+        return torch.linalg.solve(self.control_matrix(q, params), rhs[:, :, None])[..., 0]
+
+    def equilibrium_controls(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """``(u*, v*) (B, 2)`` that hold the reactor at rest at ``c (B, 2)``."""
+        return self.inverse(c, torch.zeros_like(c), params)
+
+    def jacobian(self, c: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """``∂ċ/∂c (B, 2, 2)`` at states ``c`` and controls ``u (B, 2)``."""
+        self._check(c, u, "controls u")
+
+        def one(ci: Tensor, ui: Tensor) -> Tensor:
+            return self.drift(ci[None], params)[0] + (self.control_matrix(ci[None], params)[0] @ ui)
+
+        return torch.func.vmap(torch.func.jacrev(one))(c, u)
+
+    def branch(self, c2: Tensor, v: float = 0.0, params: BioreactorParams | None = None) -> tuple[Tensor, Tensor]:
+        """The equilibria with cells at substrate conversions ``c2 (N,)`` for feed ``v``: states
+        ``(N, 2)`` and flow rates ``u (N,)`` (002 §3.1; see the module docstring)."""
+        p = self._p(params)
+        g = (1 - c2) * torch.exp(c2 / p.gamma)
+        c1 = (c2 * g - p.S * v) * (1 + p.beta - c2) / (g * (1 + p.beta))
+        return torch.stack([c1, c2], dim=1), g - v
+
+    def hopf(self, v: float = 0.0, params: BioreactorParams | None = None) -> Hopf:
+        """The Hopf bifurcation on the equilibrium branch for feed ``v``: where the Jacobian's trace
+        crosses zero with a positive determinant, found by Brent's method in float64.
+
+        Raises:
+            ValueError: the branch has no such point for this ``v``.
+        """
+        p = self._p(params)
+
+        def at(c2: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+            state, u = self.branch(c2, v, p)
+            return state, u, self.jacobian(state, torch.stack([u, torch.full_like(u, v)], dim=1), p)
+
+        grid = torch.linspace(1e-3, 1 - 1e-3, 2001, dtype=torch.float64)
+        states, _, jac = at(grid)
+        trace, det = jac.diagonal(dim1=1, dim2=2).sum(1), torch.linalg.det(jac)
+        crossing = (trace[:-1] * trace[1:] < 0) & (det[:-1] > 0) & (states[:-1, 0] > 0) & (states[1:, 0] > 0)
+        if bool(crossing.any()):
+            i = int(crossing.nonzero()[0])
+            c2 = brentq(lambda x: float(at(torch.tensor([x], dtype=torch.float64))[2][0].trace()), grid[i], grid[i + 1])
+            state, u, jac = at(torch.tensor([c2], dtype=torch.float64))
+            return Hopf(float(u), v, tuple(state[0].tolist()), math.sqrt(float(torch.linalg.det(jac[0]))))
+        raise ValueError(f"no Hopf bifurcation on the equilibrium branch with v = {v} for {p}")
+
+    def _check(self, q: Tensor, x: Tensor, name: str) -> None:
+        _checks.as_batch("state c", q, 2)
+        _checks.as_batch(name, x, 2)
+        if x.shape[0] != q.shape[0]:
+            raise ValueError(f"{name} has {x.shape[0]} rows, the states {q.shape[0]}")
+
+    def __repr__(self) -> str:
+        return f"Bioreactor({self.params})"
