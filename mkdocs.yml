@@ -10,6 +10,7 @@ nav:
   - Training the map: training.md
   - Self-organising layer: geometry.md
   - Fig. 4 reproduced: reproduce.md
+  - Bioreactor and arm: plants.md
   - Path planning: planning.md
   - API reference: api.md
 plugins:

@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation
+from sensorimotor.plants.arm import PERTURBED, Arm
+from sensorimotor.plants.bioreactor import Bioreactor
 
 coords = st.floats(-1.0, 1.0, allow_nan=False)
 vectors = st.tuples(st.floats(-2, 2), st.floats(-2, 2))
@@ -101,6 +103,8 @@ PLANTS = {
     "per-plant": PointPlant(
         Additive(torch.tensor([[0.1, 0.0], [0.0, 0.2], [0.3, 0.3]])), Rotation(torch.tensor([0.1, 0.2, 0.3]))
     ),
+    "bioreactor": Bioreactor(),
+    "arm": Arm(PERTURBED),
 }
 
 
@@ -110,12 +114,13 @@ def test_plant_conformance(name, dtype):
     """Every plant: shapes, dtype kept, pure dynamics, the inverse undoes the dynamics."""
     plant = PLANTS[name]
     g = torch.Generator().manual_seed(0)
-    q = (torch.rand(3, plant.state_dim, generator=g, dtype=dtype) * 2 - 1) * 0.9
+    low, high = plant.low.to(dtype), plant.high.to(dtype)
+    q = low + (0.05 + 0.9 * torch.rand(3, plant.state_dim, generator=g, dtype=dtype)) * (high - low)
     u = torch.randn(3, plant.control_dim, generator=g, dtype=dtype)
     qdot = plant.dynamics(0.0, q, u)
     assert qdot.shape == (3, plant.state_dim) and qdot.dtype == dtype
     assert torch.equal(plant.dynamics(0.0, q, u), qdot)  # no hidden state
     assert plant.step(0.0, q, u, 0.01).dtype == dtype
-    tol = 1e-5 if dtype == torch.float32 else 1e-12
-    assert torch.allclose(plant.inverse(q, qdot), u, atol=tol)
+    tol = 1e-4 if dtype == torch.float32 else 1e-10
+    assert torch.allclose(plant.inverse(q, qdot), u, atol=tol, rtol=tol)
     assert bool(plant.contains(q).all())

@@ -30,7 +30,7 @@ import torch
 
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
-from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm
+from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
 from sensorimotor.sds import SDS, computed_torque
 from sensorimotor.tasks import Task
 
@@ -97,13 +97,16 @@ def controller(config: ArmConfig, name: str, gain=None) -> SDS:
     return SDS(model, gain=config.gain if gain is None else gain, differencing=config.differencing)
 
 
-def arm_run(config: ArmConfig, name: str, arm: str, period: float, gain=None, progress: bool = False) -> Run:
-    """One batch of runs of controller ``name`` on arm ``arm`` (``"nominal"|"perturbed"``)."""
-    gains = torch.as_tensor(config.gain if gain is None else gain, dtype=torch.float64).reshape(-1)
-    q0 = torch.tensor([config.theta0 + [0.0, 0.0, 0.0]], dtype=torch.float64).expand(len(gains), 6).contiguous()
+def arm_run(
+    config: ArmConfig, name: str, period: float, arms: list[str], gains: list[float] | None = None, progress=False
+) -> Run:
+    """One batch of runs of controller ``name``: plant ``b`` is arm ``arms[b]`` (``"nominal"`` or
+    ``"perturbed"``) with gain ``gains[b]`` (default: the configured one)."""
+    q0 = torch.tensor([config.theta0 + [0.0, 0.0, 0.0]], dtype=torch.float64).expand(len(arms), 6).contiguous()
+    gain = None if gains is None else torch.tensor(gains, dtype=torch.float64)
     return simulate(
-        Arm(ARMS[arm]),
-        controller(config, name, gains if gain is not None else None),
+        Arm(ArmParams.stack([ARMS[a] for a in arms])),
+        controller(config, name, gain),
         config.task(),
         q0,
         duration=config.duration,
@@ -111,7 +114,7 @@ def arm_run(config: ArmConfig, name: str, arm: str, period: float, gain=None, pr
         substeps=round(period / config.dt),
         integrator=config.integrator,
         progress=progress,
-        desc=f"{name}, {arm}, {period:g} s",
+        desc=f"{name}, {period:g} s",
     )
 
 
@@ -126,8 +129,9 @@ def run_arm(config: ArmConfig, progress: bool = False) -> dict:
     runs: dict = {}
     for name in CONTROLLERS:
         for sampling, period in (("fast", config.fast), ("slow", config.slow)):
-            for arm in ARMS:
-                r = arm_run(config, name, arm, period, progress=progress)[0]
+            batch = arm_run(config, name, period, list(ARMS), progress=progress)
+            for b, arm in enumerate(ARMS):
+                r = batch[b]
                 q = r.q[:, 0].numpy()
                 runs.setdefault(name, {}).setdefault(sampling, {})[arm] = {
                     "t": r.t.tolist(),
@@ -158,7 +162,7 @@ def run_sweep(config: ArmConfig, gains: list[float], progress: bool = False) -> 
     """SDS on the perturbed arm with fast control for each ``λ`` in ``gains`` (one batch): the
     largest distance ``max_t ‖θ(t) − θ_ideal(t)‖`` from the perfectly tracked motion (over the run;
     a plant that ended keeps its last state), the status and the time each run ended."""
-    run = arm_run(config, "sds", "perturbed", config.fast, gain=gains, progress=progress)
+    run = arm_run(config, "sds", config.fast, ["perturbed"] * len(gains), gains, progress)
     ideal = ideal_trajectory(config, run.t.numpy())
     deviation = np.linalg.norm(run.q[:, :, :3].numpy() - ideal[:, None], axis=2)
     return {

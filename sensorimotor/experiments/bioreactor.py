@@ -86,23 +86,19 @@ def schedule(config: BioreactorConfig) -> Schedule:
     return Schedule(tuple((i * config.phase, Task.hold(c, config.field_gain)) for i, c in enumerate(config.setpoints)))
 
 
-def _simulate(
-    config: BioreactorConfig, gamma: float, gain, progress: bool, desc: str, hold: float | None = None
-) -> Run:
+def _simulate(config: BioreactorConfig, gammas: list[float], gains: list[float], progress: bool, desc: str, hold=None):
+    """One batch: plant ``b`` runs SDS with gain ``gains[b]`` around a model with ``γ̂ = gammas[b]``."""
     hold = config.hold if hold is None else hold
-    plant = Bioreactor()
-    gains = torch.as_tensor(gain, dtype=torch.float64)
-    q0 = torch.tensor([config.start], dtype=torch.float64).expand(max(gains.numel(), 1), 2)
-    controller = SDS(AnalyticModel(Bioreactor(BioreactorParams(gamma=gamma))), gain=gains.reshape(-1))
-    steps = round(hold / config.dt)
+    q0 = torch.tensor([config.start], dtype=torch.float64).expand(len(gains), 2).contiguous()
+    model = AnalyticModel(Bioreactor(BioreactorParams(gamma=torch.tensor(gammas, dtype=torch.float64))))
     return simulate(
-        plant,
-        controller,
+        Bioreactor(),
+        SDS(model, gain=torch.tensor(gains, dtype=torch.float64)),
         schedule(config),
-        q0.contiguous(),
+        q0,
         duration=config.phase * len(config.setpoints),
         period=hold,
-        substeps=steps,
+        substeps=round(hold / config.dt),
         integrator=config.integrator,
         progress=progress,
         desc=desc,
@@ -151,8 +147,11 @@ def run_bioreactor(config: BioreactorConfig, progress: bool = False) -> dict:
         "approx_feedforward": (config.gamma_model, 0.0),
     }
     plant, results = Bioreactor(), {"parameters": {**asdict(config), "gamma": gamma, "gamma_model": config.gamma_model}}
-    for name, (g, lam) in settings.items():
-        run = _simulate(config, g, [lam], progress, name)[0]
+    batch = _simulate(
+        config, [g for g, _ in settings.values()], [lam for _, lam in settings.values()], progress, "runs"
+    )
+    for b, name in enumerate(settings):
+        run = batch[b]
         # the last sample ends the run: no control is applied from it
         t, c, u = run.t.numpy()[:-1], run.q[:-1, 0].numpy(), run.u[:-1, 0].numpy()
         target = targets(config, t)
@@ -165,13 +164,15 @@ def run_bioreactor(config: BioreactorConfig, progress: bool = False) -> dict:
             "ideal_controls": ideal.tolist(),
             "summary": _summary(config, t, c, u),
         }
-    approx = _simulate(config, config.gamma_model, config.sweep, progress, "λ sweep", config.sweep_hold)
-    perfect = _simulate(config, gamma, config.sweep, progress, "λ sweep, perfect model", config.sweep_hold)
+    n = len(config.sweep)
+    both = _simulate(
+        config, [config.gamma_model] * n + [gamma] * n, config.sweep * 2, progress, "λ sweep", config.sweep_hold
+    )
     results["lambda_sweep"] = {
         "gain": config.sweep,
         "hold": config.sweep_hold,
-        "max_deviation": (approx.q - perfect.q).norm(dim=2).max(0).values.tolist(),
-        "rms_tracking_error": np.sqrt((tracking_error(config, approx) ** 2).mean(0)).tolist(),
+        "max_deviation": (both.q[:, :n] - both.q[:, n:]).norm(dim=2).max(0).values.tolist(),
+        "rms_tracking_error": np.sqrt((tracking_error(config, both)[:, :n] ** 2).mean(0)).tolist(),
     }
     hopf = plant.hopf(v=0.0)
     results["hopf"] = {"u": hopf.u, "v": hopf.v, "c": list(hopf.c), "frequency": hopf.frequency}

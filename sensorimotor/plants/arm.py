@@ -36,12 +36,13 @@ import torch
 from torch import Tensor
 
 from pda import _checks
-from sensorimotor.plants.base import Plant
+from sensorimotor.plants.base import Plant, constant, constants_like
 
 
 @dataclass(frozen=True)
 class ArmParams:
-    """Physical constants of the arm (SPEC §5.3; 002 §3.2)."""
+    """Physical constants of the arm (SPEC §5.3; 002 §3.2): numbers, or ``(B,)`` tensors, one per
+    plant of a batch (:meth:`stack`)."""
 
     J: float = 0.5  # base inertia, kg m²
     M1: float = 10.0  # elbow mass, kg
@@ -53,9 +54,12 @@ class ArmParams:
 
     def __post_init__(self):
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not (math.isfinite(value) and (value > 0 or (f.name in ("k", "g") and value == 0))):
-                raise ValueError(f"arm parameter {f.name} must be finite and positive (k and g may be 0), got {value}")
+            object.__setattr__(self, f.name, constant(f.name, getattr(self, f.name), zero=f.name in ("k", "g")))
+
+    @staticmethod
+    def stack(arms: list[ArmParams]) -> ArmParams:
+        """One batch of arms: every constant becomes a ``(B,)`` tensor."""
+        return ArmParams(**{f.name: torch.tensor([getattr(a, f.name) for a in arms]) for f in fields(ArmParams)})
 
     def scaled(self, factor: float) -> ArmParams:
         """The same arm with the inertial parameters ``J, M₁, M₂`` times ``factor``: ``φ₀`` scales by it,
@@ -66,6 +70,11 @@ class ArmParams:
 #: The chapter's nominal arm and its perturbation (doubled masses, heavier base, more friction).
 NOMINAL = ArmParams()
 PERTURBED = ArmParams(J=0.75, M1=20.0, M2=20.0, k=30.0)
+
+
+def _per_row(x: float | Tensor) -> float | Tensor:
+    """A constant ready to multiply ``(B, 3)`` rows."""
+    return x[:, None] if isinstance(x, Tensor) else x
 
 
 class Arm(Plant):
@@ -89,12 +98,12 @@ class Arm(Plant):
         self.low = torch.tensor([-math.pi] * 3 + [-max_speed] * 3)
         self.high = -self.low
 
-    def _p(self, params: ArmParams | None) -> ArmParams:
-        return self.params if params is None else params
+    def _p(self, params: ArmParams | None, like: Tensor) -> ArmParams:
+        return constants_like(self.params if params is None else params, like)
 
     def inertia(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
-        p = self._p(params)
+        p = self._p(params, theta)
         c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
         reach = p.L1 * c2 + p.L2 * c3
         m = theta.new_zeros(theta.shape[0], 3, 3)
@@ -106,7 +115,7 @@ class Arm(Plant):
 
     def gravity(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``G(θ) = ∂P/∂θ (B, 3)``."""
-        p = self._p(params)
+        p = self._p(params, theta)
         g2 = p.g * (p.M1 + p.M2) * p.L1 * theta[:, 1].cos()
         g3 = p.g * p.M2 * p.L2 * theta[:, 2].cos()
         return torch.stack([torch.zeros_like(g2), g2, g3], dim=1)
@@ -114,7 +123,7 @@ class Arm(Plant):
     def bias(self, theta: Tensor, omega: Tensor, params: ArmParams | None = None) -> Tensor:
         """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``,
         and gravity."""
-        p = self._p(params)
+        p = self._p(params, theta)
         s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
         reach = p.L1 * c2 + p.L2 * c3
         dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)  # ∂M₁₁/∂θ₂
@@ -141,16 +150,17 @@ class Arm(Plant):
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
         """``q̇ = (θ̇, M⁻¹(u − V(θ, θ̇) − k θ̇)) (B, 6)`` for ``q (B, 6)``, torques ``u (B, 3)``."""
         self._check(q, u, "torques u")
-        p = self._p(params)
+        p = self._p(params, q)
         theta, omega = q[:, :3], q[:, 3:]
-        rhs = u - self.bias(theta, omega, p) - p.k * omega
+        rhs = u - self.bias(theta, omega, p) - _per_row(p.k) * omega
         return torch.cat([omega, torch.linalg.solve(self.inertia(theta, p), rhs)], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""
-        p = self._p(params)
+        p = self._p(params, q)
         theta, omega = q[:, :3], q[:, 3:]
-        return self.simplified_inverse(q, qdot, p) + self.bias(theta, omega, p) - self.gravity(theta, p) + p.k * omega
+        friction = _per_row(p.k) * omega
+        return self.simplified_inverse(q, qdot, p) + self.bias(theta, omega, p) - self.gravity(theta, p) + friction
 
     def control_matrix(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
         """``∂θ̈/∂u = M(θ)⁻¹ (B, 3, 3)``."""
@@ -158,7 +168,7 @@ class Arm(Plant):
 
     def energy(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
         """``T + P (B,)``, kinetic plus potential energy in joules."""
-        p = self._p(params)
+        p = self._p(params, q)
         theta, omega = q[:, :3], q[:, 3:]
         kinetic = 0.5 * (omega[:, None, :] @ self.inertia(theta, p) @ omega[:, :, None])[:, 0, 0]
         height = (p.M1 + p.M2) * p.L1 * theta[:, 1].sin() + p.M2 * p.L2 * theta[:, 2].sin()
@@ -166,7 +176,7 @@ class Arm(Plant):
 
     def forward_kinematics(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """Cartesian positions ``(B, 2, 3)`` of the elbow and the end, base pivot at the origin, z up."""
-        p = self._p(params)
+        p = self._p(params, theta)
         r1, z1 = p.L1 * theta[:, 1].cos(), p.L1 * theta[:, 1].sin()
         r2, z2 = r1 + p.L2 * theta[:, 2].cos(), z1 + p.L2 * theta[:, 2].sin()
         c1, s1 = theta[:, 0].cos(), theta[:, 0].sin()

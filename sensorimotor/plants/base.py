@@ -9,13 +9,43 @@ analytic model as well as with the PDA network.
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
+from dataclasses import fields
 from typing import Any
 
 import torch
 from torch import Tensor
 
 from pda import _checks
+
+
+def constant(name: str, value, zero: bool = False) -> float | Tensor:
+    """A plant constant: a number, or ``(B,)`` one per plant; finite and positive (or 0 if ``zero``).
+
+    Returns a float, or a float64 tensor ``(B,)``.
+    """
+    t = torch.as_tensor(value, dtype=torch.float64)
+    ok = t.ndim <= 1 and t.numel() > 0 and bool(torch.isfinite(t).all()) and bool(((t > 0) | (zero & (t == 0))).all())
+    if not ok:
+        allowed = "finite and >= 0" if zero else "finite and positive"
+        raise ValueError(f"plant constant {name} must be {allowed}, a number or (B,) one per plant; got {value}")
+    return float(t) if t.ndim == 0 else t
+
+
+def constants_like(params, like: Tensor):
+    """``params`` (a dataclass of constants) with its per-plant tensors on ``like``'s device and
+    dtype, after checking that they have one value per row of ``like (B, ·)``."""
+    moved = params
+    for f in fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, Tensor):
+            if value.shape[0] != like.shape[0]:
+                raise ValueError(f"{f.name} is given for {value.shape[0]} plants, the states for {like.shape[0]}")
+            if moved is params:
+                moved = copy.copy(params)  # already checked: no second validation
+            object.__setattr__(moved, f.name, value.to(like))
+    return moved
 
 
 class Plant(ABC):

@@ -33,12 +33,13 @@ from scipy.optimize import brentq
 from torch import Tensor
 
 from pda import _checks
-from sensorimotor.plants.base import Plant
+from sensorimotor.plants.base import Plant, constant, constants_like
 
 
 @dataclass(frozen=True)
 class BioreactorParams:
-    """The constants of 002 eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``."""
+    """The constants of 002 eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``;
+    numbers, or ``(B,)`` tensors, one per plant of a batch."""
 
     beta: float = 0.02
     gamma: float = 0.48
@@ -46,9 +47,7 @@ class BioreactorParams:
 
     def __post_init__(self):
         for name in ("beta", "gamma", "S"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"bioreactor parameter {name} must be finite and positive, got {value}")
+            object.__setattr__(self, name, constant(name, getattr(self, name)))
 
 
 @dataclass(frozen=True)
@@ -78,19 +77,19 @@ class Bioreactor(Plant):
             raise TypeError(f"params must be BioreactorParams, got {type(self.params).__name__}")
         self.low, self.high = torch.tensor([1e-3, 0.0]), torch.tensor([1.0, 1.0])
 
-    def _p(self, params: BioreactorParams | None) -> BioreactorParams:
-        return self.params if params is None else params
+    def _p(self, params: BioreactorParams | None, like: Tensor) -> BioreactorParams:
+        return constants_like(self.params if params is None else params, like)
 
     def drift(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``b(c) (B, 2)``: growth and consumption with no flow."""
-        p = self._p(params)
+        p = self._p(params, c)
         c1, c2 = c[:, 0], c[:, 1]
         growth = c1 * (1 - c2) * torch.exp(c2 / p.gamma)
         return torch.stack([growth, growth * (1 + p.beta) / (1 + p.beta - c2)], dim=1)
 
     def control_matrix(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``A(c) (B, 2, 2)``, the effect of the controls on ``ċ``."""
-        p = self._p(params)
+        p = self._p(params, c)
         c1, c2 = c[:, 0], c[:, 1]
         return torch.stack([torch.stack([-c1, -c1], 1), torch.stack([-c2, p.S - c2], 1)], dim=1)
 
@@ -120,8 +119,8 @@ class Bioreactor(Plant):
 
     def branch(self, c2: Tensor, v: float = 0.0, params: BioreactorParams | None = None) -> tuple[Tensor, Tensor]:
         """The equilibria with cells at substrate conversions ``c2 (N,)`` for feed ``v``: states
-        ``(N, 2)`` and flow rates ``u (N,)`` (002 §3.1; see the module docstring)."""
-        p = self._p(params)
+        ``(N, 2)`` and flow rates ``u (N,)`` (002 §3.1; see the module docstring); shared constants only."""
+        p = self._scalar(params)
         g = (1 - c2) * torch.exp(c2 / p.gamma)
         c1 = (c2 * g - p.S * v) * (1 + p.beta - c2) / (g * (1 + p.beta))
         return torch.stack([c1, c2], dim=1), g - v
@@ -131,9 +130,9 @@ class Bioreactor(Plant):
         crosses zero with a positive determinant, found by Brent's method in float64.
 
         Raises:
-            ValueError: the branch has no such point for this ``v``.
+            ValueError: the branch has no such point for this ``v``, or the constants are per plant.
         """
-        p = self._p(params)
+        p = self._scalar(params)
 
         def at(c2: Tensor) -> tuple[Tensor, Tensor, Tensor]:
             state, u = self.branch(c2, v, p)
@@ -149,6 +148,12 @@ class Bioreactor(Plant):
             state, u, jac = at(torch.tensor([c2], dtype=torch.float64))
             return Hopf(float(u), v, tuple(state[0].tolist()), math.sqrt(float(torch.linalg.det(jac[0]))))
         raise ValueError(f"no Hopf bifurcation on the equilibrium branch with v = {v} for {p}")
+
+    def _scalar(self, params: BioreactorParams | None) -> BioreactorParams:
+        p = self.params if params is None else params
+        if any(isinstance(getattr(p, n), Tensor) for n in ("beta", "gamma", "S")):
+            raise ValueError("equilibrium branches and Hopf points need shared constants, not one per plant")
+        return p
 
     def _check(self, q: Tensor, x: Tensor, name: str) -> None:
         _checks.as_batch("state c", q, 2)
