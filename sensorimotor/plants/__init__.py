@@ -1,12 +1,17 @@
-"""Plants: dynamics ``q̇ = f(t, q, u, params)``, state-space bounds, and an exact inverse model."""
+"""Plants: dynamics ``q̇ = f(t, q, u, params)``, state-space bounds, and an exact inverse model.
+
+The point plant (000 §5), the bioreactor (002 §3.1) and the 3-joint arm (002 §3.2).
+"""
 
 import math
 from collections.abc import Callable
 
+from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
 from sensorimotor.plants.base import Plant
+from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.plants.point import Additive, PointPlant, RadialRotation, Rotation, rotate
 
-#: Plants by name, for the command line: a constructor each.
+#: The 2-D plants by name, for ``pda train --plant``: a constructor each.
 PLANTS: dict[str, Callable[[], Plant]] = {
     "point": PointPlant,
     "point-rotated": lambda: PointPlant(Rotation(math.pi / 4)),
@@ -21,4 +26,19 @@ def make_plant(name: str) -> Plant:
     return PLANTS[name]()
 
 
-__all__ = ["PLANTS", "Additive", "Plant", "PointPlant", "RadialRotation", "Rotation", "make_plant", "rotate"]
+__all__ = [
+    "NOMINAL",
+    "PERTURBED",
+    "PLANTS",
+    "Additive",
+    "Arm",
+    "ArmParams",
+    "Bioreactor",
+    "BioreactorParams",
+    "Plant",
+    "PointPlant",
+    "RadialRotation",
+    "Rotation",
+    "make_plant",
+    "rotate",
+]
