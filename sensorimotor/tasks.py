@@ -57,7 +57,7 @@ class Task:
         for name in ("velocity_field", "goal"):
             value = getattr(self, name)
             if value is not None:
-                value = torch.as_tensor(value, dtype=torch.get_default_dtype())
+                value = torch.as_tensor(value, dtype=torch.float64)  # kept exact; cast to the states' dtype in use
                 _checks.as_batch(name, value.reshape(1, -1))
                 object.__setattr__(self, name, value.reshape(-1))
         if not (0 < self.speed < math.inf and (self.tolerance is None or 0 < self.tolerance < math.inf)):
@@ -84,13 +84,13 @@ class Task:
     @classmethod
     def track(cls, velocity: Tensor | list[float]) -> Task:
         """Track the constant speed field ``v(q) = velocity`` (000 §5.3–5.4)."""
-        return cls(velocity_field=torch.as_tensor(velocity, dtype=torch.get_default_dtype()))
+        return cls(velocity_field=torch.as_tensor(velocity, dtype=torch.float64))
 
     @classmethod
     def reach(cls, goal: Tensor | list[float], speed: float = 1.0, tolerance: float | None = 0.05, **kwargs) -> Task:
         """Move to ``goal`` at ``speed`` (000 §5.5), optionally around ``obstacles``; ``gain`` and
         ``acceleration_gain`` choose the proportional or the second-order field instead."""
-        goal = torch.as_tensor(goal, dtype=torch.get_default_dtype())
+        goal = torch.as_tensor(goal, dtype=torch.float64)
         return cls(goal=goal, speed=speed, tolerance=tolerance, **kwargs)
 
     @classmethod
