@@ -101,6 +101,13 @@ def _spectra(plant: Plant, model: Plant, q: Tensor) -> tuple[Tensor, Tensor]:
     return torch.linalg.eigvalsh(d + d.transpose(1, 2)), torch.linalg.eigvals(d).real.min(dim=1).values
 
 
+def _box(plant: Plant) -> tuple[Tensor, Tensor]:
+    low, high = plant.low.clone().to(torch.float64), plant.high.clone().to(torch.float64)
+    if plant.actuated != slice(None):
+        low[plant.actuated] = high[plant.actuated] = 0.0
+    return low, high
+
+
 def sign_properness(
     plant: Plant,
     model: Plant,
@@ -110,9 +117,11 @@ def sign_properness(
     seed: int = 0,
     batch: int = 4096,
 ) -> SignProperness:
-    """Estimate ``Λ`` over ``samples`` states drawn uniformly from ``[low, high]`` (default: the
-    plant's state space) by a generator seeded with ``seed``, then refine the smallest by L-BFGS-B
-    within the box.
+    """Estimate ``Λ`` over ``samples`` states drawn uniformly from ``[low, high]`` by a generator
+    seeded with ``seed``, then refine the smallest by L-BFGS-B within the box.
+
+    The default box is the plant's state space; for a mechanical plant (state ``(θ, θ̇)``, controls
+    acting on ``θ̈``) the speeds are held at 0, since ``M(θ)⁻¹`` does not depend on them.
 
     Raises:
         ValueError: ``samples < 1``, a box of the wrong size or empty, or plant and model that
@@ -125,8 +134,9 @@ def sign_properness(
         )
     if not (isinstance(samples, int) and samples >= 1):
         raise ValueError(f"samples must be a positive integer, got {samples}")
-    low = (plant.low if low is None else torch.as_tensor(low)).to(torch.float64)
-    high = (plant.high if high is None else torch.as_tensor(high)).to(torch.float64)
+    default_low, default_high = _box(plant)
+    low = (default_low if low is None else torch.as_tensor(low)).to(torch.float64)
+    high = (default_high if high is None else torch.as_tensor(high)).to(torch.float64)
     if low.shape != (plant.state_dim,) or high.shape != low.shape or not bool((low <= high).all()):
         raise ValueError(
             f"the box needs low <= high, both ({plant.state_dim},); got {low.tolist()} and {high.tolist()}"
@@ -152,15 +162,12 @@ def payload_sweep(masses: list[float], samples: int = 4000, seed: int = 0) -> di
     """000 Appendix C: the arm picking up or releasing a payload, end mass ``M₂ → M`` against a
     model of the nominal arm. For each ``M``: ``Λ``, the largest eigenvalue, and ``M·Λ``.
 
-    The joint angles are sampled over ``[−π, π]³`` (``D`` does not depend on the speeds)."""
+    The joint angles are sampled over ``[−π, π]³``."""
     if not masses or min(masses) <= 0:
         raise ValueError(f"payload masses must be positive, got {masses}")
-    model = Arm(NOMINAL)
-    low, high = model.low.clone(), model.high.clone()
-    low[3:] = high[3:] = 0.0
-    rows = []
+    model, rows = Arm(NOMINAL), []
     for mass in masses:
-        r = sign_properness(Arm(replace(NOMINAL, M2=mass)), model, samples, low, high, seed)
+        r = sign_properness(Arm(replace(NOMINAL, M2=mass)), model, samples, seed=seed)
         rows.append({"mass": mass, **r.to_dict(), "mass_times_smallest": mass * r.perturbation_smallest})
     return {"model_M2": NOMINAL.M2, "rows": rows}
 

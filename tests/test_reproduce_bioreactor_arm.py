@@ -1,6 +1,8 @@
 """``pda reproduce bioreactor`` and ``pda reproduce arm``: the files, their structure, and the
 chapter's claims (002 §3; SPEC §5.2–5.3)."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -9,18 +11,34 @@ import pytest
 from sensorimotor.cli import main
 
 
+def reproduce(figure: str, out) -> dict:
+    """Run ``pda reproduce FIGURE --json``; returns the printed summary."""
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["reproduce", figure, "--out", str(out), "--no-progress", "--json"]) == 0
+    return json.loads(printed.getvalue())
+
+
 @pytest.fixture(scope="module")
 def bioreactor(tmp_path_factory):
     out = tmp_path_factory.mktemp("bioreactor")
-    assert main(["reproduce", "bioreactor", "--out", str(out), "--no-progress"]) == 0
-    return out, json.loads((out / "bioreactor.json").read_text())
+    summary = reproduce("bioreactor", out)
+    results = json.loads((out / "bioreactor.json").read_text())
+    assert summary["approx_feedback"] == results["approx_feedback"]["summary"]
+    assert summary["lambda_sweep"] == results["lambda_sweep"]
+    return out, results
 
 
 @pytest.fixture(scope="module")
 def arm(tmp_path_factory):
     out = tmp_path_factory.mktemp("arm")
-    assert main(["reproduce", "arm", "--out", str(out), "--no-progress"]) == 0
-    return out, json.loads((out / "arm.json").read_text())
+    summary = reproduce("arm", out)
+    results = json.loads((out / "arm.json").read_text())
+    for controller, runs in results["runs"].items():
+        for sampling, arms in runs.items():
+            for plant, run in arms.items():
+                assert summary[controller][sampling][plant]["final_theta"] == run["final_theta"]
+    return out, results
 
 
 def error_percent(run):
@@ -65,7 +83,7 @@ def test_bioreactor_error_shrinks_as_the_gain_grows(bioreactor):
 
 def test_arm_files_and_structure(arm):
     out, r = arm
-    for name in ("arm.png", "arm_lambda.png"):
+    for name in ("arm.png", "arm_poses.png", "arm_lambda.png"):
         assert (out / name).stat().st_size > 20_000
     assert r["theta_d"] == pytest.approx([0.1044, 1.1156, 0.6828])
     for controller in ("sds", "computed_torque"):

@@ -117,7 +117,7 @@ def _arm(args, p: Parser):
         for name, runs in results["runs"].items()
     }
     summary["lambda_sweep"] = results["lambda_sweep"]
-    return summary, arm.table(results), ("arm.png", "arm_lambda.png", "arm.json")
+    return summary, arm.table(results), ("arm.png", "arm_poses.png", "arm_lambda.png", "arm.json")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -208,6 +208,37 @@ def plot_arm(results: dict):
     return fig
 
 
+def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
+    """The arm in its vertical plane (horizontal reach against height), every ``every`` seconds of the
+    first 2.5 s, under SDS and computed torque, nominal and perturbed; the goal pose dashed."""
+    import matplotlib.pyplot as plt
+
+    arm = Arm()  # the lengths are the same for every parameter set
+
+    def links(theta):
+        points = arm.forward_kinematics(torch.as_tensor(theta, dtype=torch.float64)).numpy()
+        reach = np.hypot(points[..., 0], points[..., 1])
+        return np.stack([np.zeros(len(points)), reach[:, 0], reach[:, 1]], 1), np.concatenate(
+            [np.zeros((len(points), 1)), points[..., 2]], 1
+        )
+
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.8), sharex=True, sharey=True, constrained_layout=True)
+    goal_r, goal_z = links([results["theta_d"]])
+    for ax, (name, plant) in zip(axes, ((c, a) for c in ("sds", "computed_torque") for a in ARMS)):
+        r = results["runs"][name][sampling][plant]
+        t, theta = np.array(r["t"]), np.array(r["theta"])
+        keep = [int(np.argmin(np.abs(t - x))) for x in np.arange(0, min(t[-1], 2.5) + 1e-9, every)]
+        rs, zs = links(theta[keep])
+        for i, (x, z) in enumerate(zip(rs, zs)):
+            ax.plot(x, z, "o-", color=plt.cm.viridis(i / max(len(keep) - 1, 1)), lw=1.5, ms=3)
+        ax.plot(goal_r[0], goal_z[0], "k--", lw=1, label="θ_d")
+        ax.set(title=f"{_LABELS[name]}, {plant}", xlabel="horizontal reach, m", aspect="equal")
+    axes[0].set_ylabel("height, m")
+    axes[0].legend(loc="lower left")
+    fig.suptitle(f"The arm every {every:g} s of its first 2.5 s (dark → light), {sampling} sampling")
+    return fig
+
+
 def plot_sweep(sweep: dict):
     """The λ sweep: the largest distance of SDS on the perturbed arm from the perfectly tracked
     motion, against λ; runs that did not reach
@@ -247,7 +278,7 @@ def table(results: dict) -> str:
 
 
 def reproduce(config: ArmConfig, out: Path, sweep: list[float] | None = None, progress: bool = True) -> dict:
-    """Run, then write ``arm.png``, ``arm_lambda.png`` and ``arm.json`` to ``out``."""
+    """Run, then write ``arm.png``, ``arm_poses.png``, ``arm_lambda.png`` and ``arm.json`` to ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -255,6 +286,10 @@ def reproduce(config: ArmConfig, out: Path, sweep: list[float] | None = None, pr
 
     results = run_arm(config, progress)
     results["lambda_sweep"] = run_sweep(config, sweep or [3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 150.0], progress)
-    figures = {"arm.png": plot_arm(results), "arm_lambda.png": plot_sweep(results["lambda_sweep"])}
+    figures = {
+        "arm.png": plot_arm(results),
+        "arm_poses.png": plot_poses(results),
+        "arm_lambda.png": plot_sweep(results["lambda_sweep"]),
+    }
     write_outputs(out, figures, {"arm.json": results})
     return results
