@@ -2,6 +2,7 @@
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from hypothesis import strategies as st
 
 from sensorimotor.cli import main
 from sensorimotor.plants import PointPlant, RadialRotation, Rotation
-from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm
+from sensorimotor.plants.arm import NOMINAL, Arm
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.sign_properness import payload_sweep, perturbation, sign_properness
 
@@ -56,9 +57,14 @@ def test_payload_against_numpy_on_the_stretched_arm(mass):
 
 
 def test_perturbation_matrix_of_the_arm_is_the_inertia_ratio():
+    """``Â = D A`` with ``A = M⁻¹``: ``D = M_M⁻¹ M`` (a payload change, so the two do not commute)."""
     q = torch.tensor([[0.1, 0.4, 0.9, 0.0, 0.0, 0.0]], dtype=torch.float64)
-    expected = torch.linalg.solve(Arm(PERTURBED).inertia(q[:, :3]), Arm(NOMINAL).inertia(q[:, :3]))
-    torch.testing.assert_close(perturbation(Arm(PERTURBED), Arm(NOMINAL), q), expected)
+    heavy = Arm(replace(NOMINAL, M2=40.0))
+    expected = torch.linalg.solve(heavy.inertia(q[:, :3]), Arm(NOMINAL).inertia(q[:, :3]))
+    d = perturbation(heavy, Arm(NOMINAL), q)
+    torch.testing.assert_close(d, expected)
+    torch.testing.assert_close(d @ Arm(NOMINAL).control_matrix(q), heavy.control_matrix(q))  # Â = D A
+    assert not torch.allclose(d, d.transpose(1, 2))
 
 
 def test_sampling_is_seeded_and_bad_input_is_refused():
