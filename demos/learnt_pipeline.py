@@ -22,11 +22,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from pda import PDAController  # noqa: E402
-from pda._files import atomic_write_all  # noqa: E402
 from pda.plotting import plot_geometry  # noqa: E402
 from pda.retina import Retina  # noqa: E402
 from pda.self_organisation import SelfOrganisingLayer  # noqa: E402
-from sensorimotor.io import dump_json  # noqa: E402
+from sensorimotor.io import write_outputs  # noqa: E402
 from sensorimotor.loop import simulate  # noqa: E402
 from sensorimotor.maps.grid import GridMap  # noqa: E402
 from sensorimotor.models import PDAModel  # noqa: E402
@@ -94,12 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
     axes[2].set(xlim=(-1, 1), ylim=(-1, 1), aspect="equal", title="wall map, goal straight behind it")
     for ax in axes[1:]:
         ax.legend(loc="lower right", fontsize=8)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_all([
-        (args.out / "learnt_pipeline.png", lambda tmp: fig.savefig(tmp, dpi=90, format="png")),
-        (args.out / "learnt_pipeline.json", lambda tmp: dump_json(tmp, summary)),
-    ])  # fmt: skip
-    plt.close(fig)
+    write_outputs(args.out, {"learnt_pipeline.png": fig}, {"learnt_pipeline.json": summary}, dpi=90)
     for name, s in summary.items():
         print(f"{name:15s} Fig. 4c: {s['fig4c']['status']} in {s['fig4c']['time']:.2f} s; "
               f"wall map: {s['wall']['status']}, {s['wall']['length']:.1f} cells")  # fmt: skip

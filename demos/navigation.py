@@ -23,9 +23,8 @@ from scipy import ndimage  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from pda import PDAController  # noqa: E402
-from pda._files import atomic_write_all  # noqa: E402
 from pda.checkpoint import load  # noqa: E402
-from sensorimotor.io import dump_json  # noqa: E402
+from sensorimotor.io import write_outputs  # noqa: E402
 from sensorimotor.maps.grid import GridMap  # noqa: E402
 from sensorimotor.maps.procedural import make_map  # noqa: E402
 from sensorimotor.navigation import navigate  # noqa: E402
@@ -87,12 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
         "flow_steering_at_the_wall": _short(flow.summary()),
         "committed_path": [_short(r.summary()) | {"map": r.frame.grid.name} for r in runs],
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_all([
-        (args.out / "navigation.png", lambda tmp: fig.savefig(tmp, dpi=90, format="png")),
-        (args.out / "navigation.json", lambda tmp: dump_json(tmp, summary)),
-    ])  # fmt: skip
-    plt.close(fig)
+    write_outputs(args.out, {"navigation.png": fig}, {"navigation.json": summary}, dpi=90)
     reached = sum(r["status"] == "reached goal" for r in summary["committed_path"])
     print(f"flow steering at the wall: {summary['flow_steering_at_the_wall']['status']}")
     revisits = [r["revisits"] for r in summary["committed_path"]]

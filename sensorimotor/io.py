@@ -22,16 +22,17 @@ def write_json(path: str | Path, data) -> Path:
     return atomic_write(path, lambda tmp: dump_json(tmp, data))
 
 
-def write_outputs(out: str | Path, figures: dict, data: dict) -> list[Path]:
-    """Write matplotlib ``figures`` as PNG and ``data`` as JSON into ``out``, all or none, then
-    close the figures. Keys are file names; a value that is not JSON fails before anything is written."""
+def write_outputs(out: str | Path, figures: dict, data: dict, dpi: int = 110) -> list[Path]:
+    """Write matplotlib ``figures`` as PNG (at ``dpi``) and ``data`` as JSON into ``out``, all or
+    none, then close the figures. Keys are file names; a value that is not JSON fails before
+    anything is written."""
     import matplotlib.pyplot as plt
 
     for value in data.values():
         json.dumps(value, allow_nan=False)
     out = Path(out)
     files = [
-        (out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png")) for name, fig in figures.items()
+        (out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi, format="png")) for name, fig in figures.items()
     ]
     files += [(out / name, lambda tmp, value=value: dump_json(tmp, value)) for name, value in data.items()]
     try:

@@ -189,7 +189,7 @@ def simulate(
     if integrator not in ("rk4", "euler"):
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4' or 'euler'")
     low, high = plant.low.to(q), plant.high.to(q)
-    for _, phase in task.phases if isinstance(task, Schedule) else ((0.0, task),):
+    for _, phase in task.phases:
         if phase.goal is not None:
             plant.check_state("goal", phase.goal_state(q)[None])
     inside = task.at(0.0).collides(q, low, high)

@@ -108,7 +108,6 @@ class SDS:
         """Start afresh: ``w = 0`` and no previous sample."""
         self.w: Tensor | None = None
         self._previous: tuple[Tensor, Tensor, Tensor] | None = None  # q_{k-1}, Φ(q_{k-1}, v(q_{k-1})), u_{k-1}
-        self.difference: Tensor | None = None  # the latest D
         self.model.reset()
 
     def __call__(self, q: Tensor, period: float, task: Task) -> SDSOutput:
@@ -125,24 +124,24 @@ class SDS:
                 "lower the gain or the control period"
             )
         if self._previous is not None and self._previous[0].shape != q.shape:  # another batch: start afresh
-            self.w = self._previous = self.difference = None
+            self.w = self._previous = None
         if self.learning_rate is not None and self._previous is not None:
             before, _, applied = self._previous
             self.model.learn(before, q, applied, self.learning_rate)  # the total control with its movement
         planned_here, status = self.model.planned(q, task)
         if self.w is None:
             self.w = torch.zeros_like(planned_here)
-            self.difference = torch.zeros_like(planned_here)
+        difference = torch.zeros_like(planned_here)  # D is 0 before the first period was sensed
         if self.feedback and self._previous is not None:
             before, planned, _ = self._previous
             # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
-            self.difference = planned - self.model.experienced(before, q, period)
+            difference = planned - self.model.experienced(before, q, period)
             gain = self.gain.to(q).reshape(-1, 1)
-            self.w = self.w + step * gain * self.difference - period * self.leak * self.w
+            self.w = self.w + step * gain * difference - period * self.leak * self.w
             if self.bound is not None:
                 norm = self.w.norm(dim=1, keepdim=True)
                 self.w = self.w * (self.bound / norm.clamp_min(self.bound))
-        feedforward = planned_here if self.differencing is None else self.differencing * self.difference
+        feedforward = planned_here if self.differencing is None else self.differencing * difference
         self._previous = (q, planned_here, feedforward + self.w)
         return SDSOutput(feedforward + self.w, self.w, feedforward, status)
 

@@ -107,6 +107,11 @@ class Task:
         """The task in force at time ``t``: this one (a :class:`Schedule` switches)."""
         return self
 
+    @property
+    def phases(self) -> tuple[tuple[float, Task], ...]:
+        """``((0, self),)``: a task is a schedule of one phase."""
+        return ((0.0, self),)
+
     def goal_state(self, q: Tensor) -> Tensor:
         """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task."""
         goal = self.goal.to(q)

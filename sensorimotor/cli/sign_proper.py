@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 from sensorimotor.cli._parser import Parser
@@ -42,7 +42,7 @@ def build(plant: str, settings: dict[str, float]):
     if plant == "bioreactor":
         return Bioreactor(BioreactorParams(**settings))
     if plant == "arm":
-        return Arm(ArmParams(**{**NOMINAL.__dict__, **settings}))
+        return Arm(replace(NOMINAL, **settings))
     pieces = []
     if "bx" in settings or "by" in settings:
         pieces.append(Additive([settings.get("bx", 0.0), settings.get("by", 0.0)]))

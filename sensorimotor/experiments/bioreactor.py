@@ -123,9 +123,9 @@ def tracking_error(config: BioreactorConfig, run: Run) -> np.ndarray:
     return (v - run.velocity()).norm(dim=2).numpy()
 
 
-def _summary(config: BioreactorConfig, t: np.ndarray, c: np.ndarray, u: np.ndarray) -> dict:
+def _summary(config: BioreactorConfig, t: np.ndarray, c: np.ndarray, u: np.ndarray, target: np.ndarray) -> dict:
     """Per phase: the error at its end and the largest error over its last 10 s, in percent."""
-    e, out = error_percent(c, targets(config, t)), {}
+    e, out = error_percent(c, target), {}
     for i in range(len(config.setpoints)):
         start, end = i * config.phase, (i + 1) * config.phase
         inside = (t >= start) & (t < end)
@@ -162,7 +162,7 @@ def run_bioreactor(config: BioreactorConfig, progress: bool = False) -> dict:
             "u": u.tolist(),
             "target": target.tolist(),
             "ideal_controls": ideal.tolist(),
-            "summary": _summary(config, t, c, u),
+            "summary": _summary(config, t, c, u, target),
         }
     n = len(config.sweep)
     both = _simulate(

@@ -36,7 +36,7 @@ import torch
 from torch import Tensor
 
 from pda import _checks
-from sensorimotor.plants.base import Plant, constant, constants_like
+from sensorimotor.plants.base import Plant, constant
 
 
 @dataclass(frozen=True)
@@ -98,12 +98,9 @@ class Arm(Plant):
         self.low = torch.tensor([-math.pi] * 3 + [-max_speed] * 3)
         self.high = -self.low
 
-    def _p(self, params: ArmParams | None, like: Tensor) -> ArmParams:
-        return constants_like(self.params if params is None else params, like)
-
     def inertia(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
-        p = self._p(params, theta)
+        p = self._constants(params, theta)
         c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
         reach = p.L1 * c2 + p.L2 * c3
         m = theta.new_zeros(theta.shape[0], 3, 3)
@@ -115,7 +112,7 @@ class Arm(Plant):
 
     def gravity(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``G(θ) = ∂P/∂θ (B, 3)``."""
-        p = self._p(params, theta)
+        p = self._constants(params, theta)
         g2 = p.g * (p.M1 + p.M2) * p.L1 * theta[:, 1].cos()
         g3 = p.g * p.M2 * p.L2 * theta[:, 2].cos()
         return torch.stack([torch.zeros_like(g2), g2, g3], dim=1)
@@ -123,7 +120,7 @@ class Arm(Plant):
     def bias(self, theta: Tensor, omega: Tensor, params: ArmParams | None = None) -> Tensor:
         """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``,
         and gravity."""
-        p = self._p(params, theta)
+        p = self._constants(params, theta)
         s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
         reach = p.L1 * c2 + p.L2 * c3
         dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)  # ∂M₁₁/∂θ₂
@@ -150,14 +147,14 @@ class Arm(Plant):
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
         """``q̇ = (θ̇, M⁻¹(u − V(θ, θ̇) − k θ̇)) (B, 6)`` for ``q (B, 6)``, torques ``u (B, 3)``."""
         self._check(q, u, "torques u")
-        p = self._p(params, q)
+        p = self._constants(params, q)
         theta, omega = q[:, :3], q[:, 3:]
         rhs = u - self.bias(theta, omega, p) - _per_row(p.k) * omega
         return torch.cat([omega, torch.linalg.solve(self.inertia(theta, p), rhs)], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""
-        p = self._p(params, q)
+        p = self._constants(params, q)
         theta, omega = q[:, :3], q[:, 3:]
         friction = _per_row(p.k) * omega
         return self.simplified_inverse(q, qdot, p) + self.bias(theta, omega, p) - self.gravity(theta, p) + friction
@@ -168,7 +165,7 @@ class Arm(Plant):
 
     def energy(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
         """``T + P (B,)``, kinetic plus potential energy in joules."""
-        p = self._p(params, q)
+        p = self._constants(params, q)
         theta, omega = q[:, :3], q[:, 3:]
         kinetic = 0.5 * (omega[:, None, :] @ self.inertia(theta, p) @ omega[:, :, None])[:, 0, 0]
         height = (p.M1 + p.M2) * p.L1 * theta[:, 1].sin() + p.M2 * p.L2 * theta[:, 2].sin()
@@ -176,7 +173,7 @@ class Arm(Plant):
 
     def forward_kinematics(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """Cartesian positions ``(B, 2, 3)`` of the elbow and the end, base pivot at the origin, z up."""
-        p = self._p(params, theta)
+        p = self._constants(params, theta)
         r1, z1 = p.L1 * theta[:, 1].cos(), p.L1 * theta[:, 1].sin()
         r2, z2 = r1 + p.L2 * theta[:, 2].cos(), z1 + p.L2 * theta[:, 2].sin()
         c1, s1 = theta[:, 0].cos(), theta[:, 0].sin()

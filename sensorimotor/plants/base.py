@@ -73,6 +73,10 @@ class Plant(ABC):
     def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
         """The exact inverse model: controls ``u (B, m)`` that give velocities ``qdot (B, n)`` at ``q (B, n)``."""
 
+    def _constants(self, params: Any, like: Tensor) -> Any:
+        """``params`` (default: the plant's own) with per-plant constants checked against and moved to ``like``."""
+        return constants_like(self.params if params is None else params, like)
+
     def contains(self, q: Tensor) -> Tensor:
         """``(B,)`` True where ``q (B, n)`` lies in the state space."""
         low, high = self.low.to(q), self.high.to(q)

@@ -33,7 +33,7 @@ from scipy.optimize import brentq
 from torch import Tensor
 
 from pda import _checks
-from sensorimotor.plants.base import Plant, constant, constants_like
+from sensorimotor.plants.base import Plant, constant
 
 
 @dataclass(frozen=True)
@@ -77,19 +77,16 @@ class Bioreactor(Plant):
             raise TypeError(f"params must be BioreactorParams, got {type(self.params).__name__}")
         self.low, self.high = torch.tensor([1e-3, 0.0]), torch.tensor([1.0, 1.0])
 
-    def _p(self, params: BioreactorParams | None, like: Tensor) -> BioreactorParams:
-        return constants_like(self.params if params is None else params, like)
-
     def drift(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``b(c) (B, 2)``: growth and consumption with no flow."""
-        p = self._p(params, c)
+        p = self._constants(params, c)
         c1, c2 = c[:, 0], c[:, 1]
         growth = c1 * (1 - c2) * torch.exp(c2 / p.gamma)
         return torch.stack([growth, growth * (1 + p.beta) / (1 + p.beta - c2)], dim=1)
 
     def control_matrix(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``A(c) (B, 2, 2)``, the effect of the controls on ``ċ``."""
-        p = self._p(params, c)
+        p = self._constants(params, c)
         c1, c2 = c[:, 0], c[:, 1]
         return torch.stack([torch.stack([-c1, -c1], 1), torch.stack([-c2, p.S - c2], 1)], dim=1)
 
