@@ -46,7 +46,9 @@ def test_equilibrium_controls_at_the_chapters_set_points():
     c = torch.tensor([[0.1287, 0.8688], [0.1737, 0.7978]], dtype=torch.float64)
     u = plant.equilibrium_controls(c)
     assert u[:, 0].tolist() == pytest.approx([0.8012, 1.0652], abs=1e-4)  # as 002 §3.1 states
-    assert u[:, 1].tolist() == pytest.approx([0.0005, 0.0005], abs=1e-4)  # the scan reads 0.0001 and 0.0004
+    for ci, ui in zip(c.numpy(), u.numpy()):  # the feed from eq. (9) solved in numpy (the scan reads 0.0001, 0.0004)
+        a = np.array([[-ci[0], -ci[0]], [-ci[1], S - ci[1]]])
+        np.testing.assert_allclose(ui, np.linalg.solve(a, -reference(ci, (0.0, 0.0))), rtol=1e-10)
     assert float(plant.dynamics(0.0, c, u).abs().max()) < 1e-14
 
 
