@@ -12,6 +12,7 @@ nav:
   - Fig. 4 reproduced: reproduce.md
   - Bioreactor and arm: plants.md
   - Path planning: planning.md
+  - Reaching among obstacles: reach.md
   - API reference: api.md
 plugins:
   - search

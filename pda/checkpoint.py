@@ -1,11 +1,12 @@
 """Save and load a PDA network: every learnt table and the settings needed to rebuild it.
 
 A checkpoint is a ``torch.save`` file of plain dicts, numbers, strings and tensors, read back with
-``torch.load(weights_only=True)``, so loading never executes code. It holds the retina settings,
-the planner settings, and the tensors of the layers that learning changes: the geometry layer's
-filters ``(K, P)``, the lateral graph (node positions ``(K, 2)``, connections ``(U, 2)``,
-conductances ``(U,)``) and the control layer's commands ``(E, m)`` with their firing mass ``(E,)``
-(so that training can resume). ``metadata`` holds what the trainer records
+``torch.load(weights_only=True)``, so loading never executes code. It holds the retina settings
+(size, box, radius and dimension ``n``), the planner settings, and the tensors of the layers that
+learning changes: the geometry layer's filters ``(K, P)`` (dense, or for a sparse layer their
+``filter_indices (2, nnz)`` and ``filter_values (nnz,)``), the lateral graph (node positions
+``(K, n)``, connections ``(U, 2)``, conductances ``(U,)``) and the control layer's commands
+``(E, m)`` with their firing mass ``(E,)`` (so that training can resume). ``metadata`` holds what the trainer records
 (plant, samples, seed, quality) as plain JSON values, and ``generator`` (optional) the state of
 the random generator, so that resumed training continues the stream of random draws.
 
@@ -36,7 +37,7 @@ from pda.retina import Retina
 
 FORMAT = "pda-checkpoint"
 VERSION = 1
-_TENSORS = ("filters", "positions", "pairs", "conductance", "commands")  # and "weight" (default 0)
+_TENSORS = ("positions", "pairs", "conductance", "commands")  # and the filters, and "weight" (default 0)
 _PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size")
 
 
@@ -70,10 +71,16 @@ def _contents(net: PDAController, metadata: dict | None, generator: torch.Genera
     data = {
         "format": FORMAT,
         "version": VERSION,
-        "retina": {"size": retina.size, "low": retina.low, "high": retina.high, "radius": retina.radius},
+        "retina": {
+            "size": retina.size,
+            "low": retina.low,
+            "high": retina.high,
+            "radius": retina.radius,
+            "dim": retina.dim,
+        },  # fmt: skip
         "planner": {name: getattr(planner, name) for name in _PLANNER},
         "tensors": {
-            "filters": net.geometry.filters.detach().cpu(),
+            **_filters(net.geometry.filters.detach().cpu()),
             "positions": graph.positions.detach().cpu(),
             "pairs": graph.edges[:u].detach().cpu(),
             "conductance": graph.conductance[:u].detach().cpu(),
@@ -85,6 +92,31 @@ def _contents(net: PDAController, metadata: dict | None, generator: torch.Genera
     if generator is not None:
         data["generator"] = generator.get_state()
     return data
+
+
+def _filters(filters: torch.Tensor) -> dict:
+    """The filters as checkpoint tensors: dense, or a sparse layer's indices and values."""
+    if not filters.is_sparse:
+        return {"filters": filters}
+    filters = filters.coalesce()
+    return {"filter_indices": filters.indices(), "filter_values": filters.values()}
+
+
+def _read_filters(tensors: dict, k: int, pixels: int) -> torch.Tensor:
+    """The filters ``(K, P)`` stored in ``tensors`` (checked: a malformed entry raises ValueError)."""
+    if isinstance(tensors.get("filters"), torch.Tensor):
+        return tensors["filters"]
+    indices, values = tensors.get("filter_indices"), tensors.get("filter_values")
+    if not (isinstance(indices, torch.Tensor) and isinstance(values, torch.Tensor)):
+        raise ValueError("checkpoint lacks the geometry layer's filters")
+    if indices.dtype != torch.long or indices.ndim != 2 or indices.shape[0] != 2 or values.shape != indices.shape[1:]:
+        raise ValueError(f"sparse filters need long indices (2, nnz) and values (nnz,), got {tuple(indices.shape)} "
+                         f"{indices.dtype} and {tuple(values.shape)}")  # fmt: skip
+    if indices.numel() and (bool((indices < 0).any()) or int(indices[0].max()) >= k or int(indices[1].max()) >= pixels):
+        raise ValueError(f"sparse filter indices must lie in [0, {k}) × [0, {pixels})")
+    if not values.is_floating_point() or not bool(torch.isfinite(values).all()):
+        raise ValueError("sparse filter values must be finite floating-point numbers")
+    return torch.sparse_coo_tensor(indices, values, (k, pixels), check_invariants=True).coalesce()
 
 
 def _read(path: str | Path, map_location) -> dict:
@@ -137,13 +169,14 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAContr
         if not tensors[name].is_floating_point() or not bool(torch.isfinite(tensors[name]).all()):
             raise ValueError(f"{path}: the control layer's {name} must be finite floating-point values")
     try:
-        retina = Retina(**data["retina"])
         graph = LateralGraph(tensors["positions"], tensors["pairs"], tensors["conductance"])
-        geometry = GeometryLayer(tensors["filters"].to(graph.positions.dtype), graph)
+        retina = Retina(**data["retina"], dtype=graph.positions.dtype)
+        filters = _read_filters(tensors, graph.num_nodes, retina.num_pixels)
+        geometry = GeometryLayer(filters.to(graph.positions.dtype), graph)
         planner = DiffusionPlanner(graph, **{k: v for k, v in data["planner"].items() if k in _PLANNER})
         dtype = graph.positions.dtype
         control = ControlLayer(commands.to(dtype), tensors["weight"].to(dtype))
-        net = PDAController(retina.to(dtype), geometry, planner, Interneurons(graph), control)
+        net = PDAController(retina, geometry, planner, Interneurons(graph), control)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: malformed checkpoint: {err}") from None
     return net

@@ -48,10 +48,12 @@ class PDAController(nn.Module):
         super().__init__()
         if planner.graph is not geometry.graph or interneurons.graph is not geometry.graph:
             raise ValueError("planner and interneurons must be built on the geometry layer's graph")
-        if geometry.filters.shape[1] != retina.size**2:
+        if geometry.filters.shape[1] != retina.num_pixels:
             raise ValueError(
-                f"geometry filters read {geometry.filters.shape[1]} pixels, the retina has {retina.size**2}"
+                f"geometry filters read {geometry.filters.shape[1]} pixels, the retina has {retina.num_pixels}"
             )
+        if geometry.graph.dim != retina.dim:
+            raise ValueError(f"the lateral graph is {geometry.graph.dim}-D, the retina {retina.dim}-D")
         if control.commands.shape[0] != interneurons.num_interneurons:
             raise ValueError(
                 f"control layer has {control.commands.shape[0]} commands for "
@@ -62,14 +64,26 @@ class PDAController(nn.Module):
         self._support_key: tuple | None = None  # which filters the support table was built for
 
     @classmethod
-    def prewired(cls, size: int = 20, method: str = "direct", width: float = 0.5, **planner_options) -> PDAController:
-        """The ideal pre-wired network of Fig. 4 (000 §5.2) on a ``size × size`` retina.
+    def prewired(
+        cls,
+        size: int = 20,
+        *,
+        method: str = "direct",
+        width: float = 0.5,
+        dim: int = 2,
+        low: float = -1.0,
+        high: float = 1.0,
+        dtype: torch.dtype | None = None,
+        **planner_options,
+    ) -> PDAController:
+        """The ideal pre-wired network of Fig. 4 (000 §5.2) on a ``size × size`` retina over
+        ``[low, high]²`` (``sizeⁿ`` over ``[low, high]ⁿ`` with ``dim = n``), in ``dtype``.
 
-        Gaussian filters on the pixels, the 8-neighbour grid, and commands along each connection
-        for the plant ``q̇ = u``, calibrated (least squares over interior positions and
-        directions) so that ``Φ(q, v) ≈ v`` in the interior.
+        Gaussian filters on the pixels, the lattice of all neighbours (the 8-neighbour grid in 2-D),
+        and commands along each connection for the plant ``q̇ = u``, calibrated (least squares over
+        interior positions and directions) so that ``Φ(q, v) ≈ v`` in the interior.
         """
-        retina = Retina(size)
+        retina = Retina(size, low, high, dim=dim, dtype=dtype)
         geometry = GeometryLayer.prewired(retina, width)
         graph = geometry.graph
         net = cls(
@@ -94,22 +108,33 @@ class PDAController(nn.Module):
 
     def _interior_gain(self) -> float:
         """Least-squares ``κ`` with ``κ · Φ(q, v) ≈ v`` over interior positions and unit directions."""
-        margin = self.retina.low + 3.5 * self.retina.spacing, self.retina.high - 3.5 * self.retina.spacing
-        t = torch.linspace(*margin, 7, dtype=self.retina.centres.dtype)
-        q = torch.cartesian_prod(t, t)
-        angles = torch.linspace(0, 2 * torch.pi, 17, dtype=q.dtype)[:-1]
-        v = torch.stack([angles.cos(), angles.sin()], 1)
-        q, v = q.repeat_interleave(len(v), 0), v.repeat(len(t) ** 2, 1)
+        r = self.retina
+        margin = r.low + 3.5 * r.spacing, r.high - 3.5 * r.spacing
+        t = torch.linspace(*margin, 7 if r.dim <= 2 else 3, dtype=r.centres.dtype)
+        q = torch.cartesian_prod(*[t] * r.dim).reshape(-1, r.dim)
+        if r.dim == 2:
+            angles = torch.linspace(0, 2 * torch.pi, 17, dtype=q.dtype)[:-1]
+            v = torch.stack([angles.cos(), angles.sin()], 1)
+        else:  # the lattice directions
+            v = self.geometry.graph.directions().unique(dim=0)
+        q, v = q.repeat_interleave(len(v), 0), v.repeat(len(q), 1)
         u = self.direction_command(q, v)
         return float((u * v).sum() / (u * u).sum())
 
     # ----------------------------------------------------------------------- sensing
     def _positions(self, name: str, x: Tensor) -> Tensor:
-        _checks.in_box(name, x, self.retina.low, self.retina.high, 2)
+        _checks.in_box(name, x, self.retina.low, self.retina.high, self.retina.dim)
         return x.to(self.retina.centres.dtype)
 
+    @property
+    def dim(self) -> int:
+        """The dimension ``n`` of the state space the network senses."""
+        return self.retina.dim
+
     def occupancy(self, positions: Tensor) -> Tensor:
-        """Occupancy ``(B, K)`` of the discretisation points by point objects at ``positions (B, 2)``."""
+        """Occupancy ``(B, K)`` of the discretisation points by point objects at ``positions (B, n)``."""
+        if self.geometry.filters.is_sparse:
+            return self.geometry.code_occupancy(*self.retina.code(positions))
         # the sparse 9-pixel code pays off for large batches; a small one is faster dense
         images = self.retina.sparse(positions) if positions.shape[0] >= 256 else self.retina(positions)
         return self.geometry.occupancy(images)
@@ -123,24 +148,37 @@ class PDAController(nn.Module):
         return occupancy / occupancy.sum(1, keepdim=True)
 
     def local(self, positions: Tensor) -> Tensor:
-        """``(B, S)`` the interneurons that can fire for plants at ``positions (B, 2)``.
+        """``(B, S)`` the interneurons that can fire for plants at ``positions (B, n)``.
 
-        Those leaving every node the plant's 9-pixel code can occupy: a table per nearest pixel,
+        Those leaving every node the plant's ``3ⁿ``-pixel code can occupy: a table per nearest pixel,
         built from the filters (and rebuilt when they change), so no search over the ``K`` nodes.
         """
-        row, col = self.retina.pixel(positions)
-        return self.interneurons.leaving(self._support().index_select(0, row * self.retina.size + col))
+        return self.interneurons.leaving(self.support_nodes(positions))
+
+    def support_nodes(self, positions: Tensor) -> Tensor:
+        """``(B, k)`` the nodes a plant at ``positions (B, n)`` can occupy, increasing (then others,
+        whose occupancy is 0, to fill the row)."""
+        return self._support().index_select(0, self.retina.nearest(positions))
 
     def _support(self) -> Tensor:
-        """``(P, k)`` for each nearest pixel, the nodes its 9-pixel code can occupy (then others, gate 0)."""
-        f = self.geometry.filters
-        # inference tensors keep no version counter: rebuild every time (a few milliseconds)
-        key = None if f.is_inference() else (f._version, f.data_ptr(), f.device)
+        """``(P, k)`` for each nearest pixel, the nodes its code can occupy, increasing (then others, gate 0)."""
+        nodes, _ = self.geometry.readers()
+        key = self.geometry._readers_key
         if key is None or self._support_key != key:
-            block, _ = self.retina.code(self.retina.centres)  # (P, 9): the code of a plant on each pixel
-            reach = (f.T[block] > 0).any(1)  # (P, K): nodes with a filter on any of those pixels
-            order = torch.argsort((~reach).to(torch.int8), dim=1, stable=True)  # reachable first, then the rest
-            self._support_table = order[:, : int(reach.sum(1).max())].contiguous()
+            k = self.geometry.num_nodes
+            block, _ = self.retina.code(self.retina.centres)  # (P, 3ⁿ): the code of a plant on each pixel
+            reach = nodes[block].flatten(1).sort(1).values  # (P, 3ⁿ D): nodes reading those pixels, K pads
+            repeat = torch.cat([torch.zeros_like(reach[:, :1], dtype=torch.bool), reach[:, 1:] == reach[:, :-1]], 1)
+            reach = torch.where(repeat, k, reach).sort(1).values  # distinct nodes first, then K
+            width = int((reach < k).sum(1).max())
+            reach = reach[:, :width]
+            # rows with fewer nodes are filled with the smallest nodes they do not hold: they stay silent
+            candidates = torch.arange(2 * width, device=reach.device).expand(len(reach), -1)
+            at = torch.searchsorted(reach.contiguous(), candidates.contiguous()).clamp_max(width - 1)
+            spare = torch.argsort((reach.gather(1, at) == candidates).to(torch.int8), dim=1, stable=True)
+            pad = reach == k
+            fill = candidates.gather(1, spare).gather(1, (torch.cumsum(pad.long(), 1) - 1).clamp_min(0))
+            self._support_table = torch.where(pad, fill, reach).contiguous()
             self._support_key = key
         return self._support_table
 
@@ -167,11 +205,14 @@ class PDAController(nn.Module):
         initial: Tensor | None = None,
         clearance: int = 0,
         planner: DiffusionPlanner | None = None,
+        blocked: Tensor | None = None,
     ) -> Plan:
-        """Plan from plant positions ``(B, 2)`` to goal positions ``(B, 2)`` around obstacles.
+        """Plan from plant positions ``(B, n)`` to goal positions ``(B, n)`` around obstacles.
 
         Args:
             obstacles: ``(B, H, W)`` or ``(1, H, W)`` occupancy images (1 = obstacle).
+            blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes instead of images (e.g. the nodes of a
+                configuration space where a robot collides).
             initial: ``(B, K)`` previous activity map, to warm-start ``"spreading"``.
             clearance: safety margin in pixels around obstacles (see :meth:`blocked`); plant and
                 goal are checked against the obstacles themselves.
@@ -181,14 +222,22 @@ class PDAController(nn.Module):
             ValueError: positions outside the state space or inside an obstacle, bad shapes.
         """
         plant = self._positions("plant position", plant)
-        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance, planner)
+        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance, planner, blocked)
 
-    def _plan(self, plant, occupancy, goal, obstacles, initial, clearance, planner=None) -> Plan:
+    def _plan(self, plant, occupancy, goal, obstacles, initial, clearance, planner=None, blocked=None) -> Plan:
         """:meth:`plan` with the plant's occupancy ``(B, K)`` already sensed."""
         goal = self._positions("goal position", goal)
         if goal.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and goal batch sizes differ ({plant.shape[0]} and {goal.shape[0]})")
-        blocked = None
+        if blocked is not None and obstacles is not None:
+            raise ValueError("give obstacle images or blocked nodes, not both")
+        if blocked is not None:
+            k = self.geometry.num_nodes
+            if blocked.dtype != torch.bool or blocked.shape not in ((k,), (plant.shape[0], k)):
+                raise ValueError(
+                    f"blocked must be a bool tensor of shape ({k},) or (B, {k}), got {tuple(blocked.shape)}"
+                )
+            self._refuse_inside(blocked.expand(plant.shape[0], -1), plant, goal)
         if obstacles is not None:
             if isinstance(obstacles, Tensor) and obstacles.ndim == 3 and obstacles.shape[0] not in (1, plant.shape[0]):
                 raise ValueError(
@@ -196,13 +245,17 @@ class PDAController(nn.Module):
                 )
             solid = self.blocked(obstacles).expand(plant.shape[0], -1)
             blocked = self.blocked(obstacles, clearance).expand(plant.shape[0], -1) if clearance else solid
-            graph = self.geometry.graph
-            for name, where in (("plant", plant), ("goal", goal)):
-                inside = solid.gather(1, graph.nearest_node(where)[:, None])[:, 0]
-                if bool(inside.any()):
-                    row = int(inside.nonzero()[0])
-                    raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
+            self._refuse_inside(solid, plant, goal)
         return (planner or self.planner)(occupancy, self.occupancy(goal), blocked, initial)
+
+    def _refuse_inside(self, solid: Tensor, plant: Tensor, goal: Tensor) -> None:
+        """Raise if the node nearest to a plant or a goal ``(B, n)`` is blocked in ``solid (B, K)``."""
+        graph = self.geometry.graph
+        for name, where in (("plant", plant), ("goal", goal)):
+            inside = solid.gather(1, graph.nearest_node(where)[:, None])[:, 0]
+            if bool(inside.any()):
+                row = int(inside.nonzero()[0])
+                raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
 
     def command_from_plan(
         self, plan: Plan, gate: Tensor, speed: Tensor | float = 1.0, edges: Tensor | None = None
@@ -231,7 +284,7 @@ class PDAController(nn.Module):
         initial: Tensor | None = None,
         clearance: int = 0,
     ) -> tuple[Tensor, Plan]:
-        """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards ``goal (B, 2)``, and the plan."""
+        """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards ``goal (B, n)``, and the plan."""
         plant = self._positions("plant position", plant)
         occupancy = self.occupancy(plant)
         plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
@@ -239,9 +292,9 @@ class PDAController(nn.Module):
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
-        """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``(B, 2)``."""
+        """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``(B, n)``."""
         plant = self._positions("plant position", plant)
-        velocity = _checks.as_batch("velocity", velocity, 2)
+        velocity = _checks.as_batch("velocity", velocity, self.dim)
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
         gate, edges = self.gate(plant), self.local(plant)
@@ -251,12 +304,12 @@ class PDAController(nn.Module):
         """``Φ(q, q̇)`` from an experienced displacement: "goal" at ``q + q̇ Δt`` (clipped to the box).
 
         Args:
-            plant: ``(B, 2)`` positions ``q``.
-            velocity: ``(B, 2)`` experienced velocities ``q̇``.
+            plant: ``(B, n)`` positions ``q``.
+            velocity: ``(B, n)`` experienced velocities ``q̇``.
             dt: the time ``Δt`` over which the displacement was seen.
         """
         plant = self._positions("plant position", plant)
-        velocity = _checks.as_batch("velocity", velocity, 2).to(plant.dtype)
+        velocity = _checks.as_batch("velocity", velocity, self.dim).to(plant.dtype)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
         goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
@@ -265,7 +318,7 @@ class PDAController(nn.Module):
 
     # -------------------------------------------------------------------------- learning
     def experience(self, plant: Tensor, moved: Tensor) -> tuple[Tensor, Tensor]:
-        """The firing of a movement from ``plant`` to ``moved`` (``(B, 2)`` positions).
+        """The firing of a movement from ``plant`` to ``moved`` (``(B, n)`` positions).
 
         The planning problem with "plant" at ``q`` and "goal" at ``q′``, through retina and
         geometry layer (000 §5.1); only the interneurons of gated nodes can fire.
@@ -282,7 +335,7 @@ class PDAController(nn.Module):
 
     @torch.no_grad()
     def learn(self, plant: Tensor, command: Tensor, moved: Tensor, rate: float | None = None) -> None:
-        """Hebbian association of executed ``command (B, m)`` with the movement ``plant → moved (B, 2)``.
+        """Hebbian association of executed ``command (B, m)`` with the movement ``plant → moved (B, n)``.
 
         See :meth:`pda.control.ControlLayer.learn` for the rule; ``rate=None`` is the running
         x-weighted mean (training), a number the constant-rate rule (learning while controlling).

@@ -92,6 +92,7 @@ class LateralGraph(nn.Module):
         diagonal: bool = True,
         free: np.ndarray | Tensor | None = None,
         corner_cutting: bool = True,
+        dtype: torch.dtype | None = None,
     ) -> LateralGraph:
         """A regular lattice of cell centres on ``[low, high]^d``.
 
@@ -105,6 +106,7 @@ class LateralGraph(nn.Module):
                 (the nodes are then the free cells in row-major order).
             corner_cutting: if False, a diagonal connection requires every cell of the unit
                 box it crosses to be free (the Moving AI convention).
+            dtype: of the positions (default: torch's default dtype).
         """
         shape = tuple(int(s) for s in shape)
         if len(shape) == 0 or min(shape) < 2:
@@ -134,7 +136,9 @@ class LateralGraph(nn.Module):
                 ok &= mask[tuple(slice(a + s, b + s) for a, b, s in zip(lo, hi, sub))]
             dst = tuple(slice(a + o, b + o) for a, b, o in zip(lo, hi, off))
             pairs.append(np.stack([index[src][ok], index[dst][ok]], 1))
-        return cls(torch.tensor(positions, dtype=torch.get_default_dtype()), torch.tensor(np.concatenate(pairs)))
+        return cls(
+            torch.tensor(positions, dtype=dtype or torch.get_default_dtype()), torch.tensor(np.concatenate(pairs))
+        )
 
     @classmethod
     def image_grid(cls, size: int, low: float = -1.0, high: float = 1.0, diagonal: bool = True) -> LateralGraph:
@@ -181,8 +185,11 @@ class LateralGraph(nn.Module):
 
         The padding index ``E`` gives zeros.
         """
-        padded = torch.cat([edge_values, edge_values.new_zeros((1, *edge_values.shape[1:]))])
-        return padded.index_select(0, edges.reshape(-1)).reshape(*edges.shape, *edge_values.shape[1:])
+        flat = edges.reshape(-1)
+        real = flat < edge_values.shape[0]
+        picked = edge_values.index_select(0, flat.clamp_max(edge_values.shape[0] - 1))  # no copy of the table
+        picked = picked * real.reshape(-1, *[1] * (edge_values.ndim - 1)).to(picked.dtype)
+        return picked.reshape(*edges.shape, *edge_values.shape[1:])
 
     def reverse(self) -> Tensor:
         """``(E,)`` index of the reverse of every directed edge."""

@@ -32,10 +32,14 @@ class Interneurons(nn.Module):
     """The interneuron layer of a lateral graph (``E`` interneurons, one per directed edge).
 
     Buffers: ``readout_matrix (K, d, d)``, the per-node ``B_a`` (a pseudo-inverse where a node's
-    connections do not span the space).
+    connections do not span the space); ``directions (E, d)`` and ``inverse_lengths (E,)`` of the
+    connections (derived from the graph, not saved).
     """
 
     readout_matrix: Tensor
+    directions: Tensor
+    lengths: Tensor
+    inverse_lengths: Tensor
 
     def __init__(self, graph: LateralGraph):
         super().__init__()
@@ -44,6 +48,16 @@ class Interneurons(nn.Module):
         outer = 0.5 * e[:, :, None] * e[:, None, :]
         moments = torch.zeros(graph.num_nodes, graph.dim, graph.dim, dtype=e.dtype).index_add_(0, graph.source, outer)
         self.register_buffer("readout_matrix", torch.linalg.pinv(moments.double()).to(e.dtype))
+        self.register_buffer("directions", e, persistent=False)
+        self.register_buffer("lengths", graph.lengths(), persistent=False)
+        self.register_buffer("inverse_lengths", 1 / self.lengths, persistent=False)
+        self.register_load_state_dict_post_hook(Interneurons._rederive)
+
+    @staticmethod
+    def _rederive(module: Interneurons, incompatible_keys) -> None:
+        """After ``load_state_dict`` the graph may have new positions: derive the connections' geometry again."""
+        module.directions, module.lengths = module.graph.directions(), module.graph.lengths()
+        module.inverse_lengths = 1 / module.lengths
 
     @property
     def num_interneurons(self) -> int:
@@ -68,10 +82,10 @@ class Interneurons(nn.Module):
         g = self.graph
         if edges is None:
             # x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab
-            return g.tail(gate) * g.difference(potential).clamp_min(0) / g.lengths()
+            return g.tail(gate) * g.difference(potential).clamp_min(0) / self.lengths
         a, b = g.at_edges(g.source, edges), g.at_edges(g.target, edges)  # padding: a = b = 0, no flow
         drop = (potential.gather(1, a) - potential.gather(1, b)).clamp_min(0)
-        return gate.gather(1, a) * drop * g.at_edges(1 / g.lengths(), edges)  # the padding gets 0
+        return gate.gather(1, a) * drop * g.at_edges(self.inverse_lengths, edges)  # the padding gets 0
 
     def from_direction(self, direction: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
         """Firing preset from a desired direction ``(B, d)`` (planner off); ``(B, E)`` or ``(B, S)``."""
@@ -79,8 +93,8 @@ class Interneurons(nn.Module):
         g, direction = self.graph, direction.to(gate.dtype)
         if edges is None:
             # x_ab = g_a · [⟨v, ê_ab⟩]₊
-            return g.tail(gate) * (direction @ g.directions().T).clamp_min(0)
-        along = (g.at_edges(g.directions(), edges) @ direction[:, :, None])[:, :, 0].clamp_min(0)
+            return g.tail(gate) * (direction @ self.directions.T).clamp_min(0)
+        along = (g.at_edges(self.directions, edges) @ direction[:, :, None])[:, :, 0].clamp_min(0)
         return gate.gather(1, g.at_edges(g.source, edges)) * along
 
     def readout(self, firing: Tensor, edges: Tensor | None = None) -> Tensor:
@@ -91,7 +105,7 @@ class Interneurons(nn.Module):
             edges: local interneuron indices, or None for all.
         """
         g = self.graph
-        basis = (self.readout_matrix[g.source] @ g.directions()[:, :, None])[:, :, 0]  # (E, d)
+        basis = (self.readout_matrix[g.source] @ self.directions[:, :, None])[:, :, 0]  # (E, d)
         if edges is None:
             return firing @ basis
         return (firing[:, None, :] @ g.at_edges(basis, edges))[:, 0]

@@ -1,20 +1,25 @@
-"""The sensory layer: an artificial R×R retina covering the state space (SPEC §4; 000 §5.2).
+"""The sensory layer: a coarse population code over a box ``[low, high]ⁿ`` (SPEC §4; 000 §5.2).
 
-An object at position ``p`` excites the pixel nearest to ``p`` and its 8 neighbours (pixels off
-the retina are dropped). Each excitation is inversely proportional to the distance between the
-pixel centre and ``p``, limited to [0, 1]::
+The box is cut into ``Rⁿ`` cells ("pixels"); the 2-D case is the papers' artificial ``R × R``
+retina. An object at position ``p`` excites the pixel nearest to ``p`` and its ``3ⁿ − 1``
+neighbours (the 9-pixel code in 2-D; pixels off the box are dropped). Each excitation is
+inversely proportional to the distance between the pixel centre and ``p``, limited to [0, 1]::
 
     x_k = min(1, ρ / ‖c_k − p‖),   ρ = radius · h,   h = (high − low) / R
 
 so the nearest pixel responds most. Obstacles enter as occupancy images (1 occupied, 0 free) at
 retina resolution or larger; larger images are area-averaged onto the retina.
 
-Pixel ``(row, col)`` has its centre at ``x = low + (col + ½)h``, ``y = high − (row + ½)h``: row 0
-is the top of the picture, as in image files. Flattened pixel index: ``row · R + col``.
+Pixel order. In 2-D, pixel ``(row, col)`` has its centre at ``x = low + (col + ½)h``,
+``y = high − (row + ½)h``: row 0 is the top of the picture, as in image files, and the flat index
+is ``row · R + col``. In ``n ≠ 2`` dimensions pixel ``(i₀, …, iₙ₋₁)`` (flat index in C order) has
+coordinate ``j`` at ``low + (i_j + ½)h``, the order of :meth:`pda.LateralGraph.lattice`, so pixel
+``k`` and lattice node ``k`` are the same cell.
 """
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import torch
@@ -25,19 +30,34 @@ from pda import _checks
 
 
 class Retina(nn.Module):
-    """Coarse-coding retina.
+    """Coarse-coding retina over ``[low, high]ⁿ``.
 
     Args:
         size: pixels per side ``R``.
-        low: lower bound of the state space ``[low, high]²`` the retina covers.
+        low: lower bound of the state space ``[low, high]ⁿ`` the retina covers.
         high: upper bound of the state space.
         radius: ``ρ / h``, the distance (in pixel spacings) up to which a pixel responds fully.
             The default ½ keeps the nearest pixel in ``[1/√2, 1]``.
+        dim: the dimension ``n`` of the state space (2: the papers' retina).
+        dtype: of the pixel centres (default: torch's default dtype).
+
+    Example:
+        >>> pixels, values = Retina(10, dim=3).code(torch.tensor([[0.05, 0.05, 0.05]]))
+        >>> pixels.shape, round(float(values.max()), 3)  # the 27-pixel code; the nearest pixel at full excitation
+        (torch.Size([1, 27]), 1.0)
     """
 
     centres: Tensor
 
-    def __init__(self, size: int = 20, low: float = -1.0, high: float = 1.0, radius: float = 0.5):
+    def __init__(
+        self,
+        size: int = 20,
+        low: float = -1.0,
+        high: float = 1.0,
+        radius: float = 0.5,
+        dim: int = 2,
+        dtype: torch.dtype | None = None,
+    ):
         super().__init__()
         if size < 3:
             raise ValueError(f"retina size must be at least 3 (the 3 × 3 code of a point), got {size}")
@@ -45,35 +65,63 @@ class Retina(nn.Module):
             raise ValueError(f"the state space needs low < high, got [{low}, {high}]")
         if not radius > 0:
             raise ValueError(f"radius must be positive, got {radius}")
+        if not (isinstance(dim, int) and dim >= 1):
+            raise ValueError(f"dim must be a positive integer, got {dim}")
         self.size, self.low, self.high, self.radius = int(size), float(low), float(high), float(radius)
+        self.dim = dim
         self.spacing = (self.high - self.low) / self.size
-        k = torch.arange(self.size, dtype=torch.get_default_dtype())
-        rows, cols = torch.meshgrid(k, k, indexing="ij")
-        centres = torch.stack([self.low + (cols + 0.5) * self.spacing, self.high - (rows + 0.5) * self.spacing], -1)
-        self.register_buffer("centres", centres.reshape(-1, 2))
+        # pixel axis j reads state coordinate axes[j], counted from `high` downwards where flipped
+        self._axes = (1, 0) if dim == 2 else tuple(range(dim))
+        self._flipped = (True, False) if dim == 2 else (False,) * dim
+        k = torch.arange(self.size, dtype=dtype or torch.get_default_dtype())
+        index = torch.meshgrid(*[k] * dim, indexing="ij")  # pixel multi-indices, C order
+        coordinate = [None] * dim
+        for j, (axis, flipped) in enumerate(zip(self._axes, self._flipped)):
+            offset = (index[j] + 0.5) * self.spacing
+            coordinate[axis] = self.high - offset if flipped else self.low + offset
+        self.register_buffer("centres", torch.stack(coordinate, -1).reshape(-1, dim))
 
-    def pixel(self, positions: Tensor) -> tuple[Tensor, Tensor]:
-        """Row and column ``(B,)`` of the pixel nearest to each of ``positions (B, 2)``."""
-        col = ((positions[:, 0] - self.low) / self.spacing).floor().long().clamp(0, self.size - 1)
-        row = ((self.high - positions[:, 1]) / self.spacing).floor().long().clamp(0, self.size - 1)
-        return row, col
+    @property
+    def num_pixels(self) -> int:
+        """``P = Rⁿ``."""
+        return self.size**self.dim
+
+    def _index(self, positions: Tensor) -> Tensor:
+        """``(B, n)`` multi-index (pixel axes, C order) of the pixel nearest to each of ``positions (B, n)``."""
+        columns = []
+        for axis, flipped in zip(self._axes, self._flipped):
+            x = positions[:, axis]
+            columns.append((((self.high - x) if flipped else (x - self.low)) / self.spacing).floor().long())
+        return torch.stack(columns, 1).clamp(0, self.size - 1)
+
+    def pixel(self, positions: Tensor) -> tuple[Tensor, ...]:
+        """The multi-index ``(B,)`` per pixel axis of the pixel nearest to each of ``positions (B, n)``:
+        ``(row, col)`` in 2-D."""
+        return tuple(self._index(positions).unbind(1))
+
+    def nearest(self, positions: Tensor) -> Tensor:
+        """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)``."""
+        return self._flat(self._index(positions))
+
+    def _flat(self, index: Tensor) -> Tensor:
+        strides = self.size ** torch.arange(self.dim - 1, -1, -1, device=index.device)
+        return (index * strides).sum(-1)
 
     def code(self, positions: Tensor) -> tuple[Tensor, Tensor]:
-        """The 9-pixel code of point objects at ``positions (B, 2)``.
+        """The ``3ⁿ``-pixel code of point objects at ``positions (B, n)``.
 
         Returns:
-            ``pixels (B, 9)`` flat pixel indices, distinct and increasing in every row, and their
-            ``values (B, 9)``. At the border the 3 × 3 block is shifted inwards and the pixels
-            beyond the nearest pixel's neighbours get value 0, so every row stays 9 distinct pixels.
+            ``pixels (B, 3ⁿ)`` flat pixel indices, distinct and increasing in every row, and their
+            ``values (B, 3ⁿ)``. At the border the ``3ⁿ`` block is shifted inwards and the pixels
+            beyond the nearest pixel's neighbours get value 0, so every row stays ``3ⁿ`` distinct pixels.
         """
-        _checks.in_box("positions", positions, self.low, self.high, 2)
+        _checks.in_box("positions", positions, self.low, self.high, self.dim)
         positions = positions.to(self.centres.dtype)
-        row, col = self.pixel(positions)
-        d = torch.arange(3, device=positions.device)
-        rows = ((row - 1).clamp(0, self.size - 3)[:, None, None] + d[None, :, None]).expand(-1, 3, 3).reshape(-1, 9)
-        cols = ((col - 1).clamp(0, self.size - 3)[:, None, None] + d[None, None, :]).expand(-1, 3, 3).reshape(-1, 9)
-        near = ((rows - row[:, None]).abs() <= 1) & ((cols - col[:, None]).abs() <= 1)
-        flat = rows * self.size + cols
+        index = self._index(positions)  # (B, n)
+        block = torch.tensor(list(itertools.product(range(3), repeat=self.dim)), device=positions.device)  # (3ⁿ, n)
+        cells = (index - 1).clamp(0, self.size - 3)[:, None, :] + block  # (B, 3ⁿ, n), C order: increasing
+        near = ((cells - index[:, None, :]).abs() <= 1).all(-1)
+        flat = self._flat(cells)
         dist = (self.centres[flat] - positions[:, None, :]).norm(dim=-1)
         rho = self.radius * self.spacing
         # x_k = min(1, ρ / ‖c_k − p‖)   (000 §5.2: inversely proportional to the distance, in [0, 1])
@@ -83,31 +131,33 @@ class Retina(nn.Module):
         """Retinal images of point objects.
 
         Args:
-            positions: ``(B, 2)`` object positions in ``[low, high]²``.
+            positions: ``(B, n)`` object positions in ``[low, high]ⁿ``.
 
         Returns:
-            ``(B, R, R)`` images; exactly the 9 pixels around the nearest one are non-zero
-            (fewer at the border).
+            ``(B, R, …, R)`` images (``n`` pixel axes); exactly the ``3ⁿ`` pixels around the nearest
+            one are non-zero (fewer at the border).
         """
         flat, value = self.code(positions)
-        out = value.new_zeros(value.shape[0], self.size * self.size).scatter_(1, flat, value)
-        return out.reshape(-1, self.size, self.size)
+        out = value.new_zeros(value.shape[0], self.num_pixels).scatter_(1, flat, value)
+        return out.reshape(-1, *[self.size] * self.dim)
 
     def sparse(self, positions: Tensor) -> Tensor:
-        """The same images as :meth:`forward`, flattened ``(B, P)`` in sparse CSR layout (9 per row)."""
+        """The same images as :meth:`forward`, flattened ``(B, P)`` in sparse CSR layout (``3ⁿ`` per row)."""
         flat, value = self.code(positions)
-        b = value.shape[0]
-        rows = torch.arange(0, 9 * b + 1, 9, device=value.device)
+        b, s = value.shape
+        rows = torch.arange(0, s * b + 1, s, device=value.device)
         with warnings.catch_warnings():  # torch calls its sparse CSR support "beta"
             warnings.simplefilter("ignore", UserWarning)
-            return torch.sparse_csr_tensor(rows, flat.reshape(-1), value.reshape(-1), (b, self.size**2))
+            return torch.sparse_csr_tensor(rows, flat.reshape(-1), value.reshape(-1), (b, self.num_pixels))
 
     def resample(self, images: Tensor) -> Tensor:
-        """Occupancy images ``(B, H, W)`` with ``H, W >= R`` → ``(B, R, R)`` by area averaging."""
+        """Occupancy images ``(B, H, W)`` with ``H, W >= R`` → ``(B, R, R)`` by area averaging (2-D retinas)."""
+        if self.dim != 2:
+            raise ValueError(f"obstacle images are 2-D; this retina is {self.dim}-D: give blocked nodes instead")
         images = _checks.images("obstacle image", images, self.size).to(self.centres.dtype)
         if images.shape[1:] == (self.size, self.size):
             return images
         return F.adaptive_avg_pool2d(images[:, None], self.size)[:, 0]
 
     def extra_repr(self) -> str:
-        return f"size={self.size}, box=[{self.low:g}, {self.high:g}]², radius={self.radius:g}"
+        return f"size={self.size}, box=[{self.low:g}, {self.high:g}]^{self.dim}, radius={self.radius:g}"

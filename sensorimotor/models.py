@@ -1,6 +1,6 @@
 """Inverse models that SDS uses twice (SPEC §2): ``Φ(q, v(q))`` and ``Φ(q, q̇)``.
 
-Any object with the two methods of :class:`InverseModel` works. Two are provided:
+Any object with the two methods of :class:`InverseModel` works. Three are provided:
 
 * :class:`AnalyticModel` — the exact inverse of a (nominal) plant, ``u = Φ*(q, q̇)``, or its
   simplified inverse dynamics ``φ₀(θ, θ̈)`` for a second-order plant (002 §3.2).
@@ -8,6 +8,7 @@ Any object with the two methods of :class:`InverseModel` works. Two are provided
   goal (planner on) or the interneurons preset from ``v(q)`` (planner off, 000 §5.3–5.4). The
   experienced use senses the plant through the retina twice, at the start and end of the last
   control period, and plans from the first image to the second (the pathway of 000 §5.1).
+* :class:`JointMapModel` — the PDA network over a robot's configuration space, ``Φ(θ, a) ≈ M(θ) a``.
 """
 
 from __future__ import annotations
@@ -105,3 +106,37 @@ class PDAModel:
     def reset(self) -> None:
         self._potential: Tensor | None = None  # the last activity map, to warm-start "spreading"
         self.plans = self.sweeps = 0  # planned commands so far, and the spreading sweeps they took
+
+
+class JointMapModel:
+    """The PDA network as the simplified inverse dynamics of a mechanical plant (002 §3.2, §4).
+
+    The network senses the configuration ``θ = q[:, :n]`` (its retina covers the configuration
+    space) and its interneurons are preset from an acceleration: ``Φ(θ, a) ≈ M(θ) a``, learnt by
+    :func:`sensorimotor.joint_space.train_joint_map`. The planned use takes the acceleration part
+    ``a`` of a second-order task's field ``v(q) = (s, a)``; the experienced use the acceleration
+    measured from the sensed speeds, ``(θ̇_k − θ̇_{k−1}) / T``. Gravity, Coriolis forces and friction
+    are not in the map: SDS's integrator and differencing absorb them.
+
+    Args:
+        net: a configuration-space network (``net.dim = n`` joints, ``m`` torques).
+    """
+
+    def __init__(self, net: PDAController):
+        self.net = net
+
+    def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
+        n = self.net.dim
+        if task.order != 2:
+            raise ValueError(
+                "the configuration-space map drives second-order tasks (Task.reach with acceleration_gain)"
+            )
+        return self.net.direction_command(q[:, :n], task.velocity(q)[:, n:]).to(q.dtype), _ok(q)
+
+    def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
+        n = self.net.dim
+        acceleration = (after[:, n:] - before[:, n:]) / period  # θ̈ = (θ̇_k − θ̇_{k−1}) / T
+        return self.net.direction_command(before[:, :n], acceleration).to(before.dtype)
+
+    def reset(self) -> None:
+        pass

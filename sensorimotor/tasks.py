@@ -11,6 +11,11 @@ explicit field is then one of
   ``q = (θ, θ̇)`` and a configuration ``goal = θ_d``: the configuration-space speed field
   ``s(θ) = Λ (θ_d − θ)`` and the acceleration field ``a(θ, θ̇) = Λ_a (s(θ) − θ̇)`` make the
   state-space field ``v(q) = (s, a)`` (002 §3.2, SPEC §3). The goal state is ``(θ_d, 0)``.
+  A planned ``field`` ``s(θ)`` (e.g. around obstacles, :mod:`sensorimotor.reach`) may take the
+  place of ``Λ (θ_d − θ)``.
+
+Obstacles are an occupancy image over a 2-D state space, or, for any plant, a ``collision`` test
+of states (a robot's links against a scene).
 
 A :class:`Schedule` switches between tasks at given times (set-point changes).
 """
@@ -18,6 +23,7 @@ A :class:`Schedule` switches between tasks at given times (set-point changes).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -40,6 +46,10 @@ class Task:
         clearance: safety margin around obstacles, in retina pixels, for the planner.
         gain: ``Λ`` of the proportional field ``Λ (goal − q)`` (None: the straight field).
         acceleration_gain: ``Λ_a`` of a second-order task (None: first order).
+        field: the configuration-space speed field ``s(θ) (B, n)`` of a second-order task, for
+            configurations ``θ (B, n)``, instead of ``gain · (goal − θ)``.
+        collision: ``(B,)`` True for states ``q (B, state_dim)`` in collision, or None (then the
+            obstacle image, if any, decides).
     """
 
     velocity_field: Tensor | None = None
@@ -50,6 +60,8 @@ class Task:
     clearance: int = 0
     gain: float | None = None
     acceleration_gain: float | None = None
+    field: Callable[[Tensor], Tensor] | None = None
+    collision: Callable[[Tensor], Tensor] | None = None
 
     def __post_init__(self):
         if (self.velocity_field is None) == (self.goal is None):
@@ -69,8 +81,12 @@ class Task:
             value = getattr(self, name)
             if value is not None and not (self.goal is not None and 0 < value < math.inf):
                 raise ValueError(f"{name} must be positive and finite, and needs a goal; got {value}")
-        if self.acceleration_gain is not None and self.gain is None:
-            raise ValueError("a second-order task (acceleration_gain) needs the position gain `gain` too")
+        if self.acceleration_gain is not None and self.gain is None and self.field is None:
+            raise ValueError("a second-order task (acceleration_gain) needs the position gain `gain` or a `field`")
+        if self.field is not None and self.acceleration_gain is None:
+            raise ValueError("a configuration-space field drives a second-order task: give acceleration_gain too")
+        if self.collision is not None and self.obstacles is not None:
+            raise ValueError("give an obstacle image or a collision test, not both")
         if self.obstacles is not None:
             obstacles = torch.as_tensor(self.obstacles, dtype=torch.get_default_dtype())
             if obstacles.ndim == 2:
@@ -133,7 +149,8 @@ class Task:
         goal = self.goal_state(q)
         if self.order == 2:
             n = self.goal.shape[0]
-            s = self.gain * (goal[:n] - q[:, :n])  # s(θ) = Λ (θ_d − θ)
+            # s(θ) = Λ (θ_d − θ), or the planned field
+            s = self.gain * (goal[:n] - q[:, :n]) if self.field is None else self.field(q[:, :n])
             return torch.cat([s, self.acceleration_gain * (s - q[:, n:])], dim=1)  # a = Λ_a (s − θ̇)
         d = goal - q
         if self.gain is not None:
@@ -163,7 +180,10 @@ class Task:
         return torch.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
 
     def collides(self, q: Tensor, low: Tensor, high: Tensor) -> Tensor:
-        """``(B,)`` True where ``q (B, 2)`` lies in an obstacle cell of the image over ``[low, high]``."""
+        """``(B,)`` True where ``q (B, n)`` is in collision: the task's ``collision`` test, or
+        (``n = 2``) an obstacle cell of the image over ``[low, high]``."""
+        if self.collision is not None:
+            return self.collision(q)
         if self.obstacles is None:
             return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
         image = self.obstacles[0].to(q.device)

@@ -121,6 +121,8 @@ def test_plant_conformance(name, dtype):
     assert qdot.shape == (3, plant.state_dim) and qdot.dtype == dtype
     assert torch.equal(plant.dynamics(0.0, q, u), qdot)  # no hidden state
     assert plant.step(0.0, q, u, 0.01).dtype == dtype
-    tol = 1e-4 if dtype == torch.float32 else 1e-10
+    # float32: the arm's inverse sums terms of about 10³ N m (M θ̈ with θ̈ up to ~200 rad/s²), so its
+    # rounding is about 10³ · 6e-8 ≈ 1e-4 N m
+    tol = 1e-3 if dtype == torch.float32 else 1e-10
     assert torch.allclose(plant.inverse(q, qdot), u, atol=tol, rtol=tol)
     assert bool(plant.contains(q).all())

@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from sensorimotor.cli import demo, plan, reproduce, sign_proper, train
+from sensorimotor.cli import demo, plan, reach, reproduce, sign_proper, train
 
-COMMANDS = {"demo": demo, "plan": plan, "train": train, "reproduce": reproduce, "sign-proper": sign_proper}
+COMMANDS = {
+    "demo": demo,
+    "plan": plan,
+    "train": train,
+    "reach": reach,
+    "reproduce": reproduce,
+    "sign-proper": sign_proper,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

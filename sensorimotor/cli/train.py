@@ -1,7 +1,9 @@
 """Train the PDA map by motor babbling and Hebbian learning: ``pda train --samples N --out FILE``.
 
 ``--stage geometry`` learns the geometry-discretising layer itself (self-organisation on retinal
-images); ``--geometry FILE`` then trains the commands on that learnt layer.
+images); ``--geometry FILE`` then trains the commands on that learnt layer. ``--plant arm`` (or
+``arm-perturbed``) learns the 3-joint arm's joint-space map, ``Φ(θ, a) ≈ M(θ) a``, on an R³
+lattice over [−π, π]³ (default R = 24, 400,000 torque pairs) for ``pda reach``.
 """
 
 from __future__ import annotations
@@ -22,7 +24,16 @@ from pda.self_organisation import DENSITIES, SIMILARITIES, SelfOrganisingLayer, 
 from sensorimotor.babbling import Babbling
 from sensorimotor.cli._parser import Parser
 from sensorimotor.io import dump_json
-from sensorimotor.plants import PLANTS, make_plant
+from sensorimotor.joint_space import (
+    DEFAULT_SAMPLES,
+    DEFAULT_SIZE,
+    JointBabbling,
+    joint_network,
+    joint_report,
+    plot_joint_training,
+    train_joint_map,
+)
+from sensorimotor.plants import NOMINAL, PERTURBED, PLANTS, Arm, make_plant
 from sensorimotor.training import (
     blank_network,
     border_mask,
@@ -32,6 +43,9 @@ from sensorimotor.training import (
     quality,
     train,
 )
+
+#: the mechanical plants whose joint-space map ``pda train --plant`` learns
+JOINT_PLANTS = {"arm": NOMINAL, "arm-perturbed": PERTURBED}
 
 
 def _positive_int(text: str) -> int:
@@ -65,7 +79,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=_positive_int, help="samples (default 200000 babbling, 320000 images)")
     p.add_argument("--seed", type=_seed, default=None, help="seed of the babbling generator (default 0)")
     p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
-    p.add_argument("--plant", choices=tuple(PLANTS), default=None, help="plant to babble with (default point)")
+    p.add_argument(
+        "--plant",
+        choices=(*PLANTS, *JOINT_PLANTS),
+        default=None,
+        help="plant to babble with (default point; arm: the 3-joint arm's joint-space map)",
+    )
     p.add_argument("--grid", type=_grid, default=None, help="retina and grid size R (default 20)")
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
     p.add_argument("--geometry", type=Path, help="train the commands on this learnt layer (pda train --stage geometry)")
@@ -78,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--control", type=float, default=1.0, help="commands drawn from [-c, c]² (default 1)")
     p.add_argument("--walk", action="store_true", help="babble along random walks instead of fresh positions")
     p.add_argument("--no-calibrate", action="store_true", help="skip fitting the overall gain from experience")
+    p.add_argument("--torque", type=float, default=20.0, help="arm: torques drawn from [-τ, τ]³, N m (default 20)")
+    p.add_argument("--period", type=float, default=0.01, help="arm: seconds each torque is held (default 0.01)")
+    p.add_argument("--ridge", type=float, default=0.03, help="arm: ridge of the least-squares fit (default 0.03)")
     p.add_argument("--json", type=Path, help="write the quality report here")
     p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -97,7 +119,16 @@ def main(argv: list[str] | None = None) -> int:
             p.error(
                 f"{option} {path} is {'a file' if folder else 'a folder'}; give {'a folder' if folder else 'a file'}"
             )
+    if args.plant in JOINT_PLANTS and (args.resume or args.geometry or args.walk or args.stage != "commands"):
+        p.error(
+            f"--plant {args.plant} learns a fresh joint-space map: "
+            "--resume, --geometry, --walk and --stage do not apply"
+        )
+    if args.plant in JOINT_PLANTS and args.grid is not None and not 8 <= args.grid <= 40:
+        p.error(f"--grid for the arm's R³ lattice must lie in [8, 40] (40³ = 64,000 nodes), got {args.grid}")
     try:
+        if args.plant in JOINT_PLANTS:
+            return _report_joint(run_joint(args), args)
         if args.stage == "geometry":
             return _report_geometry(run_geometry(args), args)
         how = Babbling(args.duration, args.control, args.walk)
@@ -258,6 +289,65 @@ def _report_geometry(report: dict, args: argparse.Namespace) -> int:
         f"  against the 8-neighbour grid: precision {g['precision']:.3f}, recall {g['recall']:.3f}; 4-adjacent "
         f"pixels joined {100 * g['adjacent_pixels']:.1f}%; centre displacement mean {g['displacement_mean']:.3f}, "
         f"max {g['displacement_max']:.3f} spacings"
+    )
+    print(f"wrote {args.out}" + "".join(f", {x}" for x in report["files"]))
+    return 0
+
+
+def run_joint(args: argparse.Namespace) -> dict:
+    """Learn the arm's joint-space map as ``args`` say; write the checkpoint, the report and the
+    picture (all or none)."""
+    seed = 0 if args.seed is None else args.seed
+    plant = Arm(JOINT_PLANTS[args.plant])
+    how = JointBabbling(args.period, args.torque)
+    net = joint_network(plant, args.grid or DEFAULT_SIZE)
+    generator = torch.Generator().manual_seed(seed)
+    samples, batch = args.samples or DEFAULT_SAMPLES, args.batch or 4096
+    stats = train_joint_map(net, plant, samples, generator, batch=batch, how=how, ridge=args.ridge,
+                            progress=not args.no_progress)  # fmt: skip
+    report = {
+        "plant": args.plant,
+        "kind": "joint-space map",
+        "grid": net.retina.size,
+        "seed": seed,
+        "samples": stats.samples,
+        "samples_total": stats.samples,
+        "seconds": stats.seconds,
+        "samples_per_second": stats.samples_per_second,
+        "babbling": {"period": how.period, "torque": how.torque, "batch": batch},
+        "ridge": args.ridge,
+        **joint_report(net, plant, stats, torch.Generator().manual_seed(seed + 1)),
+        "files": [],
+    }
+    figures = []
+    if args.plot is not None:
+        fig = plot_joint_training(net, plant, report)
+        figures.append((args.plot / "joint_map.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png")))
+    report["files"] = [str(path) for path, _ in figures] + ([str(args.json)] if args.json is not None else [])
+    metadata = {k: v for k, v in report.items() if k not in ("curve", "files")}
+    files = [(args.out, lambda tmp: save_to(net, tmp, metadata)), *figures]
+    if args.json is not None:
+        files.append((args.json, lambda tmp: dump_json(tmp, report)))
+    atomic_write_all(files)
+    return report
+
+
+def _report_joint(report: dict, args: argparse.Namespace) -> int:
+    q, e = report["quality"], report["map_error"]
+    print(
+        f"learnt the {report['plant']} joint-space map ({report['grid']}³ lattice) from {report['samples']:,} torque "
+        f"pairs in {report['seconds']:.1f} s: {report['samples_per_second']:,.0f} samples/s"
+    )
+    for name in ("interior", "border"):
+        s = q[name]
+        print(
+            f"  {name:8s} ({s['connections']:6d} connections): cos to M(θ)ê mean {s['cos_mean']:.4f}, 5th percentile "
+            f"{s['cos_p5']:.4f}; gain {s['gain_mean']:.3f} ± {100 * s['gain_spread']:.1f}%"
+        )
+    print(
+        f"  the map Φ(θ, a) against M(θ) a at {e['samples']} interior states: relative error "
+        f"{100 * e['relative_error_mean']:.1f}% (95th percentile {100 * e['relative_error_p95']:.1f}%), "
+        f"cos {e['cos_mean']:.4f}"
     )
     print(f"wrote {args.out}" + "".join(f", {x}" for x in report["files"]))
     return 0

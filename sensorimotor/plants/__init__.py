@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable
 
 from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
-from sensorimotor.plants.base import Plant
+from sensorimotor.plants.base import Plant, Scheduled
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.plants.point import Additive, PointPlant, RadialRotation, Rotation, rotate
 
@@ -39,6 +39,7 @@ __all__ = [
     "PointPlant",
     "RadialRotation",
     "Rotation",
+    "Scheduled",
     "make_plant",
     "rotate",
 ]

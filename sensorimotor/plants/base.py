@@ -119,3 +119,42 @@ class Plant(ABC):
         k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
         k4 = f(t + dt, q + dt * k3, u, params)
         return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+class Scheduled(Plant):
+    """A plant whose parameters change during a run: ``phases = ((0, p₀), (t₁, p₁), …)`` uses ``p₀``
+    until ``t₁``, then ``p₁`` (a payload grasped, a parameter that jumps).
+
+    The dynamics at time ``t`` are those of ``plant`` with the parameters in force at ``t``; the
+    inverse model (which has no time) uses the first phase's. Other queries (kinematics, inertia)
+    are the plant's own: ask ``scheduled.plant``.
+
+    Args:
+        plant: the plant (its own ``params`` are not used).
+        phases: ``(start, params)`` pairs, the first starting at 0, starts increasing; each params
+            value is one the plant's ``dynamics`` accepts (per-plant tensors included).
+    """
+
+    def __init__(self, plant: Plant, phases: tuple[tuple[float, Any], ...]):
+        starts = [float(start) for start, _ in phases]
+        if not starts or starts[0] != 0 or any(b <= a for a, b in zip(starts, starts[1:])):
+            raise ValueError(
+                f"a parameter schedule needs phases starting at 0 with increasing start times, got {starts}"
+            )
+        self.plant, self.phases = plant, tuple((float(t), p) for t, p in phases)
+        self.state_dim, self.control_dim, self.actuated = plant.state_dim, plant.control_dim, plant.actuated
+        self.low, self.high = plant.low, plant.high
+        self.params = self.phases[0][1]
+
+    def params_at(self, t: float) -> Any:
+        """The parameters in force at time ``t``."""
+        return [p for start, p in self.phases if start <= t + 1e-12][-1]
+
+    def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
+        return self.plant.dynamics(t, q, u, self.params_at(t) if params is None else params)
+
+    def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
+        return self.plant.inverse(q, qdot, self.params if params is None else params)
+
+    def __repr__(self) -> str:
+        return f"Scheduled({self.plant!r}, switches at {[t for t, _ in self.phases[1:]]} s)"

@@ -1,0 +1,182 @@
+"""Reach among obstacles with the 3-joint arm: the PDA map + SDS beside OMPL + computed torque.
+
+``pda reach --scene FILE.json --start θ1 θ2 θ3 --goal θ1 θ2 θ3 --out DIR`` runs both controllers on
+the nominal, perturbed and grasping arms and writes ``reach.png`` (the arm among the obstacles),
+``joint_space.png`` (the paths on the joint-space lattice), ``reach.gif`` and ``reach.json``.
+``--random N --seed S`` runs N random solvable scenes instead and writes ``summary.png`` and
+``reach.json`` with every run and a summary table. Without ``--scene`` the shipped scene with three
+obstacles between start and goal is used; without ``--checkpoint`` a map is trained first (as
+``pda train --plant arm`` does; about a minute on an idle machine) and saved as ``DIR/arm-map.pt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, fields, replace
+from importlib import resources
+from pathlib import Path
+
+import torch
+
+from pda.checkpoint import load, read_info, save_to
+from sensorimotor.cli._parser import Parser
+from sensorimotor.io import atomic_write_all, dump_json
+from sensorimotor.joint_space import DEFAULT_SAMPLES, DEFAULT_SIZE, joint_network, train_joint_map
+from sensorimotor.plants import Arm
+from sensorimotor.reach import ARMS, JointSpace, ReachConfig, ReachSummary, random_problems, reach
+from sensorimotor.scene import Scene
+
+SHIPPED_SCENE = "three_obstacles.json"
+#: start and goal of the shipped scene: swinging the base by 2.4 rad past a pole, a ball and a crate
+DEFAULT_START, DEFAULT_GOAL = [-1.2, 0.3, 0.0], [1.2, 0.3, 0.0]
+SETTINGS = {
+    "speed": "joint-space speed of the field, rad/s",
+    "position_gain": "Λ_p of the final approach, 1/s",
+    "acceleration_gain": "Λ_a of a = Λ_a (s − θ̇), 1/s",
+    "lookahead": "how far along the path the field heads, rad",
+    "gain": "λ of SDS's integrator, 1/s",
+    "differencing": "Λ_f of SDS's differencing feedforward",
+    "period": "control period, s",
+    "substeps": "integration steps per period (collisions are checked at each)",
+    "duration": "the longest run, s",
+    "tolerance": "reached when ‖(θ − θ_d, θ̇)‖ falls below it",
+    "margin": "metres added to the link radius when planning",
+    "cell_samples": "configurations per axis checked in each lattice cell (1 or 3)",
+    "leak": "κ of the leaky map",
+    "grasp_time": "when the grasp arm picks up its payload, s",
+    "grasp_mass": "its end mass from then on, kg",
+    "ompl_time": "RRT-Connect's time limit per query, s",
+}
+
+
+def shipped_scene() -> Scene:
+    """The scene shipped with the package (three obstacles between the default start and goal)."""
+    text = (resources.files("sensorimotor") / "data" / "scenes" / SHIPPED_SCENE).read_text()
+    return Scene.from_dict(json.loads(text), source=SHIPPED_SCENE)
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 10_000:
+        raise argparse.ArgumentTypeError(f"must lie in [1, 10000], got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    value = int(text)
+    if not 0 <= value < 2**31:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 2**31), got {value}")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pda reach [--scene F] [--start θ…] [--goal θ…] [--random N] [--checkpoint F] [--arm A …] --out DIR``."""
+    p = Parser(
+        prog="pda reach", description=__doc__.replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--scene", type=Path, help="scene JSON (metres, base frame; default: the shipped scene)")
+    p.add_argument(
+        "--start", type=float, nargs=3, metavar="θ", help=f"start joint angles, rad (default {DEFAULT_START})"
+    )
+    p.add_argument("--goal", type=float, nargs=3, metavar="θ", help=f"goal joint angles, rad (default {DEFAULT_GOAL})")
+    p.add_argument("--random", type=_count, metavar="N", help="run N random solvable scenes instead")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the random scenes and of OMPL (default 0)")
+    p.add_argument("--checkpoint", type=Path, help="joint-space map (pda train --plant arm); default: train one")
+    p.add_argument("--arm", choices=ARMS, action="append", help="arm(s) to run (repeatable; default all three)")
+    p.add_argument("--out", type=Path, default=Path("pda-reach"), help="folder for pictures and reach.json")
+    p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument("--no-gif", action="store_true", help="skip the animation")
+    p.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    for f in fields(ReachConfig):
+        if f.name != "seed":
+            p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=None,
+                           help=f"{SETTINGS[f.name]} (default {f.default})")  # fmt: skip
+    args = p.parse_args(argv)
+    if args.random is not None and (args.scene or args.start or args.goal):
+        p.error("--random draws its own scenes, starts and goals: drop --scene, --start and --goal")
+    for option, path in (("--out", args.out), ("--json", args.json)):
+        if path is not None and path.exists() and (path.is_dir() != (option == "--out")):
+            p.error(f"{option} {path} is {'a file' if option == '--out' else 'a folder'}")
+    try:
+        overrides = {
+            f.name: getattr(args, f.name) for f in fields(ReachConfig) if getattr(args, f.name, None) is not None
+        }
+        config = replace(ReachConfig(seed=args.seed), **{k: v for k, v in overrides.items() if k != "seed"})
+        return run(args, config)
+    except (ValueError, OSError, ImportError) as err:
+        print(f"pda reach: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _network(args: argparse.Namespace, files: list):
+    if args.checkpoint is not None:
+        info, _ = read_info(args.checkpoint)
+        net = load(args.checkpoint)
+        if net.dim != 3 or info.get("plant") not in ("arm", "arm-perturbed"):
+            raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of the arm; make one with "
+                             "pda train --plant arm --out arm-map.pt")  # fmt: skip
+        return net
+    print(
+        f"no --checkpoint: training a {DEFAULT_SIZE}³ joint-space map on {DEFAULT_SAMPLES:,} babbling samples "
+        f"(pda train --plant arm does the same; it is saved as {args.out / 'arm-map.pt'})",
+        file=sys.stderr,
+    )
+    arm = Arm()
+    net = joint_network(arm, DEFAULT_SIZE)
+    generator = torch.Generator().manual_seed(0)
+    stats = train_joint_map(net, arm, DEFAULT_SAMPLES, generator, progress=not args.no_progress)
+    metadata = {"plant": "arm", "grid": DEFAULT_SIZE, "samples": stats.samples, "seed": 0, "kind": "joint-space map"}
+    files.append((args.out / "arm-map.pt", lambda tmp: save_to(net, tmp, metadata)))
+    return net
+
+
+def run(args: argparse.Namespace, config: ReachConfig) -> int:
+    """Run as ``args`` say and write the outputs (all or none)."""
+    import matplotlib.pyplot as plt
+
+    from sensorimotor.reach_pictures import animation, plot_joint_space, plot_summary, plot_workspace, write_gif
+
+    files: list = []
+    net = _network(args, files)
+    progress = not args.no_progress
+    if args.random is not None:
+        reaches = []
+        for space, start, goal, ompl in random_problems(net, args.random, config=config, progress=progress):
+            reaches.append(
+                reach(net, space.scene, start[0], goal[0], arms=args.arm, config=config, space=space, ompl=ompl)
+            )
+        summary = ReachSummary.of(reaches)
+        print(summary.table())
+        data = {"config": asdict(config), "summary": summary.to_dict(), "scenes": [r.to_dict() for r in reaches]}
+        figures = {"summary.png": plot_summary(summary)}
+    else:
+        scene = Scene.load(args.scene) if args.scene is not None else shipped_scene()
+        start = args.start if args.start is not None else DEFAULT_START
+        goal = args.goal if args.goal is not None else DEFAULT_GOAL
+        space = JointSpace(net, scene, config)
+        result = reach(net, scene, start, goal, arms=args.arm, config=config, space=space, progress=progress)
+        print(result.table())
+        print(f"lattice optimum {result.optimal_joint_length:.3f} rad; OMPL path "
+              f"{result.ompl.length if result.ompl else float('nan'):.3f} rad")  # fmt: skip
+        data = result.to_dict()
+        figures = {"reach.png": plot_workspace(result, "grasp" if "grasp" in (args.arm or ARMS) else None),
+                   "joint_space.png": plot_joint_space(result, space)}  # fmt: skip
+        if not args.no_gif:
+            frames = animation(result, "grasp" if "grasp" in (args.arm or ARMS) else None)
+            if frames:
+                files.append((args.out / "reach.gif", lambda tmp: write_gif(tmp, frames)))
+    files += [
+        (args.out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=100, format="png")) for name, fig in figures.items()
+    ]
+    files.append((args.out / "reach.json", lambda tmp: dump_json(tmp, data)))
+    if args.json is not None:
+        files.append((args.json, lambda tmp: dump_json(tmp, data)))
+    try:
+        written = atomic_write_all(files)
+    finally:
+        for fig in figures.values():
+            plt.close(fig)
+    print("wrote " + ", ".join(str(x) for x in written))
+    return 0

@@ -1,0 +1,252 @@
+"""The PDA network in a robot's configuration space: the learnt map of a second-order plant.
+
+002 §3.2 and §4: for a mechanical plant with state ``q = (θ, θ̇)`` the network discretises the
+configuration space ``θ ∈ [low, high]ⁿ`` (an ``Rⁿ`` lattice, the ``n``-D population code of
+:class:`pda.Retina`) and its direction input is an **acceleration**: ``Φ(θ, a)`` approximates the
+direction part ``M(θ) a`` of the simplified inverse dynamics ``φ₀(θ, a) = M(θ) a + G(θ)``. Gravity,
+Coriolis forces and friction are left to SDS's integrator and its differencing feedforward.
+
+**Babbling** (000 §5.1, direct inverse modelling): at random configurations, at rest, the plant
+tries two random torques ``u₁, u₂`` for one control period ``T`` each and senses its speeds; the
+experienced accelerations are ``a_i = (θ̇_i − θ̇₀) / T``. Their difference ``Δa = a₁ − a₂`` is the
+motion the torque difference ``Δu = u₁ − u₂`` caused: gravity and every other torque the state
+alone sets cancel, and ``Δu ≈ M(θ) Δa``.
+
+**Learning.** The interneurons are preset from ``Δa`` (the planner-off pathway,
+``x_ab = g_a [⟨Δa, ê_ab⟩]₊``) and associated with ``Δu``. The running mean of the point plant is
+biased here (see :mod:`pda.least_squares`), so the commands are the least-squares fit that the
+delta rule converges to, from the Hebbian co-activity statistics of every node.
+
+**Quality.** The ideal command of connection ``a → b`` is ``M(θ_a) ê_ab``; the report gives the cosine
+and the gain of every learnt command against it (:func:`sensorimotor.training.quality`), and the
+relative error of the whole map, ``‖Φ(θ, a) − M(θ) a‖ / ‖M(θ) a‖``, at random interior states.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor
+from tqdm import tqdm
+
+from pda import PDAController
+from pda.control import ControlLayer
+from pda.least_squares import CommandFit
+from sensorimotor.plants import Plant
+from sensorimotor.training import BORDER, TrainStats, border_mask, cosines, quality
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+#: the default lattice size and babbling samples of ``pda train --plant arm`` (interior cosine 0.994)
+DEFAULT_SIZE, DEFAULT_SAMPLES = 24, 400_000
+
+
+def joint_network(plant: Plant, size: int = DEFAULT_SIZE, dtype: torch.dtype = torch.float64) -> PDAController:
+    """The lattice network over a mechanical plant's configuration space, every command zero.
+
+    ``sizeⁿ`` nodes on ``[low, high]ⁿ`` of the configuration (the first ``n`` coordinates of the
+    plant's state box, which must be a cube), Gaussian filters on the cells, all ``3ⁿ − 1``
+    neighbours connected, one command ``∈ Rᵐ`` per interneuron.
+    """
+    n = _configuration_dim(plant)
+    low, high = plant.low[:n], plant.high[:n]
+    if not (bool((low == low[0]).all()) and bool((high == high[0]).all())):
+        raise ValueError(f"the configuration box must be a cube [low, high]^{n}, got {low.tolist()} to {high.tolist()}")
+    net = PDAController.prewired(size, dim=n, low=float(low[0]), high=float(high[0]), dtype=dtype)
+    net.control = ControlLayer.blank(net.geometry.graph, plant.control_dim)
+    return net
+
+
+def _configuration_dim(plant: Plant) -> int:
+    if plant.state_dim % 2 or plant.actuated != slice(plant.state_dim // 2, plant.state_dim):
+        raise ValueError(
+            f"{type(plant).__name__} is not a mechanical plant with state (θ, θ̇) and torques on θ̈; "
+            "the configuration-space map needs one"
+        )
+    return plant.state_dim // 2
+
+
+@dataclass
+class JointBabbling:
+    """How to babble with a mechanical plant.
+
+    Attributes:
+        period: ``T``, seconds each torque is held (the speeds are sensed after it).
+        torque: torques are drawn from ``[−torque, torque]ᵐ``, N m.
+        substeps: Runge–Kutta steps per period.
+    """
+
+    period: float = 0.01
+    torque: float = 20.0
+    substeps: int = 2
+
+    def __post_init__(self):
+        if not (0 < self.period < math.inf and 0 < self.torque < math.inf):
+            raise ValueError(f"period and torque must be positive and finite, got {self.period}, {self.torque}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f"substeps must be a positive integer, got {self.substeps}")
+
+
+def babble_pairs(
+    plant: Plant, samples: int, generator: torch.Generator, *, batch: int = 4096,
+    how: JointBabbling | None = None, dtype: torch.dtype = torch.float64,
+) -> Iterator[tuple[Tensor, Tensor, Tensor]]:  # fmt: skip
+    """Yield batches ``(θ (b, n), Δu (b, m), Δa (b, n))``, ``samples`` in all (module docstring).
+
+    Configurations are uniform over the plant's configuration box; all draws come from ``generator``.
+    """
+    if not (isinstance(samples, int) and samples > 0 and isinstance(batch, int) and batch > 0):
+        raise ValueError(f"samples and batch must be positive integers, got {samples} and {batch}")
+    how = how or JointBabbling()
+    n = _configuration_dim(plant)
+    low, high = plant.low[:n].to(dtype), plant.high[:n].to(dtype)
+    dt = how.period / how.substeps
+    done = 0
+    while done < samples:
+        b = min(batch, samples - done)
+        theta = low + (high - low) * torch.rand(b, n, generator=generator, dtype=dtype)
+        u = how.torque * (2 * torch.rand(2, b, plant.control_dim, generator=generator, dtype=dtype) - 1)
+        start = torch.cat([theta, torch.zeros_like(theta)], 1).repeat(2, 1)  # both tries from rest
+        moved = start
+        for s in range(how.substeps):
+            moved = plant.step(s * dt, moved, u.reshape(2 * b, -1), dt)
+        a = ((moved[:, n:] - start[:, n:]) / how.period).reshape(2, b, n)  # a = (θ̇_k − θ̇_{k−1}) / T
+        done += b
+        yield theta, u[0] - u[1], a[0] - a[1]
+
+
+@torch.no_grad()
+def train_joint_map(
+    net: PDAController, plant: Plant, samples: int, generator: torch.Generator, *, batch: int = 4096,
+    how: JointBabbling | None = None, ridge: float = 0.03, progress: bool = False, curve_points: int = 12,
+) -> TrainStats:  # fmt: skip
+    """Babble ``samples`` torque pairs and fit the commands of ``net`` (its control layer is replaced).
+
+    Args:
+        ridge: of the least-squares fit (:meth:`pda.least_squares.CommandFit.commands`).
+        curve_points: how many times (spread evenly in log samples) the learning curve is taken.
+
+    Returns the training statistics; the learning curve holds the mean interior cosine to
+    ``M(θ_a) ê_ab``.
+    """
+    n = _configuration_dim(plant)
+    if net.dim != n or net.control.commands.shape[1] != plant.control_dim:
+        raise ValueError(
+            f"the network senses {net.dim} coordinates and drives {net.control.commands.shape[1]} controls; "
+            f"the plant has {n} joints and {plant.control_dim} controls"
+        )
+    graph = net.geometry.graph
+    fit = CommandFit(graph, plant.control_dim)
+    ideal, interior = ideal_joint_commands(net, plant), ~border_mask(net)
+    dtype = net.retina.centres.dtype
+    marks = {min(samples, math.ceil(samples ** (i / max(curve_points - 1, 1)))) for i in range(curve_points)}
+    curve, seen, t0 = [], 0, time.perf_counter()
+    bar = tqdm(total=samples, unit="sample", unit_scale=True, desc="babbling", disable=not progress)
+    for theta, du, da in babble_pairs(plant, samples, generator, batch=batch, how=how, dtype=dtype):
+        nodes = net.support_nodes(theta)
+        size = da.norm(dim=1, keepdim=True)  # every sample counts once: (â, Δu / ‖Δa‖), with Δu / ‖Δa‖ ≈ M â
+        fit.learn(nodes, net.gate(theta).gather(1, nodes), da / size, du / size)
+        before, seen = seen, seen + len(theta)
+        if any(before < mark <= seen for mark in marks):
+            cos = float(cosines(fit.commands(ridge), ideal)[interior].mean())
+            curve.append((seen, cos))
+            bar.set_postfix(cos=f"{cos:.4f}")
+        bar.update(len(theta))
+    bar.close()
+    net.control = ControlLayer(fit.commands(ridge).to(dtype), fit.edge_mass().to(dtype))
+    seconds = time.perf_counter() - t0
+    return TrainStats(seen, seconds, seen / seconds, curve)
+
+
+def ideal_joint_commands(net: PDAController, plant: Plant) -> Tensor:
+    """``(E, m)`` the ideal command ``M(θ_a) ê_ab`` of every connection: the plant's inverse at rest
+    at the tail node for the unit acceleration along it, less its inverse for none."""
+    g = net.geometry.graph
+    tail = g.positions[g.source].to(torch.float64)
+    rest = torch.cat([tail, torch.zeros_like(tail)], 1)
+    e = g.directions().to(torch.float64)
+    zero = torch.zeros_like(e)
+    return plant.inverse(rest, torch.cat([zero, e], 1)) - plant.inverse(rest, torch.cat([zero, zero], 1))
+
+
+def map_error(net: PDAController, plant: Plant, generator: torch.Generator, samples: int = 4096) -> dict:
+    """The whole map against ``M(θ) a``: relative error ``‖Φ(θ, a) − M(θ) a‖ / ‖M(θ) a‖`` and the
+    cosine between the two, at random interior configurations (``BORDER`` nodes from the lattice's
+    edge) and random unit accelerations; mean and 95th percentile of the error, mean and 5th
+    percentile of the cosine."""
+    n, r = net.dim, net.retina
+    dtype = r.centres.dtype
+    margin = BORDER * r.spacing
+    theta = r.low + margin + (r.high - r.low - 2 * margin) * torch.rand(samples, n, generator=generator, dtype=dtype)
+    a = torch.randn(samples, n, generator=generator, dtype=dtype)
+    a = a / a.norm(dim=1, keepdim=True)
+    phi = net.direction_command(theta, a).to(torch.float64)
+    zero = torch.zeros_like(theta)
+    rest = torch.cat([theta, zero], 1).to(torch.float64)
+    ideal = plant.inverse(rest, torch.cat([zero, a], 1).double()) - plant.inverse(
+        rest, torch.cat([zero, zero], 1).double()
+    )
+    error = (phi - ideal).norm(dim=1) / ideal.norm(dim=1)
+    cos = (phi * ideal).sum(1) / (phi.norm(dim=1) * ideal.norm(dim=1)).clamp_min(1e-300)
+    return {
+        "samples": samples,
+        "relative_error_mean": float(error.mean()),
+        "relative_error_p95": float(error.quantile(0.95)),
+        "cos_mean": float(cos.mean()),
+        "cos_p5": float(cos.quantile(0.05)),
+    }
+
+
+def joint_report(net: PDAController, plant: Plant, stats: TrainStats, generator: torch.Generator) -> dict:
+    """The quality of a trained map: per-connection cosine and gain against ``M(θ_a) ê_ab``
+    (interior and border apart), and the whole map's error (:func:`map_error`)."""
+    return {
+        "quality": quality(net, ideal_joint_commands(net, plant), border_mask(net)),
+        "map_error": map_error(net, plant, generator),
+        "curve": [{"samples": n, "cos_mean": c} for n, c in stats.curve],
+    }
+
+
+def plot_joint_training(net: PDAController, plant: Plant, report: dict) -> Figure:
+    """The trained map: the angle between learnt and ideal commands per node on the slice ``θ₁ = 0``
+    (upper-arm against forearm elevation), and the learning curve."""
+    from matplotlib.figure import Figure
+
+    g, r = net.geometry.graph, net.retina
+    ideal = ideal_joint_commands(net, plant)
+    angle = torch.rad2deg(torch.acos(cosines(net.control.commands, ideal).clamp(-1, 1)))
+    per_node = torch.zeros(g.num_nodes, dtype=torch.float64).index_add_(0, g.source, angle)
+    per_node = per_node / torch.bincount(g.source, minlength=g.num_nodes).clamp_min(1)
+    size = r.size
+    middle = int(net.retina.nearest(torch.zeros(1, net.dim, dtype=r.centres.dtype))[0]) // size**2
+    image = per_node.reshape(size, size, size)[middle].numpy()  # [θ₂, θ₃] at the θ₁ nearest to 0
+    fig = Figure(figsize=(12, 4.8), layout="constrained")
+    ax, ax2 = fig.subplots(1, 2)
+    im = ax.imshow(image.T, origin="lower", extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0)
+    at = float(g.positions[middle * size**2, 0])
+    ax.set(
+        xlabel="θ2 (upper-arm elevation), rad",
+        ylabel="θ3 (forearm elevation), rad",
+        title=f"mean angle to M(θ) ê per node at θ1 = {at:.2f} rad",
+    )
+    fig.colorbar(im, ax=ax, label="degrees")
+    n = [c["samples"] for c in report["curve"]]
+    cos = [1 - c["cos_mean"] for c in report["curve"]]
+    ax2.loglog(n, cos, "o-", ms=3)
+    ax2.axhline(0.01, color="0.5", ls=":", label="cos = 0.99")
+    ax2.set(xlabel="babbling samples (torque pairs)", ylabel="1 − mean interior cosine", title="learning curve")
+    ax2.legend()
+    q = report["quality"]["interior"]
+    error = 100 * report["map_error"]["relative_error_mean"]
+    fig.suptitle(
+        f"{report['plant']}: {size}³ lattice, {report['samples']:,} samples; interior cos {q['cos_mean']:.4f} "
+        f"(5th pct {q['cos_p5']:.4f}), map error {error:.1f}%"
+    )
+    return fig
