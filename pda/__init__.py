@@ -10,10 +10,12 @@ from pda.controller import PDAController
 from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.interneurons import Interneurons
+from pda.least_squares import CommandFit
 from pda.planner import DiffusionPlanner, Plan, PlanStatus, descend, steepest_descent
 from pda.retina import Retina
 
 __all__ = [
+    "CommandFit",
     "ControlLayer",
     "DiffusionPlanner",
     "GeometryLayer",

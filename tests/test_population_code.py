@@ -146,3 +146,22 @@ def test_wrong_dimension_positions_are_refused():
         net.direction_command(torch.zeros(1, 2), torch.zeros(1, 2))
     with pytest.raises(ValueError, match="obstacle images are 2-D"):
         net.retina.resample(torch.zeros(1, 5, 5))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_3d_network_and_command_fit_agree_on_cuda():
+    from pda.least_squares import CommandFit
+
+    net = PDAController.prewired(6, dim=3, dtype=torch.float64)
+    q = torch.rand(32, 3, dtype=torch.float64) * 1.6 - 0.8
+    v = torch.randn(32, 3, dtype=torch.float64)
+    fits = []
+    for device in ("cpu", "cuda"):
+        moved = net.to(device)
+        fit = CommandFit(moved.geometry.graph, 3)
+        nodes = moved.support_nodes(q.to(device))
+        fit.learn(nodes, moved.gate(q.to(device)).gather(1, nodes), v.to(device), v.to(device))
+        fits.append((moved.direction_command(q.to(device), v.to(device)).cpu(), fit.commands().cpu()))
+        net = moved.cpu()
+    torch.testing.assert_close(fits[0][0], fits[1][0])
+    torch.testing.assert_close(fits[0][1], fits[1][1])
