@@ -61,7 +61,7 @@ class PDAController(nn.Module):
             )
         self.retina, self.geometry, self.planner = retina, geometry, planner
         self.interneurons, self.control = interneurons, control
-        self._support_key: tuple | None = None  # which filters the support table was built for
+        self._support_key: Tensor | None = None  # the geometry's readers table the support table was built from
 
     @classmethod
     def prewired(
@@ -162,9 +162,8 @@ class PDAController(nn.Module):
 
     def _support(self) -> Tensor:
         """``(P, k)`` for each nearest pixel, the nodes its code can occupy, increasing (then others, gate 0)."""
-        nodes, _ = self.geometry.readers()
-        key = self.geometry._readers_key
-        if key is None or self._support_key != key:
+        nodes, _ = self.geometry.readers()  # the same tensor while the filters stay the same
+        if self._support_key is not nodes:
             k = self.geometry.num_nodes
             block, _ = self.retina.code(self.retina.centres)  # (P, 3ⁿ): the code of a plant on each pixel
             reach = nodes[block].flatten(1).sort(1).values  # (P, 3ⁿ D): nodes reading those pixels, K pads
@@ -179,7 +178,7 @@ class PDAController(nn.Module):
             pad = reach == k
             fill = candidates.gather(1, spare).gather(1, (torch.cumsum(pad.long(), 1) - 1).clamp_min(0))
             self._support_table = torch.where(pad, fill, reach).contiguous()
-            self._support_key = key
+            self._support_key = nodes
         return self._support_table
 
     def blocked(self, obstacles: Tensor, clearance: int = 0, threshold: float = 0.5) -> Tensor:

@@ -94,11 +94,6 @@ class Retina(nn.Module):
             columns.append((((self.high - x) if flipped else (x - self.low)) / self.spacing).floor().long())
         return torch.stack(columns, 1).clamp(0, self.size - 1)
 
-    def pixel(self, positions: Tensor) -> tuple[Tensor, ...]:
-        """The multi-index ``(B,)`` per pixel axis of the pixel nearest to each of ``positions (B, n)``:
-        ``(row, col)`` in 2-D."""
-        return tuple(self._index(positions).unbind(1))
-
     def nearest(self, positions: Tensor) -> Tensor:
         """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)``."""
         return self._flat(self._index(positions))

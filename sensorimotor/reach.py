@@ -576,7 +576,7 @@ def random_problems(
         k = int(torch.randint(obstacles[0], obstacles[1] + 1, (1,), generator=generator))
         scene = Scene(random_obstacles(generator, k), name=f"random {made}")
         space = JointSpace(net, scene, config)
-        pair = _free_pair(space, generator)
+        pair = free_pair(space, generator)
         if pair is None:
             continue
         start, goal = pair
@@ -589,7 +589,7 @@ def random_problems(
     bar.close()
 
 
-def _free_pair(space: JointSpace, generator: torch.Generator, tries: int = 200) -> tuple[Tensor, Tensor] | None:
+def free_pair(space: JointSpace, generator: torch.Generator, tries: int = 200) -> tuple[Tensor, Tensor] | None:
     """A start and a goal that pass :meth:`JointSpace.check`, with the obstacles in between."""
     inner = space.high - 2 * space.net.retina.spacing  # away from the lattice's border
     for _ in range(tries):

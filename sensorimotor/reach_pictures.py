@@ -6,8 +6,6 @@ change), so callers save or close them as they like.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -160,10 +158,7 @@ def write_gif(file, frames: list[np.ndarray], fps: int = 6) -> None:
     from PIL import Image
 
     images = [Image.fromarray(f) for f in frames]
-    buffer = io.BytesIO()
-    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    with open(file, "wb") as out:
-        out.write(buffer.getvalue())
+    images[0].save(file, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
 
 
 def plot_summary(summary: ReachSummary) -> Figure:

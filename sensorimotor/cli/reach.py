@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict, fields, replace
+from dataclasses import asdict, fields
 from importlib import resources
 from pathlib import Path
 
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {
             f.name: getattr(args, f.name) for f in fields(ReachConfig) if getattr(args, f.name, None) is not None
         }
-        config = replace(ReachConfig(seed=args.seed), **{k: v for k, v in overrides.items() if k != "seed"})
+        config = ReachConfig(**overrides)  # --seed is one of them
         return run(args, config)
     except (ValueError, OSError, ImportError) as err:
         print(f"pda reach: error: {err}", file=sys.stderr)

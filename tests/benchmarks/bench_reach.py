@@ -29,7 +29,7 @@ from sensorimotor.joint_space import joint_network, train_joint_map
 from sensorimotor.loop import simulate
 from sensorimotor.models import JointMapModel
 from sensorimotor.plants import Arm
-from sensorimotor.reach import JointSpace, LatticeField, ReachConfig, _free_pair
+from sensorimotor.reach import JointSpace, LatticeField, ReachConfig, free_pair
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
@@ -83,7 +83,7 @@ def main() -> None:
     )
 
     generator = torch.Generator().manual_seed(0)
-    pairs = [_free_pair(space, generator) for _ in range(args.batch)]
+    pairs = [free_pair(space, generator) for _ in range(args.batch)]
     starts = torch.cat([s for s, _ in pairs if s is not None])
     goals = torch.cat([g for p_ in pairs if p_ is not None for g in p_[1:]])
     t0 = time.perf_counter()
