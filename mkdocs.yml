@@ -13,6 +13,7 @@ nav:
   - Bioreactor and arm: plants.md
   - Path planning: planning.md
   - Reaching among obstacles: reach.md
+  - MuJoCo plants: mujoco.md
   - API reference: api.md
 plugins:
   - search

@@ -46,20 +46,28 @@ if TYPE_CHECKING:
 
 #: the default lattice size and babbling samples of ``pda train --plant arm`` (interior cosine 0.994)
 DEFAULT_SIZE, DEFAULT_SAMPLES = 24, 400_000
+#: the most joints a lattice map covers
+MAX_JOINTS = 3
+#: ``sizeⁿ`` written out for the lattices there are
+SUPERSCRIPTS = {1: "¹", 2: "²", 3: "³"}
 
 
 def joint_network(plant: Plant, size: int = DEFAULT_SIZE, dtype: torch.dtype = torch.float64) -> PDAController:
     """The lattice network over a mechanical plant's configuration space, every command zero.
 
-    ``sizeⁿ`` nodes on ``[low, high]ⁿ`` of the configuration (the first ``n`` coordinates of the
-    plant's state box, which must be a cube), Gaussian filters on the cells, all ``3ⁿ − 1``
-    neighbours connected, one command ``∈ Rᵐ`` per interneuron.
+    ``sizeⁿ`` nodes on the cube ``[low, high]ⁿ`` that holds the configuration box (the first ``n``
+    coordinates of the plant's state box; nodes outside a joint's range are never trained), Gaussian
+    filters on the cells, all ``3ⁿ − 1`` neighbours connected, one command ``∈ Rᵐ`` per interneuron.
+    The lattice grows as ``sizeⁿ``: 1 to 3 joints.
     """
     n = _configuration_dim(plant)
-    low, high = plant.low[:n], plant.high[:n]
-    if not (bool((low == low[0]).all()) and bool((high == high[0]).all())):
-        raise ValueError(f"the configuration box must be a cube [low, high]^{n}, got {low.tolist()} to {high.tolist()}")
-    net = PDAController.prewired(size, dim=n, low=float(low[0]), high=float(high[0]), dtype=dtype)
+    if not 1 <= n <= MAX_JOINTS:
+        raise ValueError(
+            f"the lattice map covers 1 to {MAX_JOINTS} joints ({size}^{n} = {size**n:,} nodes with {3**n - 1} "
+            f"neighbours each for {n}); keep {MAX_JOINTS} or fewer joints (joints=[...], pda train --joints)"
+        )
+    low, high = float(plant.low[:n].min()), float(plant.high[:n].max())
+    net = PDAController.prewired(size, dim=n, low=low, high=high, dtype=dtype)
     net.control = ControlLayer.blank(net.geometry.graph, plant.control_dim)
     return net
 
@@ -224,18 +232,20 @@ def plot_joint_training(net: PDAController, plant: Plant, report: dict) -> Figur
     angle = torch.rad2deg(torch.acos(cosines(net.control.commands, ideal).clamp(-1, 1)))
     per_node = torch.zeros(g.num_nodes, dtype=torch.float64).index_add_(0, g.source, angle)
     per_node = per_node / torch.bincount(g.source, minlength=g.num_nodes).clamp_min(1)
-    size = r.size
-    middle = int(net.retina.nearest(torch.zeros(1, net.dim, dtype=r.centres.dtype))[0]) // size**2
-    image = per_node.reshape(size, size, size)[middle].numpy()  # [θ₂, θ₃] at the θ₁ nearest to 0
+    size, dim = r.size, net.dim
     fig = Figure(figsize=(12, 4.8), layout="constrained")
     ax, ax2 = fig.subplots(1, 2)
-    im = ax.imshow(image.T, origin="lower", extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0)
-    at = float(g.positions[middle * size**2, 0])
-    ax.set(
-        xlabel="θ2 (upper-arm elevation), rad",
-        ylabel="θ3 (forearm elevation), rad",
-        title=f"mean angle to M(θ) ê per node at θ1 = {at:.2f} rad",
-    )
+    if dim == 3:
+        middle = int(net.retina.nearest(torch.zeros(1, dim, dtype=r.centres.dtype))[0]) // size**2
+        image = per_node.reshape(size, size, size)[middle].numpy()  # [θ₂, θ₃] at the θ₁ nearest to 0
+        title = f"mean angle to M(θ) ê per node at θ1 = {float(g.positions[middle * size**2, 0]):.2f} rad"
+    else:
+        image, title = per_node.reshape((size,) * dim + (1,) * (2 - dim)).numpy(), "mean angle to M(θ) ê per node"
+    names = getattr(plant, "joint_names", ("base", "upper-arm elevation", "forearm elevation"))
+    x, y = (1, 2) if dim == 3 else (0, 1)
+    im = ax.imshow(image.T, origin="lower", extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0,
+                   aspect="auto")  # fmt: skip
+    ax.set(xlabel=f"θ{x + 1} ({names[x]}), rad", ylabel=f"θ{y + 1} ({names[y]}), rad" if dim > 1 else "", title=title)
     fig.colorbar(im, ax=ax, label="degrees")
     n = [c["samples"] for c in report["curve"]]
     cos = [1 - c["cos_mean"] for c in report["curve"]]
@@ -246,7 +256,8 @@ def plot_joint_training(net: PDAController, plant: Plant, report: dict) -> Figur
     q = report["quality"]["interior"]
     error = 100 * report["map_error"]["relative_error_mean"]
     fig.suptitle(
-        f"{report['plant']}: {size}³ lattice, {report['samples']:,} samples; interior cos {q['cos_mean']:.4f} "
+        f"{report['plant']}: {size}{SUPERSCRIPTS[dim]} lattice, {report['samples']:,} samples; "
+        f"interior cos {q['cos_mean']:.4f} "
         f"(5th pct {q['cos_p5']:.4f}), map error {error:.1f}%"
     )
     return fig

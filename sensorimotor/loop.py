@@ -154,14 +154,15 @@ def simulate(
     seed: int = 0,
     progress: bool = False,
     desc: str = "closed loop",
-    integrator: str = "rk4",
+    integrator: str | None = None,
 ) -> Run:
     """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``ceil(duration / period)`` periods.
 
     Args:
         period: the control period ``T`` (zero-order hold).
         substeps: plant integration steps per control period.
-        integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, 002 §3).
+        integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, 002 §3); None: the
+            plant's own (Runge–Kutta, or a MuJoCo model's integrator).
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
             drawn from a generator seeded with ``seed``. A reading outside the state space is
             clipped to it; a reading inside an obstacle is rejected and the last one kept.
@@ -186,7 +187,7 @@ def simulate(
             "need a finite duration > 0 and period > 0, an integer substeps >= 1 and a finite sensor_noise >= 0; "
             f"got {duration}, {period}, {substeps}, {sensor_noise}"
         )
-    if integrator not in ("rk4", "euler"):
+    if integrator not in (None, "rk4", "euler"):
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4' or 'euler'")
     low, high = plant.low.to(q), plant.high.to(q)
     for _, phase in task.phases:

@@ -27,6 +27,9 @@ inverse dynamics (inertia, Coriolis, gravity and friction), ``u = M̂ a + V̂(θ
 up during the motion, ``M₂`` from 10 to 20 kg at ``t = 1`` s (the papers' motivating case). Both
 controllers know only the nominal arm.
 
+**Robots.** The default robot is the Lagrangian arm; any MuJoCo model with 3 joints and capsule
+links works the same way (:func:`sensorimotor.robot.mujoco_robot`, ``pda reach --plant mujoco:FILE.xml``).
+
 A **collision** is any integration sub-step at which a link capsule (the scene's own link radius,
 no margin) meets an obstacle; it ends the run.
 """
@@ -36,7 +39,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -48,12 +51,12 @@ from pda import DiffusionPlanner, PDAController, PlanStatus, descend
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, JointMapModel
 from sensorimotor.ompl_planner import JointPath, path_length, rrt_connect
-from sensorimotor.plants import NOMINAL, PERTURBED, Arm, ArmParams, Scheduled
-from sensorimotor.scene import Scene, arm_links, random_obstacles
+from sensorimotor.plants import Plant
+from sensorimotor.robot import ARMS, Robot, chapter_arm
+from sensorimotor.scene import Scene, random_obstacles
 from sensorimotor.sds import SDS, computed_torque
 from sensorimotor.tasks import Task
 
-ARMS = ("nominal", "perturbed", "grasp")
 CONTROLLERS = ("pda_sds", "ompl_computed_torque")
 LABELS = {"pda_sds": "PDA map + SDS", "ompl_computed_torque": "OMPL RRT-Connect + computed torque"}
 
@@ -120,21 +123,6 @@ class ReachConfig:
             raise ValueError(f"substeps must be a positive integer, got {self.substeps}")
 
 
-def arm_batch(names: list[str], config: ReachConfig) -> Scheduled:
-    """One plant per name in ``names`` (see ``ARMS``), batched; ``grasp`` picks up its payload at
-    ``config.grasp_time``."""
-    unknown = [n for n in names if n not in ARMS]
-    if unknown:
-        raise ValueError(f"unknown arm {unknown[0]!r}; choose one of {', '.join(ARMS)}")
-    grasped = replace(NOMINAL, M2=config.grasp_mass)
-    before = {"nominal": NOMINAL, "perturbed": PERTURBED, "grasp": NOMINAL}
-    after = {"nominal": NOMINAL, "perturbed": PERTURBED, "grasp": grasped}
-    phases = [(0.0, ArmParams.stack([before[n] for n in names]))]
-    if "grasp" in names:
-        phases.append((config.grasp_time, ArmParams.stack([after[n] for n in names])))
-    return Scheduled(Arm(), tuple(phases))
-
-
 class JointSpace:
     """The network's joint-space lattice with a scene: blocked nodes, collision tests, shortest paths.
 
@@ -144,25 +132,25 @@ class JointSpace:
         net: the configuration-space network (:func:`sensorimotor.joint_space.joint_network`).
         scene: the obstacles.
         config: margin, cell samples and leak.
-        links: joint angles ``(B, n)`` → link segments ``(B, L, 2, 3)`` in metres (default: the
-            3-joint arm's two links, :func:`sensorimotor.scene.arm_links`).
+        robot: the robot (default: the Lagrangian arm, :func:`sensorimotor.robot.chapter_arm`); its
+            links decide collisions, and nodes outside its joint ranges are blocked.
     """
 
-    def __init__(
-        self,
-        net: PDAController,
-        scene: Scene,
-        config: ReachConfig,
-        links: Callable[[Tensor], Tensor] | None = None,
-    ):
+    def __init__(self, net: PDAController, scene: Scene, config: ReachConfig, robot: Robot | None = None):
         self.net, self.scene, self.config = net, scene, config
-        arm = Arm()  # kinematics only: the lengths are the same for every arm
-        self.links = links or (lambda theta: arm_links(arm, theta))
+        self.robot = robot or chapter_arm()
+        self.links: Callable[[Tensor], Tensor] = self.robot.links
         self.dim = net.dim
+        if self.robot.dim != self.dim:
+            raise ValueError(f"the map senses {self.dim} joints, the robot {self.robot.name} has {self.robot.dim}")
         graph = net.geometry.graph
         self.low, self.high = net.retina.low, net.retina.high
+        box = self.robot.nominal.low[: self.dim], self.robot.nominal.high[: self.dim]
+        self.joint_low, self.joint_high = box[0].to(torch.float64), box[1].to(torch.float64)
         t0 = time.perf_counter()
-        self.blocked = self.blocked_nodes(graph.positions, net.retina.spacing)
+        positions = graph.positions.to(torch.float64)
+        outside = ((positions < self.joint_low) | (positions > self.joint_high)).any(1)
+        self.blocked = self.blocked_nodes(graph.positions, net.retina.spacing) | outside
         self.planner = DiffusionPlanner(graph, "direct", leak=config.leak)
         self.planner.factor(self.blocked)  # factorised once per scene
         self.setup_seconds = time.perf_counter() - t0
@@ -210,10 +198,9 @@ class JointSpace:
         t = torch.as_tensor(theta, dtype=torch.float64).reshape(-1)
         if t.shape != (self.dim,) or not bool(torch.isfinite(t).all()):
             raise ValueError(f"{name} must be {self.dim} finite joint angles in rad, got {t.tolist()}")
-        if bool(((t < self.low) | (t > self.high)).any()):
-            raise ValueError(
-                f"{name} {t.tolist()} lies outside the joint range [{self.low:g}, {self.high:g}]^{self.dim} rad"
-            )
+        if bool(((t < self.joint_low) | (t > self.joint_high)).any()):
+            box = " × ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(self.joint_low.tolist(), self.joint_high.tolist()))
+            raise ValueError(f"{name} {t.tolist()} lies outside the joint ranges {box} rad")
         clearance = float(self.clearance(t[None])[0])
         if clearance < self.config.margin:
             where = "collides with an obstacle" if clearance < 0 else f"is {clearance:.3f} m from an obstacle"
@@ -236,7 +223,7 @@ class JointSpace:
         def free(theta: np.ndarray) -> np.ndarray:
             return ~self.collides(torch.as_tensor(theta), c.margin).numpy()
 
-        box = [self.low] * self.dim, [self.high] * self.dim
+        box = self.joint_low.tolist(), self.joint_high.tolist()
         return rrt_connect(free, start[0].numpy(), goal[0].numpy(), *box, time_limit=c.ompl_time, seed=c.seed)
 
     def shortest(self, start: Tensor, goal: Tensor) -> float:
@@ -358,7 +345,8 @@ class LatticeField:
 
 
 class PathField:
-    """The pursuit field along one fixed joint-space path ``(N, 3)`` (the baseline's), for a batch."""
+    """The pursuit field along one fixed joint-space path ``(N, n)`` (the baseline's) to ``goal (1, n)``,
+    for any batch."""
 
     def __init__(self, states: np.ndarray, goal: Tensor, config: ReachConfig):
         self.points = torch.as_tensor(states, dtype=torch.float64)[None]
@@ -434,8 +422,9 @@ class Reach:
     runs: list[ReachRun]
     optimal_joint_length: float
     ompl: JointPath | None
-    lattice_path: np.ndarray  # (N, 3) the descent path of the leaky map from the start, node by node
+    lattice_path: np.ndarray  # (N, n) the descent path of the leaky map from the start, node by node
     config: ReachConfig = field(default_factory=ReachConfig)
+    robot: Robot = field(default_factory=chapter_arm)  # not saved: the pictures draw its links
 
     def to_dict(self) -> dict:
         return {
@@ -447,6 +436,7 @@ class Reach:
             "ompl_path": None if self.ompl is None else self.ompl.to_dict(),
             "lattice_path": self.lattice_path.tolist(),
             "config": asdict(self.config),
+            "robot": self.robot.name,
         }
 
     def table(self) -> str:
@@ -465,26 +455,33 @@ class Reach:
 
 def _run(
     controller: str,
-    arms: list[str],
+    jobs: list[tuple[Plant, list[str], Task, LatticeField | None]],
     *,
-    plant: Scheduled,
     sds: SDS,
-    task: Task,
     start: Tensor,
     space: JointSpace,
     planning: float,
     progress: bool,
-    field_: LatticeField | None = None,
 ) -> list[ReachRun]:
-    """Simulate ``controller`` on the batch of ``arms`` from rest at ``start (1, 3)``; one run each."""
-    config = space.config
-    q0 = torch.cat([start, torch.zeros_like(start)], 1).expand(len(arms), 6).contiguous()
-    run: Run = simulate(plant, sds, task, q0, duration=config.duration, period=config.period,
-                        substeps=config.substeps, progress=progress, desc=LABELS[controller])  # fmt: skip
+    """Simulate ``controller`` on each job ``(plant, arm names, task, lattice field)`` from rest at
+    ``start (1, n)``; one run per arm."""
+    config, n = space.config, space.dim
+    out = []
+    for plant, arms, task, field_ in jobs:
+        q0 = torch.cat([start, torch.zeros_like(start)], 1).expand(len(arms), 2 * n).contiguous()
+        run: Run = simulate(plant, sds, task, q0, duration=config.duration, period=config.period,
+                            substeps=config.substeps, progress=progress, desc=LABELS[controller])  # fmt: skip
+        out += _runs(controller, arms, run, space, planning, field_)
+    return out
+
+
+def _runs(
+    controller: str, arms: list[str], run: Run, space: JointSpace, planning: float, field_: LatticeField | None
+) -> list[ReachRun]:
     out = []
     for b, arm in enumerate(arms):
         r = run[b]
-        theta = r.q[:, 0, :3].double()
+        theta = r.q[:, 0, : space.dim].double()
         clearance = float(space.clearance(theta).min())
         replan = None if field_ is None else 1000 * field_.seconds / max(field_.calls, 1)
         w = None if controller != "pda_sds" else r.w[-1, 0].tolist()
@@ -502,7 +499,7 @@ def _unreachable(controller: str, arms: list[str], start: Tensor, planning: floa
 def reach(
     net: PDAController, scene: Scene, start, goal, *, arms: list[str] | None = None,
     config: ReachConfig | None = None, progress: bool = False, space: JointSpace | None = None,
-    ompl: JointPath | None = None,
+    ompl: JointPath | None = None, robot: Robot | None = None,
 ) -> Reach:  # fmt: skip
     """Reach from ``start`` to ``goal`` (joint angles, rad) among ``scene``'s obstacles with both
     controllers on every arm of ``arms`` (default all three).
@@ -510,21 +507,24 @@ def reach(
     Args:
         space: the scene's joint space, if already built (its setup counts as planning time).
         ompl: the baseline's path, if already planned (else RRT-Connect is queried here).
+        robot: the robot (default: the space's, or the Lagrangian arm).
 
     Raises:
         ValueError: start or goal outside the joint range or too near an obstacle, an unknown arm.
     """
     config = config or ReachConfig()
     arms = list(ARMS if arms is None else arms)
-    plant = arm_batch(arms, config)
-    if net.dim != 3 or net.control.commands.shape[1] != 3:
-        raise ValueError("reaching needs a joint-space map of the 3-joint arm (pda train --plant arm)")
+    robot = robot or (space.robot if space is not None else chapter_arm())
+    batches = robot.batches(arms, config.grasp_time, config.grasp_mass)
+    n = robot.dim
+    if net.dim != n or net.control.commands.shape[1] != robot.nominal.control_dim:
+        raise ValueError(f"reaching with {robot.name} needs its joint-space map ({n} joints, "
+                         f"{robot.nominal.control_dim} controls; pda train --plant …)")  # fmt: skip
     t0 = time.perf_counter()
     if space is None:
-        space = JointSpace(net, scene, config)
+        space = JointSpace(net, scene, config, robot)
     start_t, goal_t = space.check("start", start), space.check("goal", goal)
-    goal_b = goal_t.expand(len(arms), 3)
-    lattice = LatticeField(space, goal_b, start_t.expand(len(arms), 3))
+    lattice = LatticeField(space, goal_t.expand(len(arms), n), start_t.expand(len(arms), n))
     first = lattice.plan
     planning = space.setup_seconds + time.perf_counter() - t0
     runs: list[ReachRun] = []
@@ -538,34 +538,41 @@ def reach(
         runs += _unreachable("pda_sds", arms, start_t, planning, space)
     else:
         sds = SDS(JointMapModel(net), gain=config.gain, differencing=config.differencing)
-        task = Task.reach(field=lattice, **base)
-        runs += _run("pda_sds", arms, plant=plant, sds=sds, task=task, start=start_t, space=space, planning=planning,
-                     progress=progress, field_=lattice)  # fmt: skip
+        jobs = []
+        for plant, names in batches:  # a field per batch of arms (one row each)
+            k = len(names)
+            here = lattice if k == len(arms) else LatticeField(space, goal_t.expand(k, n), start_t.expand(k, n))
+            jobs.append((plant, names, Task.reach(field=here, **base), here))
+        runs += _run("pda_sds", jobs, sds=sds, start=start_t, space=space, planning=planning, progress=progress)
     ompl = ompl or space.rrt_connect(start_t, goal_t)
     if ompl.status != "reached goal":
         runs += _unreachable("ompl_computed_torque", arms, start_t, ompl.seconds, space)
     else:
-        ct = computed_torque(AnalyticModel(Arm(NOMINAL)))
-        task = Task.reach(field=PathField(ompl.states, goal_b, config), **base)
-        runs += _run("ompl_computed_torque", arms, plant=plant, sds=ct, task=task, start=start_t, space=space,
-                     planning=ompl.seconds, progress=progress)  # fmt: skip
+        ct = computed_torque(AnalyticModel(robot.nominal))
+        task = Task.reach(field=PathField(ompl.states, goal_t, config), **base)
+        jobs = [(plant, names, task, None) for plant, names in batches]
+        runs += _run("ompl_computed_torque", jobs, sds=ct, start=start_t, space=space, planning=ompl.seconds,
+                     progress=progress)  # fmt: skip
     return Reach(scene, start_t[0].tolist(), goal_t[0].tolist(), runs, space.shortest(start_t, goal_t), ompl,
-                 lattice_path, config)  # fmt: skip
+                 lattice_path, config, robot)  # fmt: skip
 
 
 def random_problems(
     net: PDAController, count: int, *, config: ReachConfig | None = None, obstacles: tuple[int, int] = (3, 5),
-    progress: bool = False,
+    progress: bool = False, robot: Robot | None = None,
 ) -> Iterator[tuple[JointSpace, Tensor, Tensor, JointPath]]:  # fmt: skip
     """``count`` random solvable reach problems, seeded by ``config.seed``: ``(space, start, goal, ompl)``.
 
-    Each scene has ``obstacles`` (inclusive range) random obstacles in the arm's reachable shell;
+    Each scene has ``obstacles`` (inclusive range) random obstacles in the robot's reachable shell
+    (the chapter arm's, scaled to the robot's reach);
     start and goal are uniform joint configurations that pass :meth:`JointSpace.check` and whose
     straight joint-space segment collides (so the obstacles are in the way). A problem is
     **solvable** when RRT-Connect finds a path within its time limit; others are drawn again. The
     path is returned so that the baseline uses that very query.
     """
     config = config or ReachConfig()
+    robot = robot or chapter_arm()
+    scale = round(robot.reach / 1.4, 6)  # the chapter arm's reach
     generator = torch.Generator().manual_seed(config.seed)
     bar = tqdm(total=count, desc="random scenes", unit="scene", disable=not progress, leave=False)
     made = drawn = 0
@@ -574,8 +581,10 @@ def random_problems(
         if drawn > 20 * count + 20:
             raise ValueError(f"only {made} of {count} random problems were solvable after {drawn} scenes")
         k = int(torch.randint(obstacles[0], obstacles[1] + 1, (1,), generator=generator))
-        scene = Scene(random_obstacles(generator, k), name=f"random {made}")
-        space = JointSpace(net, scene, config)
+        shapes = random_obstacles(generator, k, reach=1.4 * scale, inner=0.5 * scale,
+                                  z_range=(-0.6 * scale, 1.0 * scale))  # fmt: skip
+        scene = Scene(shapes, name=f"random {made}")
+        space = JointSpace(net, scene, config, robot)
         pair = free_pair(space, generator)
         if pair is None:
             continue
@@ -591,9 +600,11 @@ def random_problems(
 
 def free_pair(space: JointSpace, generator: torch.Generator, tries: int = 200) -> tuple[Tensor, Tensor] | None:
     """A start and a goal that pass :meth:`JointSpace.check`, with the obstacles in between."""
-    inner = space.high - 2 * space.net.retina.spacing  # away from the lattice's border
+    border = 2 * space.net.retina.spacing  # away from the lattice's border and the joint limits
+    low = torch.clamp(space.joint_low, min=space.low + border)
+    high = torch.clamp(space.joint_high, max=space.high - border)
     for _ in range(tries):
-        pair = (2 * torch.rand(2, space.dim, generator=generator, dtype=torch.float64) - 1) * inner
+        pair = low + (high - low) * torch.rand(2, space.dim, generator=generator, dtype=torch.float64)
         try:
             start, goal = space.check("start", pair[0]), space.check("goal", pair[1])
         except ValueError:

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from sensorimotor.reach import CONTROLLERS, LABELS, JointSpace, Reach, ReachRun, ReachSummary
-from sensorimotor.scene import Box, Capsule, Scene, Sphere, arm_links
+from sensorimotor.scene import Box, Capsule, Scene, Sphere
 
 COLOURS = {"pda_sds": "tab:blue", "ompl_computed_torque": "tab:orange"}
 STYLES = {"nominal": "-", "perturbed": "--", "grasp": ":"}
@@ -53,23 +53,23 @@ def draw_scene(ax, scene: Scene) -> None:
                 ax.plot_surface(*_sphere_mesh(end, obstacle.radius, 10), color="tab:red", alpha=0.35, lw=0)
 
 
-def _links(theta: np.ndarray) -> np.ndarray:
-    """``(S, 3, 3)`` shoulder, elbow and end of the arm at joint angles ``(S, 3)``."""
-    from sensorimotor.plants import Arm
+def _links(reach: Reach, theta: np.ndarray) -> np.ndarray:
+    """``(S, L + 1, 3)`` the points of the robot's chain of links at joint angles ``(S, n)``: each
+    link's start, then the last link's end."""
+    seg = reach.robot.links(torch.as_tensor(theta, dtype=torch.float64)).numpy()  # (S, L, 2, 3)
+    return np.concatenate([seg[:, :, 0], seg[:, -1:, 1]], 1)
 
-    seg = arm_links(Arm(), torch.as_tensor(theta, dtype=torch.float64)).numpy()  # (S, 2, 2, 3)
-    return np.stack([seg[:, 0, 0], seg[:, 0, 1], seg[:, 1, 1]], 1)
 
-
-def _frame(ax, scene: Scene, run: ReachRun, goal, upto: int, every: int, title: str) -> None:
-    draw_scene(ax, scene)
-    points = _links(run.theta[: upto + 1])
+def _frame(ax, reach: Reach, run: ReachRun, upto: int, every: int, title: str) -> None:
+    draw_scene(ax, reach.scene)
+    points = _links(reach, run.theta[: upto + 1])
     for i in range(0, upto + 1, every):
         ax.plot(*points[i].T, "o-", color=COLOURS[run.controller], alpha=0.25 + 0.6 * i / max(upto, 1), lw=2, ms=3)
     ax.plot(*points[upto].T, "o-", color="k", lw=3, ms=4, label="arm")
-    ax.plot(*points[:, 2].T, color=COLOURS[run.controller], lw=1, label="end effector")
-    ax.plot(*_links(np.asarray([goal]))[0].T, "--", color="tab:green", lw=2, label="goal pose")
-    ax.set(xlim=(-1.4, 1.4), ylim=(-1.4, 1.4), zlim=(-1.0, 1.4), xlabel="x, m", ylabel="y, m", zlabel="z, m")
+    ax.plot(*points[:, -1].T, color=COLOURS[run.controller], lw=1, label="end effector")
+    ax.plot(*_links(reach, np.asarray([reach.goal]))[0].T, "--", color="tab:green", lw=2, label="goal pose")
+    r = reach.robot.reach
+    ax.set(xlim=(-r, r), ylim=(-r, r), zlim=(-r / 1.4, r), xlabel="x, m", ylabel="y, m", zlabel="z, m")
     ax.set_box_aspect((1, 1, 0.86))
     ax.set_title(title, fontsize=9)
 
@@ -87,7 +87,7 @@ def plot_workspace(reach: Reach, arm: str | None = None, every: float = 0.3) -> 
             f"{LABELS[run.controller]}\n{arm} arm: {run.status} at {run.t[-1]:.2f} s, "
             f"clearance {run.min_clearance:.3f} m"
         )
-        _frame(ax, reach.scene, run, reach.goal, len(run.theta) - 1, step, title)
+        _frame(ax, reach, run, len(run.theta) - 1, step, title)
         if i == 0:
             ax.legend(loc="upper left", fontsize=7)
     fig.suptitle(f"{reach.scene.name or 'scene'}: reaching from {np.round(reach.start, 2).tolist()} to "
@@ -121,7 +121,8 @@ def plot_joint_space(reach: Reach, space: JointSpace) -> Figure:
                 label=f"{LABELS[run.controller]}, {run.arm}: {run.status}")  # fmt: skip
     ax.scatter(*np.asarray([reach.start]).T, s=60, c="tab:green", marker="o", label="start")
     ax.scatter(*np.asarray([reach.goal]).T, s=90, c="tab:green", marker="*", label="goal")
-    ax.set(xlabel="θ1 (base), rad", ylabel="θ2 (upper arm), rad", zlabel="θ3 (forearm), rad")
+    names = reach.robot.joint_names
+    ax.set(xlabel=f"θ1 ({names[0]}), rad", ylabel=f"θ2 ({names[1]}), rad", zlabel=f"θ3 ({names[2]}), rad")
     ax.legend(loc="upper left", fontsize=7, bbox_to_anchor=(0.0, 1.0))
     ax.set_title(f"joint space, {round(graph.num_nodes ** (1 / 3))}³ lattice; lattice optimum "
                  f"{reach.optimal_joint_length:.2f} rad", fontsize=10)  # fmt: skip
@@ -146,7 +147,7 @@ def animation(reach: Reach, arm: str | None = None, fps: int = 6, seconds: float
             upto = int(min(np.searchsorted(run.t, time), len(run.t) - 1))
             label = LABELS[run.controller].replace(" + ", "\n+ ")
             status = run.status if upto == len(run.t) - 1 else "moving"
-            _frame(ax, reach.scene, run, reach.goal, upto, max(1, upto), f"{label}: {status}")
+            _frame(ax, reach, run, upto, max(1, upto), f"{label}: {status}")
         fig.suptitle(f"{arm} arm, t = {time:.1f} s", fontsize=10)
         canvas.draw()
         frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation
+from sensorimotor.plants import ARM_XML, Additive, MujocoPlant, PointPlant, RadialRotation, Rotation
 from sensorimotor.plants.arm import PERTURBED, Arm
 from sensorimotor.plants.bioreactor import Bioreactor
 
@@ -105,6 +105,8 @@ PLANTS = {
     ),
     "bioreactor": Bioreactor(),
     "arm": Arm(PERTURBED),
+    "mujoco-arm": MujocoPlant.from_xml(ARM_XML).perturbed(mass_scale=2.0),
+    "mujoco-reacher": MujocoPlant.from_gymnasium("Reacher-v5", joints=("joint0", "joint1")),
 }
 
 
@@ -117,6 +119,8 @@ def test_plant_conformance(name, dtype):
     low, high = plant.low.to(dtype), plant.high.to(dtype)
     q = low + (0.05 + 0.9 * torch.rand(3, plant.state_dim, generator=g, dtype=dtype)) * (high - low)
     u = torch.randn(3, plant.control_dim, generator=g, dtype=dtype)
+    if isinstance(plant, MujocoPlant):  # MuJoCo clips the controls to the actuators' ranges
+        u = u.clamp(plant.ctrl_low.to(dtype), plant.ctrl_high.to(dtype))
     qdot = plant.dynamics(0.0, q, u)
     assert qdot.shape == (3, plant.state_dim) and qdot.dtype == dtype
     assert torch.equal(plant.dynamics(0.0, q, u), qdot)  # no hidden state

@@ -3,6 +3,7 @@ a whole reach on the shipped scene, and the command line's errors."""
 
 import json
 import math
+from dataclasses import replace
 
 import networkx as nx
 import numpy as np
@@ -13,9 +14,10 @@ from pda.checkpoint import save
 from sensorimotor.cli import main
 from sensorimotor.cli.reach import DEFAULT_GOAL, DEFAULT_START, shipped_scene
 from sensorimotor.joint_space import joint_network, train_joint_map
-from sensorimotor.plants import NOMINAL, PERTURBED, Arm, ArmParams
-from sensorimotor.reach import JointSpace, ReachConfig, arm_batch, pursuit, random_problems, reach
-from sensorimotor.scene import Scene, Sphere
+from sensorimotor.plants import ARM_XML, NOMINAL, PERTURBED, Arm, ArmParams, MujocoPlant, mujoco_arm, relative
+from sensorimotor.reach import JointSpace, ReachConfig, pursuit, random_problems, reach
+from sensorimotor.robot import chapter_arm, mujoco_robot
+from sensorimotor.scene import Scene, Sphere, arm_links
 
 
 @pytest.fixture(scope="module")
@@ -110,8 +112,8 @@ def test_lattice_optimum_matches_networkx(small_map):
 
 
 def test_grasping_arm_switches_its_end_mass():
-    config = ReachConfig(grasp_time=1.0, grasp_mass=20.0)
-    plant = arm_batch(["nominal", "perturbed", "grasp"], config)
+    [(plant, names)] = chapter_arm().batches(["nominal", "perturbed", "grasp"], 1.0, 20.0)
+    assert names == ["nominal", "perturbed", "grasp"]
     q = torch.tensor([[0.1, 0.5, -0.3, 0.2, -0.1, 0.4]], dtype=torch.float64).expand(3, 6)
     u = torch.tensor([[1.0, 50.0, 20.0]], dtype=torch.float64).expand(3, 3)
     grasped = ArmParams(M2=20.0)
@@ -119,7 +121,7 @@ def test_grasping_arm_switches_its_end_mass():
         expected = torch.cat([Arm(p).dynamics(t, q[:1], u[:1]) for p in (NOMINAL, PERTURBED, third)])
         torch.testing.assert_close(plant.dynamics(t, q, u), expected)
     with pytest.raises(ValueError, match="unknown arm"):
-        arm_batch(["heavy"], config)
+        chapter_arm().batches(["heavy"], 1.0, 20.0)
 
 
 def test_reach_on_the_shipped_scene(small_map):
@@ -201,3 +203,44 @@ def test_a_planned_field_needs_a_second_order_task():
     q = torch.tensor([[0.5, 0.0, 0.0, 1.0, 0.0, 0.0], [-0.5, 0.0, 0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
     torch.testing.assert_close(task.velocity(q)[:, 3:], -8.0 * q[:, 3:])  # a = Λ_a (s − θ̇) with s = 0
     assert task.collides(q, q, q).tolist() == [True, False]
+
+
+def test_mujoco_arm_links_are_the_chapter_arms():
+    """The shipped MJCF arm's capsules, at the relative angles of θ, are the Lagrangian arm's links at θ."""
+    robot = mujoco_robot(MujocoPlant.from_xml(ARM_XML))
+    theta = (2 * torch.rand(20, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64) - 1) * 3
+    rel = relative(torch.cat([theta, torch.zeros_like(theta)], 1))[:, :3]
+    torch.testing.assert_close(robot.links(rel), arm_links(Arm(), theta), atol=1e-12, rtol=0)
+    assert robot.reach == pytest.approx(1.4) and robot.dim == 3
+
+
+def test_mujoco_robot_arms_and_grasp():
+    plant = MujocoPlant.from_xml(ARM_XML)
+    batches = mujoco_robot(plant).batches(["nominal", "perturbed", "grasp"], 1.0, 20.0)
+    assert [names for _, names in batches] == [["nominal"], ["perturbed"], ["grasp"]]
+    q = relative(torch.tensor([[0.1, 0.5, -0.3, 0.2, -0.1, 0.4]], dtype=torch.float64))
+    u = torch.tensor([[1.0, 50.0, 20.0]], dtype=torch.float64)
+    grasp = batches[2][0]
+    heavy = mujoco_arm(replace(NOMINAL, M2=20.0))
+    torch.testing.assert_close(grasp.dynamics(0.5, q, u), plant.dynamics(0.5, q, u))
+    torch.testing.assert_close(grasp.dynamics(1.5, q, u), heavy.dynamics(1.5, q, u))
+    doubled = mujoco_arm(ArmParams(J=1.0, M1=20.0, M2=20.0))
+    torch.testing.assert_close(batches[1][0].dynamics(0.0, q, u), doubled.dynamics(0.0, q, u))
+
+
+def test_pda_reach_with_the_mujoco_arm(tmp_path):
+    """pda reach --plant mujoco:arm: a small map of the MJCF arm reaches past the shipped scene's
+    obstacles without collision (the nominal arm), beside OMPL + computed torque with mj_inverse."""
+    map_ = tmp_path / "map.pt"
+    assert main(["train", "--plant", "mujoco:arm", "--grid", "12", "--samples", "30000", "--out", str(map_),
+                 "--no-progress"]) == 0  # fmt: skip
+    out = tmp_path / "reach"
+    assert main(["reach", "--plant", "mujoco:arm", "--checkpoint", str(map_), "--arm", "nominal", "--out", str(out),
+                 "--no-gif", "--no-progress"]) == 0  # fmt: skip
+    data = json.loads((out / "reach.json").read_text())
+    runs = {r["controller"]: r for r in data["runs"]}
+    assert data["robot"] == "mujoco:arm"
+    assert runs["pda_sds"]["status"] == "reached goal" and runs["pda_sds"]["min_clearance"] > 0
+    assert runs["ompl_computed_torque"]["status"] == "reached goal"
+    code = main(["reach", "--plant", "gym:Reacher-v5", "--out", str(out), "--no-progress"])
+    assert code == 2  # 2 joints: pda goals is the command for it

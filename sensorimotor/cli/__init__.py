@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import sys
 
-from sensorimotor.cli import demo, plan, reach, reproduce, sign_proper, train
+from sensorimotor.cli import demo, goals, plan, reach, reproduce, sign_proper, train
 
 COMMANDS = {
     "demo": demo,
     "plan": plan,
     "train": train,
     "reach": reach,
+    "goals": goals,
     "reproduce": reproduce,
     "sign-proper": sign_proper,
 }

@@ -7,6 +7,12 @@ the nominal, perturbed and grasping arms and writes ``reach.png`` (the arm among
 ``reach.json`` with every run and a summary table. Without ``--scene`` the shipped scene with three
 obstacles between start and goal is used; without ``--checkpoint`` a map is trained first (as
 ``pda train --plant arm`` does; about a minute on an idle machine) and saved as ``DIR/arm-map.pt``.
+
+``--plant mujoco:FILE.xml`` (``mujoco:arm``: the shipped MJCF arm) reaches with any MuJoCo model of
+3 joints (``--joints`` picks them; the default keeps the actuated ones): its capsule geoms are the
+links, MuJoCo steps it, computed torque uses its ``mj_inverse``; the map is ``pda train --plant
+mujoco:FILE.xml``'s. Angles are the model's own joint coordinates (relative for the MJCF arm). The
+lattice map covers up to 3 joints; for 2-joint models such as Reacher use ``pda goals``.
 """
 
 from __future__ import annotations
@@ -22,10 +28,12 @@ import torch
 
 from pda.checkpoint import load, read_info, save_to
 from sensorimotor.cli._parser import Parser
+from sensorimotor.cli.train import joint_babbling
 from sensorimotor.io import atomic_write_all, dump_json
 from sensorimotor.joint_space import DEFAULT_SAMPLES, DEFAULT_SIZE, joint_network, train_joint_map
-from sensorimotor.plants import Arm
-from sensorimotor.reach import ARMS, JointSpace, ReachConfig, ReachSummary, random_problems, reach
+from sensorimotor.plants import MujocoPlant, relative
+from sensorimotor.reach import JointSpace, ReachConfig, ReachSummary, random_problems, reach
+from sensorimotor.robot import ARMS, Robot, chapter_arm, mujoco_robot
 from sensorimotor.scene import Scene
 
 SHIPPED_SCENE = "three_obstacles.json"
@@ -46,7 +54,7 @@ SETTINGS = {
     "cell_samples": "configurations per axis checked in each lattice cell (1 or 3)",
     "leak": "κ of the leaky map",
     "grasp_time": "when the grasp arm picks up its payload, s",
-    "grasp_mass": "its end mass from then on, kg",
+    "grasp_mass": "its end mass from then on, kg (the Lagrangian arm; a MuJoCo model's last body doubles its mass)",
     "ompl_time": "RRT-Connect's time limit per query, s",
 }
 
@@ -78,12 +86,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--scene", type=Path, help="scene JSON (metres, base frame; default: the shipped scene)")
     p.add_argument(
-        "--start", type=float, nargs=3, metavar="θ", help=f"start joint angles, rad (default {DEFAULT_START})"
+        "--start", type=float, nargs="+", metavar="θ", help=f"start joint angles, rad (default {DEFAULT_START})"
     )
-    p.add_argument("--goal", type=float, nargs=3, metavar="θ", help=f"goal joint angles, rad (default {DEFAULT_GOAL})")
+    p.add_argument(
+        "--goal", type=float, nargs="+", metavar="θ", help=f"goal joint angles, rad (default {DEFAULT_GOAL})"
+    )
+    p.add_argument("--plant", default="arm", help="arm (the Lagrangian arm, default), mujoco:FILE.xml, mujoco:arm or "
+                   "gym:ENV_ID (a MuJoCo model with 3 joints)")  # fmt: skip
+    p.add_argument("--joints", help="MuJoCo plants: the joints to keep, comma-separated (default: the actuated ones)")
     p.add_argument("--random", type=_count, metavar="N", help="run N random solvable scenes instead")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the random scenes and of OMPL (default 0)")
-    p.add_argument("--checkpoint", type=Path, help="joint-space map (pda train --plant arm); default: train one")
+    p.add_argument("--checkpoint", type=Path, help="joint-space map (pda train --plant P); default: train one")
     p.add_argument("--arm", choices=ARMS, action="append", help="arm(s) to run (repeatable; default all three)")
     p.add_argument("--out", type=Path, default=Path("pda-reach"), help="folder for pictures and reach.json")
     p.add_argument("--json", type=Path, help="also write the results here")
@@ -103,47 +116,81 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {
             f.name: getattr(args, f.name) for f in fields(ReachConfig) if getattr(args, f.name, None) is not None
         }
+        robot = _robot(args)
+        if isinstance(robot.nominal, MujocoPlant) and args.substeps is None:  # steps of the model's timestep
+            period = overrides.get("period", ReachConfig.period)
+            overrides["substeps"] = max(1, round(period / float(robot.nominal.model.opt.timestep)))
         config = ReachConfig(**overrides)  # --seed is one of them
-        return run(args, config)
+        return run(args, config, robot)
     except (ValueError, OSError, ImportError) as err:
         print(f"pda reach: error: {err}", file=sys.stderr)
         return 2
 
 
-def _network(args: argparse.Namespace, files: list):
+def _robot(args: argparse.Namespace) -> Robot:
+    if args.plant == "arm":
+        if args.joints is not None:
+            raise ValueError("--joints selects the joints of a MuJoCo plant (--plant mujoco:FILE.xml)")
+        return chapter_arm()
+    joints = [j.strip() for j in args.joints.split(",")] if args.joints else "actuated"
+    plant = MujocoPlant.from_name(args.plant, joints=joints)
+    if plant.state_dim != 6:
+        raise ValueError(
+            f"pda reach drives 3-joint models; {args.plant} has {plant.state_dim // 2} joints "
+            "(pick 3 with --joints, or use pda goals for free-space goals)"
+        )
+    return mujoco_robot(plant)
+
+
+def _default_angles(args: argparse.Namespace, angles: list[float] | None, shipped: list[float]) -> list[float]:
+    """The given angles, or the shipped scene's (converted for the MJCF arm)."""
+    if angles is not None:
+        return angles
+    if args.plant == "arm":
+        return shipped
+    if args.plant == "mujoco:arm":
+        return relative(torch.tensor([shipped + [0.0] * 3], dtype=torch.float64))[0, :3].tolist()
+    raise ValueError(f"give --start and --goal for {args.plant} (the defaults are the chapter arm's)")
+
+
+def _network(args: argparse.Namespace, robot: Robot, files: list):
+    name = "arm" if args.plant == "arm" else args.plant
     if args.checkpoint is not None:
         info, _ = read_info(args.checkpoint)
         net = load(args.checkpoint)
-        if net.dim != 3 or info.get("plant") not in ("arm", "arm-perturbed"):
-            raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of the arm; make one with "
-                             "pda train --plant arm --out arm-map.pt")  # fmt: skip
+        plants = ("arm", "arm-perturbed") if args.plant == "arm" else (args.plant,)
+        if net.dim != robot.dim or info.get("plant") not in plants:
+            raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of {name}; make one with "
+                             f"pda train --plant {name} --out map.pt")  # fmt: skip
         return net
     print(
         f"no --checkpoint: training a {DEFAULT_SIZE}³ joint-space map on {DEFAULT_SAMPLES:,} babbling samples "
-        f"(pda train --plant arm does the same; it is saved as {args.out / 'arm-map.pt'})",
+        f"(pda train --plant {name} does the same; it is saved as {args.out / 'arm-map.pt'})",
         file=sys.stderr,
     )
-    arm = Arm()
-    net = joint_network(arm, DEFAULT_SIZE)
+    plant = robot.nominal
+    net = joint_network(plant, DEFAULT_SIZE)
     generator = torch.Generator().manual_seed(0)
-    stats = train_joint_map(net, arm, DEFAULT_SAMPLES, generator, progress=not args.no_progress)
-    metadata = {"plant": "arm", "grid": DEFAULT_SIZE, "samples": stats.samples, "seed": 0, "kind": "joint-space map"}
+    stats = train_joint_map(net, plant, DEFAULT_SAMPLES, generator, how=joint_babbling(plant),
+                            progress=not args.no_progress)  # fmt: skip
+    metadata = {"plant": name, "grid": DEFAULT_SIZE, "samples": stats.samples, "seed": 0, "kind": "joint-space map"}
     files.append((args.out / "arm-map.pt", lambda tmp: save_to(net, tmp, metadata)))
     return net
 
 
-def run(args: argparse.Namespace, config: ReachConfig) -> int:
+def run(args: argparse.Namespace, config: ReachConfig, robot: Robot) -> int:
     """Run as ``args`` say and write the outputs (all or none)."""
     import matplotlib.pyplot as plt
 
     from sensorimotor.reach_pictures import animation, plot_joint_space, plot_summary, plot_workspace, write_gif
 
     files: list = []
-    net = _network(args, files)
+    net = _network(args, robot, files)
     progress = not args.no_progress
     if args.random is not None:
         reaches = []
-        for space, start, goal, ompl in random_problems(net, args.random, config=config, progress=progress):
+        for space, start, goal, ompl in random_problems(net, args.random, config=config, progress=progress,
+                                                        robot=robot):  # fmt: skip
             reaches.append(
                 reach(net, space.scene, start[0], goal[0], arms=args.arm, config=config, space=space, ompl=ompl)
             )
@@ -153,9 +200,9 @@ def run(args: argparse.Namespace, config: ReachConfig) -> int:
         figures = {"summary.png": plot_summary(summary)}
     else:
         scene = Scene.load(args.scene) if args.scene is not None else shipped_scene()
-        start = args.start if args.start is not None else DEFAULT_START
-        goal = args.goal if args.goal is not None else DEFAULT_GOAL
-        space = JointSpace(net, scene, config)
+        start = _default_angles(args, args.start, DEFAULT_START)
+        goal = _default_angles(args, args.goal, DEFAULT_GOAL)
+        space = JointSpace(net, scene, config, robot)
         result = reach(net, scene, start, goal, arms=args.arm, config=config, space=space, progress=progress)
         print(result.table())
         print(f"lattice optimum {result.optimal_joint_length:.3f} rad; OMPL path "

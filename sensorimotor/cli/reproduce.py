@@ -64,6 +64,10 @@ def _parser() -> Parser:
     f.add_argument(
         "--integrator", choices=("euler", "rk4"), default=a.integrator, help="plant integrator (default euler)"
     )
+    f.add_argument(
+        "--plant", choices=arm.PLANTS, default=a.plant,
+        help="the Lagrangian arm, or the same arm as an MJCF model stepped by MuJoCo (default lagrangian)",
+    )  # fmt: skip
     return p
 
 
@@ -106,8 +110,9 @@ def _bioreactor(args, p: Parser):
 
 def _arm(args, p: Parser):
     config = arm.ArmConfig(
-        gain=args.gain, model_scale=args.model_scale, fast=args.fast, slow=args.slow, integrator=args.integrator
-    )
+        gain=args.gain, model_scale=args.model_scale, fast=args.fast, slow=args.slow, integrator=args.integrator,
+        plant=args.plant,
+    )  # fmt: skip
     results = arm.reproduce(config, args.out, progress=not args.no_progress)
     summary = {
         name: {

@@ -1,7 +1,14 @@
-"""Is a perturbation sign-proper? Estimate ``Λ = inf λ_min(D + Dᵀ)`` for a plant against a model."""
+"""Is a perturbation sign-proper? Estimate ``Λ = inf λ_min(D + Dᵀ)`` for a plant against a model.
+
+The plant families: ``point``, ``bioreactor``, ``arm``, and any MuJoCo model, ``mujoco:FILE.xml``
+(``mujoco:arm``: the shipped arm) or ``gym:ENV_ID``, whose true plant and model are the model
+with ``mass_scale``, ``armature_scale``, ``damping_scale`` and ``payload.BODY=KG`` changed
+(:meth:`sensorimotor.plants.MujocoPlant.perturbed`).
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -9,7 +16,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from sensorimotor.cli._parser import Parser
-from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation
+from sensorimotor.plants import Additive, MujocoPlant, PointPlant, RadialRotation, Rotation
 from sensorimotor.plants.arm import NOMINAL, Arm, ArmParams
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.sign_properness import payload_sweep, plot_payload, sign_properness
@@ -21,13 +28,31 @@ KEYS = {
 }
 
 
+#: the settings of a MuJoCo plant's perturbation (and ``payload.BODY``)
+MUJOCO_KEYS = ("mass_scale", "armature_scale", "damping_scale")
+
+
+def is_mujoco(plant: str) -> bool:
+    return plant.startswith(("mujoco:", "gym:"))
+
+
+def _plant(text: str) -> str:
+    if text in KEYS or is_mujoco(text):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {text!r} (choose from {', '.join(KEYS)}, mujoco:FILE.xml, gym:ENV_ID)"
+    )
+
+
 def parse_settings(plant: str, items: list[str]) -> dict[str, float]:
     """``["K=V", …]`` → ``{K: V}``, checking every key against the plant's parameters."""
     settings = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep or key not in KEYS[plant]:
-            raise ValueError(f"{item!r}: expected K=V with K one of {', '.join(KEYS[plant])} for the {plant} plant")
+        known = (key in MUJOCO_KEYS or key.startswith("payload.")) if is_mujoco(plant) else key in KEYS[plant]
+        if not sep or not known:
+            names = ", ".join((*MUJOCO_KEYS, "payload.BODY")) if is_mujoco(plant) else ", ".join(KEYS[plant])
+            raise ValueError(f"{item!r}: expected K=V with K one of {names} for the {plant} plant")
         try:
             settings[key] = float(value)
         except ValueError:
@@ -39,6 +64,11 @@ def parse_settings(plant: str, items: list[str]) -> dict[str, float]:
 
 def build(plant: str, settings: dict[str, float]):
     """The plant called ``plant`` with ``settings`` (see ``KEYS``) changed from the nominal one."""
+    if is_mujoco(plant):
+        payload = {k.removeprefix("payload."): v for k, v in settings.items() if k.startswith("payload.")}
+        scales = {k: v for k, v in settings.items() if k in MUJOCO_KEYS}
+        base = MujocoPlant.from_name(plant, joints="actuated")
+        return base.perturbed(**scales, payload=payload) if settings else base
     if plant == "bioreactor":
         return Bioreactor(BioreactorParams(**settings))
     if plant == "arm":
@@ -56,7 +86,7 @@ def build(plant: str, settings: dict[str, float]):
 def main(argv: list[str] | None = None) -> int:
     """``pda sign-proper PLANT [--true K=V …] [--model K=V …] [--samples N] [--seed S] [--payload M …] [--out DIR]``."""
     p = Parser(prog="pda sign-proper", description=__doc__)
-    p.add_argument("plant", choices=tuple(KEYS), help="the plant family")
+    p.add_argument("plant", type=_plant, help="the plant family: point, bioreactor, arm, mujoco:FILE.xml or gym:ENV_ID")
     p.add_argument(
         "--true", nargs="*", default=[], metavar="K=V", help="parameters of the true plant (default: nominal)"
     )
@@ -95,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             from sensorimotor.io import write_outputs
 
             write_outputs(args.out, figures, {"sign_proper.json": result})
-    except (ValueError, TypeError, OSError) as err:
+    except (ValueError, TypeError, OSError, ImportError) as err:
         print(f"pda sign-proper: error: {err}", file=sys.stderr)
         return 2
     print(json.dumps(result, indent=2) if args.json else "\n".join(lines))

@@ -3,7 +3,9 @@
 ``--stage geometry`` learns the geometry-discretising layer itself (self-organisation on retinal
 images); ``--geometry FILE`` then trains the commands on that learnt layer. ``--plant arm`` (or
 ``arm-perturbed``) learns the 3-joint arm's joint-space map, ``Φ(θ, a) ≈ M(θ) a``, on an R³
-lattice over [−π, π]³ (default R = 24, 400,000 torque pairs) for ``pda reach``.
+lattice over [−π, π]³ (default R = 24, 400,000 torque pairs) for ``pda reach``. ``--plant
+mujoco:FILE.xml`` (``mujoco:arm``: the shipped MJCF arm) or ``--plant gym:ENV_ID`` learns the same map
+of a MuJoCo model (1 to 3 joints; ``--joints`` picks them), babbling with MuJoCo's own steps.
 """
 
 from __future__ import annotations
@@ -27,13 +29,14 @@ from sensorimotor.io import dump_json
 from sensorimotor.joint_space import (
     DEFAULT_SAMPLES,
     DEFAULT_SIZE,
+    SUPERSCRIPTS,
     JointBabbling,
     joint_network,
     joint_report,
     plot_joint_training,
     train_joint_map,
 )
-from sensorimotor.plants import NOMINAL, PERTURBED, PLANTS, Arm, make_plant
+from sensorimotor.plants import NOMINAL, PERTURBED, PLANTS, Arm, MujocoPlant, Plant, make_plant
 from sensorimotor.training import (
     blank_network,
     border_mask,
@@ -62,6 +65,33 @@ def _seed(text: str) -> int:
     return value
 
 
+def _plant(text: str) -> str:
+    if text in PLANTS or text in JOINT_PLANTS or text.startswith(("mujoco:", "gym:")):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"invalid choice: {text!r} (choose from {', '.join((*PLANTS, *JOINT_PLANTS))}, mujoco:FILE.xml, mujoco:arm, "
+        "gym:ENV_ID)"
+    )
+
+
+def is_joint_plant(name: str | None) -> bool:
+    """Whether ``pda train --plant name`` learns a joint-space map (the arm, or a MuJoCo model)."""
+    return name is not None and (name in JOINT_PLANTS or name.startswith(("mujoco:", "gym:")))
+
+
+def joint_plant(name: str, joints: list[str] | None = None) -> Plant:
+    """The mechanical plant ``pda train --plant name [--joints …]`` babbles with."""
+    if name in JOINT_PLANTS:
+        if joints:
+            raise ValueError(f"--joints applies to MuJoCo plants, not to --plant {name}")
+        return Arm(JOINT_PLANTS[name])
+    return MujocoPlant.from_name(name, joints=joints or "actuated")
+
+
+def _joints(text: str) -> list[str]:
+    return [j.strip() for j in text.split(",") if j.strip()]
+
+
 def _grid(text: str) -> int:
     value = int(text)
     if not 8 <= value <= 200:
@@ -81,10 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
     p.add_argument(
         "--plant",
-        choices=(*PLANTS, *JOINT_PLANTS),
+        type=_plant,
         default=None,
-        help="plant to babble with (default point; arm: the 3-joint arm's joint-space map)",
+        help="plant to babble with: point (default), point-rotated, point-inhomogeneous; arm, arm-perturbed "
+        "(the 3-joint arm's joint-space map); mujoco:FILE.xml, mujoco:arm or gym:ENV_ID (a MuJoCo model's)",
     )
+    p.add_argument("--joints", type=_joints, help="MuJoCo plants: the joints to keep, comma-separated (default: the "
+                   "actuated ones)")  # fmt: skip
     p.add_argument("--grid", type=_grid, default=None, help="retina and grid size R (default 20)")
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
     p.add_argument("--geometry", type=Path, help="train the commands on this learnt layer (pda train --stage geometry)")
@@ -97,8 +130,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--control", type=float, default=1.0, help="commands drawn from [-c, c]² (default 1)")
     p.add_argument("--walk", action="store_true", help="babble along random walks instead of fresh positions")
     p.add_argument("--no-calibrate", action="store_true", help="skip fitting the overall gain from experience")
-    p.add_argument("--torque", type=float, default=20.0, help="arm: torques drawn from [-τ, τ]³, N m (default 20)")
-    p.add_argument("--period", type=float, default=0.01, help="arm: seconds each torque is held (default 0.01)")
+    p.add_argument("--torque", type=float, help="joint maps: torques drawn from [-τ, τ]^m, N m (default 20; MuJoCo: "
+                   "the actuators' smallest control bound)")  # fmt: skip
+    p.add_argument("--period", type=float, help="joint maps: seconds each torque is held (default 0.01; MuJoCo: two "
+                   "model timesteps)")  # fmt: skip
     p.add_argument("--ridge", type=float, default=0.03, help="arm: ridge of the least-squares fit (default 0.03)")
     p.add_argument("--json", type=Path, help="write the quality report here")
     p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
@@ -119,21 +154,26 @@ def main(argv: list[str] | None = None) -> int:
             p.error(
                 f"{option} {path} is {'a file' if folder else 'a folder'}; give {'a folder' if folder else 'a file'}"
             )
-    if args.plant in JOINT_PLANTS and (args.resume or args.geometry or args.walk or args.stage != "commands"):
+    joint = is_joint_plant(args.plant)
+    if args.joints is not None and not (joint and args.plant not in JOINT_PLANTS):
+        p.error("--joints selects the joints of a MuJoCo plant (--plant mujoco:FILE.xml or gym:ENV_ID)")
+    if not joint and (args.torque is not None or args.period is not None):
+        p.error("--torque and --period are babbling settings of joint-space maps (--plant arm or a MuJoCo plant)")
+    if joint and (args.resume or args.geometry or args.walk or args.stage != "commands"):
         p.error(
             f"--plant {args.plant} learns a fresh joint-space map: "
             "--resume, --geometry, --walk and --stage do not apply"
         )
-    if args.plant in JOINT_PLANTS and args.grid is not None and not 8 <= args.grid <= 40:
-        p.error(f"--grid for the arm's R³ lattice must lie in [8, 40] (40³ = 64,000 nodes), got {args.grid}")
+    if joint and args.grid is not None and not 8 <= args.grid <= 40:
+        p.error(f"--grid for a joint-space lattice must lie in [8, 40] (40³ = 64,000 nodes), got {args.grid}")
     try:
-        if args.plant in JOINT_PLANTS:
+        if joint:
             return _report_joint(run_joint(args), args)
         if args.stage == "geometry":
             return _report_geometry(run_geometry(args), args)
         how = Babbling(args.duration, args.control, args.walk)
         report = run(args, how)
-    except (ValueError, OSError) as err:
+    except (ValueError, OSError, ImportError) as err:
         print(f"pda train: error: {err}", file=sys.stderr)
         return 2
     i, b = report["quality"]["interior"], report["quality"]["border"]
@@ -298,8 +338,8 @@ def run_joint(args: argparse.Namespace) -> dict:
     """Learn the arm's joint-space map as ``args`` say; write the checkpoint, the report and the
     picture (all or none)."""
     seed = 0 if args.seed is None else args.seed
-    plant = Arm(JOINT_PLANTS[args.plant])
-    how = JointBabbling(args.period, args.torque)
+    plant = joint_plant(args.plant, args.joints)
+    how = joint_babbling(plant, args.period, args.torque)
     net = joint_network(plant, args.grid or DEFAULT_SIZE)
     generator = torch.Generator().manual_seed(seed)
     samples, batch = args.samples or DEFAULT_SAMPLES, args.batch or 4096
@@ -314,7 +354,8 @@ def run_joint(args: argparse.Namespace) -> dict:
         "samples_total": stats.samples,
         "seconds": stats.seconds,
         "samples_per_second": stats.samples_per_second,
-        "babbling": {"period": how.period, "torque": how.torque, "batch": batch},
+        "joints": list(getattr(plant, "joint_names", ("base", "shoulder", "elbow"))),
+        "babbling": {"period": how.period, "torque": how.torque, "substeps": how.substeps, "batch": batch},
         "ridge": args.ridge,
         **joint_report(net, plant, stats, torch.Generator().manual_seed(seed + 1)),
         "files": [],
@@ -332,11 +373,25 @@ def run_joint(args: argparse.Namespace) -> dict:
     return report
 
 
+def joint_babbling(plant: Plant, period: float | None = None, torque: float | None = None) -> JointBabbling:
+    """How ``pda train`` babbles with ``plant``: the arm's defaults, or for a MuJoCo model two model
+    timesteps per torque and torques inside every actuator's control range."""
+    if not isinstance(plant, MujocoPlant):
+        return JointBabbling(0.01 if period is None else period, 20.0 if torque is None else torque)
+    step = float(plant.model.opt.timestep)
+    period = 2 * step if period is None else period
+    bound = float(torch.minimum(-plant.ctrl_low, plant.ctrl_high).min())
+    torque = (bound if bound < float("inf") else 20.0) if torque is None else torque
+    return JointBabbling(period, torque, substeps=max(1, round(period / step)))
+
+
 def _report_joint(report: dict, args: argparse.Namespace) -> int:
     q, e = report["quality"], report["map_error"]
+    lattice = f"{report['grid']}{SUPERSCRIPTS[len(report['joints'])]}"
     print(
-        f"learnt the {report['plant']} joint-space map ({report['grid']}³ lattice) from {report['samples']:,} torque "
-        f"pairs in {report['seconds']:.1f} s: {report['samples_per_second']:,.0f} samples/s"
+        f"learnt the {report['plant']} joint-space map ({lattice} lattice) from "
+        f"{report['samples']:,} torque pairs in {report['seconds']:.1f} s: "
+        f"{report['samples_per_second']:,.0f} samples/s"
     )
     for name in ("interior", "border"):
         s = q[name]

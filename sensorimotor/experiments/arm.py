@@ -13,6 +13,14 @@ the same under-estimated model, the simplified inverse dynamics ``φ̂₀`` of t
 Each runs on the nominal and on the perturbed arm (doubled masses, ``J = 0.75``, ``k = 30``),
 with fast (10 ms) and slow (50 ms) control; the plant is integrated by Euler's method at 10 ms.
 
+With ``plant="mujoco"`` (``pda reproduce arm --plant mujoco``) the same runs drive the MJCF arm
+(:func:`sensorimotor.plants.mujoco_arm`, stepped by MuJoCo) and the controllers use its
+``mj_inverse`` at zero speed as ``φ̂₀``. MuJoCo's joints are relative, ``φ = (θ₁, θ₂, θ₃ − θ₂)``;
+the runs see the arm in the chapter's angles (:func:`sensorimotor.plants.in_chapter_angles`), so the
+task, the stopping test and the state space are the same as the Lagrangian arm's. MuJoCo's
+``"euler"`` is semi-implicit (the speed first, then the angle with the new speed; damping
+implicit), not the chapter's explicit Euler; with ``"rk4"`` both plants take the same steps.
+
 Reading the gains (SPEC §5.3): ``Λ_p = 2, Λ_a = 8`` (with ``a = s − θ̇`` and ``Λ_p = 8`` the arm
 oscillates for tens of seconds); ``Λ_f = 0.3``; ``λ = 30 /s``, which adds ``0.3 D`` per 10 ms step
 like the chapter's integrator but does not weaken at slow sampling. The chapter's per-step
@@ -30,11 +38,13 @@ import torch
 
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
+from sensorimotor.plants import Plant, in_chapter_angles, mujoco_arm
 from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
 from sensorimotor.sds import SDS, computed_torque
 from sensorimotor.tasks import Task
 
 CONTROLLERS = ("sds", "computed_torque", "sds_per_step")
+PLANTS = ("lagrangian", "mujoco")
 ARMS = {"nominal": NOMINAL, "perturbed": PERTURBED}
 _LABELS = {"sds": "SDS", "computed_torque": "computed torque", "sds_per_step": "SDS, gain per step"}
 
@@ -55,6 +65,7 @@ class ArmConfig:
         dt: the integration step, s.
         duration: the longest run, s.
         tolerance: the run stops when ``‖(θ − θ_d, θ̇)‖`` falls below it.
+        plant: ``"lagrangian"`` (:class:`~sensorimotor.plants.arm.Arm`) or ``"mujoco"`` (the MJCF arm).
     """
 
     theta0: list[float] = field(default_factory=lambda: [0.0332, 0.0125, 1.0529])
@@ -71,13 +82,20 @@ class ArmConfig:
     integrator: str = "euler"
     duration: float = 10.0
     tolerance: float = 0.05
+    plant: str = "lagrangian"
 
     def __post_init__(self):
+        if self.plant not in PLANTS:
+            raise ValueError(f"unknown arm plant {self.plant!r}; choose one of {', '.join(PLANTS)}")
         for period in (self.fast, self.slow):
             if not (0 < self.dt <= period and abs(period / self.dt - round(period / self.dt)) < 1e-9):
                 raise ValueError(f"the control period {period} must be a positive multiple of the step dt {self.dt}")
         if not 0 < self.model_scale < math.inf:
             raise ValueError(f"model_scale must be positive, got {self.model_scale}")
+
+    def arm(self, params: ArmParams) -> Plant:
+        """The plant with constants ``params``: the Lagrangian arm, or the MJCF arm in the chapter's angles."""
+        return in_chapter_angles(mujoco_arm(params)) if self.plant == "mujoco" else Arm(params)
 
     def task(self) -> Task:
         """The second-order point-to-point task."""
@@ -89,7 +107,7 @@ class ArmConfig:
 def controller(config: ArmConfig, name: str, gain=None) -> SDS:
     """The controller called ``name`` (see ``CONTROLLERS``) around the under-estimated model;
     ``gain`` overrides ``λ`` (a number or one per plant)."""
-    model = AnalyticModel(Arm(NOMINAL.scaled(config.model_scale)), simplified=True)
+    model = AnalyticModel(config.arm(NOMINAL.scaled(config.model_scale)), simplified=True)
     if name == "computed_torque":
         return computed_torque(model)
     if name == "sds_per_step":
@@ -101,11 +119,15 @@ def arm_run(
     config: ArmConfig, name: str, period: float, arms: list[str], gains: list[float] | None = None, progress=False
 ) -> Run:
     """One batch of runs of controller ``name``: plant ``b`` is arm ``arms[b]`` (``"nominal"`` or
-    ``"perturbed"``) with gain ``gains[b]`` (default: the configured one)."""
+    ``"perturbed"``; one kind per batch for MuJoCo, one model each) with gain ``gains[b]`` (default:
+    the configured one)."""
     q0 = torch.tensor([config.theta0 + [0.0, 0.0, 0.0]], dtype=torch.float64).expand(len(arms), 6).contiguous()
     gain = None if gains is None else torch.tensor(gains, dtype=torch.float64)
+    if config.plant == "mujoco" and len(set(arms)) != 1:
+        raise ValueError(f"a batch of MuJoCo arms holds one kind of arm, got {arms}")
+    plant = config.arm(ARMS[arms[0]]) if config.plant == "mujoco" else Arm(ArmParams.stack([ARMS[a] for a in arms]))
     return simulate(
-        Arm(ArmParams.stack([ARMS[a] for a in arms])),
+        plant,
         controller(config, name, gain),
         config.task(),
         q0,
@@ -129,9 +151,12 @@ def run_arm(config: ArmConfig, progress: bool = False) -> dict:
     runs: dict = {}
     for name in CONTROLLERS:
         for sampling, period in (("fast", config.fast), ("slow", config.slow)):
-            batch = arm_run(config, name, period, list(ARMS), progress=progress)
-            for b, arm in enumerate(ARMS):
-                r = batch[b]
+            if config.plant == "mujoco":  # one model per arm
+                batches = [arm_run(config, name, period, [arm], progress=progress)[0] for arm in ARMS]
+            else:
+                batch = arm_run(config, name, period, list(ARMS), progress=progress)
+                batches = [batch[b] for b in range(len(ARMS))]
+            for arm, r in zip(ARMS, batches):
                 q = r.q[:, 0].numpy()
                 runs.setdefault(name, {}).setdefault(sampling, {})[arm] = {
                     "t": r.t.tolist(),
@@ -203,7 +228,7 @@ def plot_arm(results: dict):
     axes[0, 0].legend(loc="center right")
     fig.suptitle(
         "3-joint arm, 002 Figs. 7 (SDS, dotted: gain per step) and 8 (computed torque); dashed: θ_d; "
-        f"model masses × {p['model_scale']}"
+        f"model masses × {p['model_scale']}" + ("; MuJoCo plant" if p.get("plant") == "mujoco" else "")
     )
     return fig
 

@@ -1,14 +1,17 @@
 """Plants: dynamics ``q̇ = f(t, q, u, params)``, state-space bounds, and an exact inverse model.
 
-The point plant (000 §5), the bioreactor (002 §3.1) and the 3-joint arm (002 §3.2).
+The point plant (000 §5), the bioreactor (002 §3.1), the 3-joint arm (002 §3.2), and any MuJoCo
+model (:class:`MujocoPlant`, with the arm shipped as an MJCF file, :data:`ARM_XML`).
 """
 
 import math
 from collections.abc import Callable
 
-from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
+from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams, absolute, relative
 from sensorimotor.plants.base import Plant, Scheduled
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
+from sensorimotor.plants.coordinates import LinearCoordinates
+from sensorimotor.plants.mujoco import ARM_XML, MujocoPlant, in_chapter_angles, mujoco_arm
 from sensorimotor.plants.point import Additive, PointPlant, RadialRotation, Rotation, rotate
 
 #: The 2-D plants by name, for ``pda train --plant``: a constructor each.
@@ -27,6 +30,7 @@ def make_plant(name: str) -> Plant:
 
 
 __all__ = [
+    "ARM_XML",
     "NOMINAL",
     "PERTURBED",
     "PLANTS",
@@ -35,11 +39,17 @@ __all__ = [
     "ArmParams",
     "Bioreactor",
     "BioreactorParams",
+    "LinearCoordinates",
+    "MujocoPlant",
     "Plant",
     "PointPlant",
     "RadialRotation",
     "Rotation",
     "Scheduled",
+    "absolute",
+    "in_chapter_angles",
     "make_plant",
+    "mujoco_arm",
+    "relative",
     "rotate",
 ]

@@ -188,3 +188,21 @@ class Arm(Plant):
 
     def __repr__(self) -> str:
         return f"Arm({self.params})"
+
+
+def relative(q: Tensor) -> Tensor:
+    """The chapter's states ``(θ, θ̇) (B, 6)`` (absolute elevations) in the relative joint angles of
+    the MJCF arm (:data:`sensorimotor.plants.ARM_XML`): ``φ = (θ₁, θ₂, θ₃ − θ₂)``, speeds alike.
+    The torques are the same in both (the MJCF drives ``θ₃`` through a tendon)."""
+    _checks.as_batch("arm states q", q, 6)
+    phi = q.clone()
+    phi[:, 2], phi[:, 5] = q[:, 2] - q[:, 1], q[:, 5] - q[:, 4]
+    return phi
+
+
+def absolute(q: Tensor) -> Tensor:
+    """The inverse of :func:`relative`: ``θ = (φ₁, φ₂, φ₂ + φ₃)`` from MJCF arm states ``(B, 6)``."""
+    _checks.as_batch("arm states q", q, 6)
+    theta = q.clone()
+    theta[:, 2], theta[:, 5] = q[:, 1] + q[:, 2], q[:, 4] + q[:, 5]
+    return theta

@@ -106,14 +106,14 @@ class Plant(ABC):
             grads = [torch.autograd.grad(rows[:, i].sum(), u, retain_graph=True)[0] for i in range(rows.shape[1])]
         return torch.stack(grads, dim=1)  # rows of different plants do not mix, so the sums separate
 
-    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str = "rk4") -> Tensor:
+    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None) -> Tensor:
         """One integration step of length ``dt`` with ``u (B, m)`` held (zero-order hold):
-        classical Runge–Kutta (``"rk4"``) or forward Euler (``"euler"``, the chapter's 002 §3)."""
+        classical Runge–Kutta (``"rk4"``, or None) or forward Euler (``"euler"``, the chapter's 002 §3)."""
         f = self.dynamics
         k1 = f(t, q, u, params)
         if method == "euler":
             return q + dt * k1
-        if method != "rk4":
+        if method not in (None, "rk4"):
             raise ValueError(f"unknown integration method {method!r}; choose 'rk4' or 'euler'")
         k2 = f(t + dt / 2, q + dt / 2 * k1, u, params)
         k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
