@@ -186,6 +186,9 @@ class MujocoPlant(Plant):
             env = gymnasium.make(env_id)
         except gymnasium.error.Error as err:
             raise ValueError(f"Gymnasium has no environment {env_id!r}: {_one_line(err)}") from None
+        except ImportError as err:
+            missing = err.name or "a package"
+            raise ImportError(f"{env_id} needs {missing}: pip install 'pda-neurocontrol[mujoco]'") from err
         path = getattr(env.unwrapped, "fullpath", None)
         env.close()
         if path is None:
