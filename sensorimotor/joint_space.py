@@ -72,6 +72,25 @@ def joint_network(plant: Plant, size: int = DEFAULT_SIZE, dtype: torch.dtype = t
     return net
 
 
+def babbling_for(plant: Plant, period: float | None = None, torque: float | None = None) -> JointBabbling:
+    """How to babble with ``plant`` (``pda train``'s defaults): 10 ms and ±20 N m for the arm; for a
+    MuJoCo model two model timesteps per torque and torques inside every actuator's control range
+    (around its middle, at most the smallest half-width)."""
+    from sensorimotor.plants import MujocoPlant
+
+    if not isinstance(plant, MujocoPlant):
+        return JointBabbling(0.01 if period is None else period, 20.0 if torque is None else torque)
+    step = float(plant.model.opt.timestep)
+    period = 2 * step if period is None else period
+    low, high = plant.ctrl_low, plant.ctrl_high
+    limited = torch.isfinite(low) & torch.isfinite(high)
+    centre = torch.where(limited, (low + high) / 2, torch.zeros_like(low))
+    half = torch.where(limited, (high - low) / 2, torch.full_like(low, math.inf))
+    if torque is None:
+        torque = float(half.min()) if bool(limited.any()) else 20.0
+    return JointBabbling(period, torque, substeps=max(1, round(period / step)), centre=tuple(centre.tolist()))
+
+
 def _configuration_dim(plant: Plant) -> int:
     if plant.state_dim % 2 or plant.actuated != slice(plant.state_dim // 2, plant.state_dim):
         raise ValueError(
@@ -87,17 +106,22 @@ class JointBabbling:
 
     Attributes:
         period: ``T``, seconds each torque is held (the speeds are sensed after it).
-        torque: torques are drawn from ``[−torque, torque]ᵐ``, N m.
-        substeps: Runge–Kutta steps per period.
+        torque: torques are drawn from ``centre + [−torque, torque]ᵐ``, N m (or control units).
+        substeps: integration steps per period.
+        centre: ``(m,)`` the middle of the controls' ranges (empty: 0); only the differences of the
+            torques are learnt from, so it keeps one-sided ranges in reach.
     """
 
     period: float = 0.01
     torque: float = 20.0
     substeps: int = 2
+    centre: tuple[float, ...] = ()
 
     def __post_init__(self):
         if not (0 < self.period < math.inf and 0 < self.torque < math.inf):
             raise ValueError(f"period and torque must be positive and finite, got {self.period}, {self.torque}")
+        if not all(math.isfinite(c) for c in self.centre):
+            raise ValueError(f"the controls' centre must be finite, got {self.centre}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ValueError(f"substeps must be a positive integer, got {self.substeps}")
 
@@ -121,6 +145,8 @@ def babble_pairs(
         b = min(batch, samples - done)
         theta = low + (high - low) * torch.rand(b, n, generator=generator, dtype=dtype)
         u = how.torque * (2 * torch.rand(2, b, plant.control_dim, generator=generator, dtype=dtype) - 1)
+        if how.centre:
+            u = u + torch.tensor(how.centre, dtype=dtype)
         start = torch.cat([theta, torch.zeros_like(theta)], 1).repeat(2, 1)  # both tries from rest
         moved = start
         for s in range(how.substeps):

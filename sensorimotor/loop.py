@@ -188,7 +188,7 @@ def simulate(
             f"got {duration}, {period}, {substeps}, {sensor_noise}"
         )
     if integrator not in (None, "rk4", "euler"):
-        raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4' or 'euler'")
+        raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4', 'euler' or None (the plant's own)")
     low, high = plant.low.to(q), plant.high.to(q)
     for _, phase in task.phases:
         if phase.goal is not None:

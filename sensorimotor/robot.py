@@ -7,7 +7,8 @@ its own radius (:class:`sensorimotor.scene.Scene`).
 
 The arms: ``nominal``; ``perturbed``, the chapter's doubled masses (for a MuJoCo model, every
 mass, inertia and rotor inertia doubled); ``grasp``, a payload picked up during the motion (the
-chapter's ``M₂`` from 10 to ``grasp_mass`` kg; for a MuJoCo model the last body's mass doubles).
+chapter's ``M₂`` from 10 to ``grasp_mass`` kg; for a MuJoCo model the last moving body's mass
+doubles, :func:`end_body`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from torch import Tensor
 
 from pda import _checks
 from sensorimotor.plants import NOMINAL, PERTURBED, Arm, ArmParams, MujocoPlant, Plant, Scheduled
+from sensorimotor.plants.mujoco import actuated_joints as mujoco_actuated_joints
 from sensorimotor.scene import arm_links
 
 ARMS = ("nominal", "perturbed", "grasp")
@@ -81,7 +83,8 @@ def chapter_arm() -> Robot:
 
 
 def mujoco_robot(plant: MujocoPlant) -> Robot:
-    """A MuJoCo model as a robot: its capsule geoms on moving bodies are the links; one plant per arm."""
+    """A MuJoCo model as a robot: its capsule geoms on moving bodies are the links; one plant per arm
+    (MuJoCo steps each, the grasping arm too)."""
     if not isinstance(plant, MujocoPlant):
         raise TypeError(f"mujoco_robot needs a MujocoPlant, got {type(plant).__name__}")
     capsules = capsule_geoms(plant)
@@ -93,9 +96,8 @@ def mujoco_robot(plant: MujocoPlant) -> Robot:
 
     def batches(names: list[str], grasp_time: float, grasp_mass: float) -> list[tuple[Plant, list[str]]]:
         _check_arms(names)
-        model = plant.model
-        last = model.body(model.nbody - 1).name
-        heavy = plant.perturbed(payload={last: float(model.body_mass[model.nbody - 1])})
+        model, last = plant.model, end_body(plant)
+        heavy = plant.perturbed(payload={last: float(model.body(last).mass[0])})
         arms: dict[str, Plant] = {
             "nominal": plant,
             "perturbed": plant.perturbed(mass_scale=2.0, armature_scale=2.0),
@@ -107,12 +109,28 @@ def mujoco_robot(plant: MujocoPlant) -> Robot:
 
 
 def capsule_geoms(plant: MujocoPlant) -> list[int]:
-    """The capsule geoms of the model's moving bodies (bodies below the world)."""
+    """The capsule geoms of the model's moving bodies (not welded to the world)."""
     import mujoco
 
     model = plant.model
     kind = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
-    return [g for g in range(model.ngeom) if int(model.geom_type[g]) == kind and model.geom_bodyid[g] > 0]
+    moving = model.body_weldid[model.geom_bodyid] != 0
+    return [g for g in range(model.ngeom) if int(model.geom_type[g]) == kind and moving[g]]
+
+
+def end_body(plant: MujocoPlant) -> str:
+    """The last body an actuated joint moves (the end of the driven chain): where a grasp adds its payload."""
+
+    model = plant.model
+    driven = {model.joint(name).id for name in mujoco_actuated_joints(plant)}
+    for b in range(model.nbody - 1, 0, -1):
+        body = b
+        while body > 0:
+            first = model.body_jntadr[body]
+            if any(j in driven for j in range(first, first + model.body_jntnum[body])):
+                return model.body(b).name
+            body = model.body_parentid[body]
+    raise ValueError(f"{plant.name} has no body that an actuator moves")
 
 
 def capsule_segments(plant: MujocoPlant, theta: Tensor, geoms: list[int]) -> Tensor:

@@ -17,10 +17,12 @@ from sensorimotor.plants import (
     ArmParams,
     LinearCoordinates,
     MujocoPlant,
+    Scheduled,
     in_chapter_angles,
     mujoco_arm,
 )
 from sensorimotor.plants.arm import absolute, relative
+from sensorimotor.robot import end_body
 from sensorimotor.sign_properness import sign_properness
 
 ARM = MujocoPlant.from_xml(ARM_XML)
@@ -114,7 +116,7 @@ def test_control_matrix_matches_finite_differences(plant):
     assert torch.allclose(plant.control_matrix(q), torch.stack(columns, 2), rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("rows", [3, 1100])  # one thread, and the threaded path
+@pytest.mark.parametrize("rows", [3, 1100])  # the loop, and the threaded rollout
 def test_batched_step_is_mj_step_row_by_row(rows):
     q = random_states(ARM, rows)
     g = torch.Generator().manual_seed(5)
@@ -205,7 +207,7 @@ def test_bad_models_give_one_line_errors(tmp_path):
             "<actuator><motor joint='s'/></actuator></mujoco>"  # fmt: skip
     with pytest.raises(ValueError, match="slide joint 's' has no range"):
         MujocoPlant.from_xml(slide)
-    with pytest.raises(ValueError, match="joints must name some of the model's joints"):
+    with pytest.raises(ValueError, match="joints must be a list of some of the model's joints"):
         MujocoPlant.from_gymnasium("Reacher-v5", joints=("elbow",))
     with pytest.raises(ValueError, match="Gymnasium has no environment"):
         MujocoPlant.from_gymnasium("NoSuchEnv-v0")
@@ -217,7 +219,7 @@ def test_bad_inputs_and_perturbations():
         ARM.step(0.0, q, torch.zeros(2, 2, dtype=torch.float64), 0.01)
     with pytest.raises(ValueError, match="NaN"):
         ARM.inverse(q * torch.nan, q)
-    with pytest.raises(ValueError, match="mass_scale must be positive"):
+    with pytest.raises(ValueError, match="mass_scale must be a positive finite number"):
         ARM.perturbed(mass_scale=0.0)
     with pytest.raises(ValueError, match="no body 'hand' to carry a payload"):
         ARM.perturbed(payload={"hand": 1.0})
@@ -304,8 +306,8 @@ def test_params_must_be_a_model_of_the_same_robot():
 
 def test_an_underactuated_model_gets_least_squares_controls():
     """Reacher with its target's two free slide joints: 4 joints, 2 actuators. Where the target does
-    what it would do anyway the least-squares controls are exact; where it is asked to accelerate,
-    the controls are the best fit and the arm's own rows still match."""
+    what it would do anyway the least-squares controls are exact; asking the target to accelerate
+    too does not change them (no actuator reaches it)."""
     full = MujocoPlant.from_gymnasium("Reacher-v5")
     assert full.state_dim == 8 and full.control_dim == 2
     q = random_states(full, 3, speed=0.5)
@@ -315,3 +317,62 @@ def test_an_underactuated_model_gets_least_squares_controls():
     pushed = qdot.clone()
     pushed[:, 6:] += 1.0  # the target cannot be pushed by the arm's motors
     assert torch.allclose(full.inverse(q, pushed), u, atol=1e-9)
+
+
+def test_joints_removes_the_actuators_of_removed_joints_and_refuses_tendons_over_them():
+    two = MujocoPlant.from_xml(ARM_XML, joints=["shoulder", "elbow"])  # the base motor goes, the tendon stays
+    assert two.joint_names == ("shoulder", "elbow") and two.actuator_names == ("shoulder", "forearm_elevation")
+    one = MujocoPlant.from_gymnasium("Reacher-v5", joints=("joint0",))
+    assert one.state_dim == 2 and one.control_dim == 1
+    with pytest.raises(ValueError, match="tendon 'forearm_elevation' runs over joint 'elbow'"):
+        MujocoPlant.from_xml(ARM_XML, joints=["base", "shoulder"])
+    with pytest.raises(ValueError, match="joints must be a list of some of the model's joints"):
+        MujocoPlant.from_xml(ARM_XML, joints="elbow")
+    with pytest.raises(FileNotFoundError, match="no MJCF file at"):
+        MujocoPlant.from_xml("x" * 5000)
+
+
+def test_a_scheduled_mujoco_plant_is_stepped_by_mujoco_with_the_phase_model():
+    """A grasp on a model with MuJoCo's semi-implicit Euler: before the switch the steps are the
+    plant's own, after it the heavy model's (not a Runge–Kutta of mj_forward)."""
+    euler = MujocoPlant.from_xml(ARM_XML.read_text().replace('integrator="RK4"', 'integrator="Euler"'))
+    heavy = euler.perturbed(payload={end_body(euler): 10.0})
+    grasp = Scheduled(euler, ((0.0, euler.model), (1.0, heavy.model)))
+    q, u = random_states(euler, 2), torch.ones(2, 3, dtype=torch.float64)
+    assert torch.equal(grasp.step(0.5, q, u, 0.01), euler.step(0.5, q, u, 0.01))
+    assert torch.equal(grasp.step(1.5, q, u, 0.01), heavy.step(1.5, q, u, 0.01))
+    assert not torch.equal(heavy.step(0.0, q, u, 0.01), euler.step(0.0, q, u, 0.01))
+    assert end_body(MujocoPlant.from_gymnasium("Reacher-v5")) == "fingertip"  # not the target, welded to the world
+
+
+def test_every_stepping_path_is_mj_step_and_the_integrator_override_is_the_models():
+    euler_model = ARM.model.__copy__()
+    euler_model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    data = mujoco.MjData(euler_model)
+    for rows in (3, 20, 70):  # the loop, one rollout thread, every thread
+        q = random_states(ARM, rows, seed=rows)
+        u = 30 * torch.randn(rows, 3, generator=torch.Generator().manual_seed(rows), dtype=torch.float64)
+        got = ARM.step(0.0, q, u, 0.02, method="euler").numpy()
+        for b in (0, rows // 2, rows - 1):
+            mujoco.mj_resetData(euler_model, data)
+            data.qpos[:], data.qvel[:], data.ctrl[:] = q[b, :3].numpy(), q[b, 3:].numpy(), u[b].numpy()
+            mujoco.mj_step(euler_model, data)
+            mujoco.mj_step(euler_model, data)
+            np.testing.assert_array_equal(got[b], np.r_[data.qpos, data.qvel])
+
+
+@pytest.mark.parametrize("load", ["1kg", None, (1.0,), (1.0, (0.0, 0.0)), True, -1.0, (1.0, (0, 0, float("nan")))])
+def test_bad_payloads_are_one_line_errors(load):
+    with pytest.raises(ValueError, match="payload of 'forearm' must be a finite mass"):
+        ARM.perturbed(payload={"forearm": load})
+
+
+def test_numpy_numbers_are_payloads_and_factors():
+    a = ARM.perturbed(mass_scale=np.float32(2.0), payload={"forearm": np.float64(5.0)})
+    b = ARM.perturbed(mass_scale=2.0, payload={"forearm": 5.0})
+    q = random_states(ARM, 2)
+    assert torch.equal(a.inertia(q), b.inertia(q))
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        MujocoPlant(ARM.model, threads=0)
+    with pytest.raises(ValueError, match="dt must be a positive number"):
+        ARM.step(0.0, q, torch.zeros(2, 3, dtype=torch.float64), float("nan"))

@@ -10,6 +10,7 @@ import torch
 from sensorimotor.cli import main
 from sensorimotor.experiments import arm
 from sensorimotor.joint_goals import GoalsConfig, capped_field, goal_pairs, run_goals
+from sensorimotor.joint_space import babble_pairs, babbling_for
 from sensorimotor.plants import MujocoPlant
 
 
@@ -73,6 +74,7 @@ def test_random_goals_on_reacher(tmp_path):
     assert all(r["reached"] == 1.0 for r in rows.values()), rows
     assert (out / "goals.png").stat().st_size > 10_000
     assert main(["goals", "--checkpoint", str(report), "--out", str(out)]) == 2  # not a checkpoint
+    assert main(["goals", "--checkpoint", str(map_), "--joints", "joint0", "--out", str(out)]) == 2  # other joints
 
 
 def test_sds_on_the_wrong_model_beats_computed_torque_when_the_error_is_large():
@@ -90,3 +92,19 @@ def test_sign_proper_on_a_mujoco_model(capsys):
     assert main(["sign-proper", "mujoco:arm", "--true", "payload.hand=1"]) == 2
     assert main(["sign-proper", "mujoco:arm", "--true", "mass=2"]) == 2
     assert "payload.BODY" in capsys.readouterr().err
+
+
+def test_babbling_stays_inside_one_sided_control_ranges():
+    """A motor with ctrlrange 0…1: babbling draws around the middle, at most the half-width, so no
+    control is clipped and the torque differences are what the plant felt."""
+    xml = """<mujoco><option timestep="0.01"/><worldbody><body><joint name="a" axis="0 1 0" range="-1 1"/>
+    <geom type="capsule" fromto="0 0 0 0.5 0 0" size="0.05"/></body><body pos="0 1 0"><joint name="b" axis="0 1 0"
+    range="-1 1"/><geom type="capsule" fromto="0 0 0 0.5 0 0" size="0.05"/></body></worldbody><actuator>
+    <motor joint="a" ctrllimited="true" ctrlrange="0 1"/><motor joint="b" ctrllimited="true" ctrlrange="-2 2"/>
+    </actuator></mujoco>"""
+    plant = MujocoPlant.from_xml(xml)
+    how = babbling_for(plant)
+    assert how.centre == (0.5, 0.0) and how.torque == 0.5 and how.period == 0.02 and how.substeps == 2
+    g = torch.Generator().manual_seed(0)
+    for _, du, _ in babble_pairs(plant, 500, g, how=how):
+        assert bool((du.abs() <= 1.0 + 1e-12).all())  # |u₁ − u₂| within the 0…1 range of actuator a

@@ -67,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         net = None
         if args.checkpoint is not None:
             info, _ = read_info(args.checkpoint)
-            if info.get("kind") != "joint-space map" or info.get("plant") != args.plant:
+            same_joints = info.get("joints", list(plant.joint_names)) == list(plant.joint_names)
+            if info.get("kind") != "joint-space map" or info.get("plant") != args.plant or not same_joints:
                 raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of {args.plant}; make one "
                                  f"with pda train --plant {args.plant} --out map.pt")  # fmt: skip
             net = load(args.checkpoint)

@@ -28,9 +28,8 @@ import torch
 
 from pda.checkpoint import load, read_info, save_to
 from sensorimotor.cli._parser import Parser
-from sensorimotor.cli.train import joint_babbling
 from sensorimotor.io import atomic_write_all, dump_json
-from sensorimotor.joint_space import DEFAULT_SAMPLES, DEFAULT_SIZE, joint_network, train_joint_map
+from sensorimotor.joint_space import DEFAULT_SAMPLES, DEFAULT_SIZE, babbling_for, joint_network, train_joint_map
 from sensorimotor.plants import MujocoPlant, relative
 from sensorimotor.reach import JointSpace, ReachConfig, ReachSummary, random_problems, reach
 from sensorimotor.robot import ARMS, Robot, chapter_arm, mujoco_robot
@@ -159,7 +158,8 @@ def _network(args: argparse.Namespace, robot: Robot, files: list):
         info, _ = read_info(args.checkpoint)
         net = load(args.checkpoint)
         plants = ("arm", "arm-perturbed") if args.plant == "arm" else (args.plant,)
-        if net.dim != robot.dim or info.get("plant") not in plants:
+        joints = info.get("joints", list(robot.joint_names)) if args.plant != "arm" else list(robot.joint_names)
+        if net.dim != robot.dim or info.get("plant") not in plants or joints != list(robot.joint_names):
             raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of {name}; make one with "
                              f"pda train --plant {name} --out map.pt")  # fmt: skip
         return net
@@ -171,7 +171,7 @@ def _network(args: argparse.Namespace, robot: Robot, files: list):
     plant = robot.nominal
     net = joint_network(plant, DEFAULT_SIZE)
     generator = torch.Generator().manual_seed(0)
-    stats = train_joint_map(net, plant, DEFAULT_SAMPLES, generator, how=joint_babbling(plant),
+    stats = train_joint_map(net, plant, DEFAULT_SAMPLES, generator, how=babbling_for(plant),
                             progress=not args.no_progress)  # fmt: skip
     metadata = {"plant": name, "grid": DEFAULT_SIZE, "samples": stats.samples, "seed": 0, "kind": "joint-space map"}
     files.append((args.out / "arm-map.pt", lambda tmp: save_to(net, tmp, metadata)))

@@ -33,6 +33,7 @@ MUJOCO_KEYS = ("mass_scale", "armature_scale", "damping_scale")
 
 
 def is_mujoco(plant: str) -> bool:
+    """Whether ``plant`` names a MuJoCo model (``mujoco:FILE.xml`` or ``gym:ENV_ID``)."""
     return plant.startswith(("mujoco:", "gym:"))
 
 

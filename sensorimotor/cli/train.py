@@ -30,7 +30,7 @@ from sensorimotor.joint_space import (
     DEFAULT_SAMPLES,
     DEFAULT_SIZE,
     SUPERSCRIPTS,
-    JointBabbling,
+    babbling_for,
     joint_network,
     joint_report,
     plot_joint_training,
@@ -339,7 +339,7 @@ def run_joint(args: argparse.Namespace) -> dict:
     picture (all or none)."""
     seed = 0 if args.seed is None else args.seed
     plant = joint_plant(args.plant, args.joints)
-    how = joint_babbling(plant, args.period, args.torque)
+    how = babbling_for(plant, args.period, args.torque)
     net = joint_network(plant, args.grid or DEFAULT_SIZE)
     generator = torch.Generator().manual_seed(seed)
     samples, batch = args.samples or DEFAULT_SAMPLES, args.batch or 4096
@@ -371,18 +371,6 @@ def run_joint(args: argparse.Namespace) -> dict:
         files.append((args.json, lambda tmp: dump_json(tmp, report)))
     atomic_write_all(files)
     return report
-
-
-def joint_babbling(plant: Plant, period: float | None = None, torque: float | None = None) -> JointBabbling:
-    """How ``pda train`` babbles with ``plant``: the arm's defaults, or for a MuJoCo model two model
-    timesteps per torque and torques inside every actuator's control range."""
-    if not isinstance(plant, MujocoPlant):
-        return JointBabbling(0.01 if period is None else period, 20.0 if torque is None else torque)
-    step = float(plant.model.opt.timestep)
-    period = 2 * step if period is None else period
-    bound = float(torch.minimum(-plant.ctrl_low, plant.ctrl_high).min())
-    torque = (bound if bound < float("inf") else 20.0) if torque is None else torque
-    return JointBabbling(period, torque, substeps=max(1, round(period / step)))
 
 
 def _report_joint(report: dict, args: argparse.Namespace) -> int:

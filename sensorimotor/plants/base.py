@@ -156,5 +156,10 @@ class Scheduled(Plant):
     def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
         return self.plant.inverse(q, qdot, self.params if params is None else params)
 
+    def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None) -> Tensor:
+        """The plant's own step (for a MuJoCo plant, MuJoCo's) with the parameters in force at ``t``,
+        held over the step."""
+        return self.plant.step(t, q, u, dt, self.params_at(t) if params is None else params, method)
+
     def __repr__(self) -> str:
         return f"Scheduled({self.plant!r}, switches at {[t for t, _ in self.phases[1:]]} s)"

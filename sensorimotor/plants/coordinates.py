@@ -3,8 +3,8 @@
 The wrapped plant has state ``(φ, φ̇)``; the wrapper's is ``(θ, θ̇) = (C φ, C φ̇)``, with the same
 controls, so every query is the plant's in its own coordinates, mapped: ``q̇`` and ``q̈`` by ``C``,
 ``∂θ̈/∂u = C ∂φ̈/∂u``. The state space is a box in the new coordinates. The chapter's arm as an MJCF
-model (relative joints) in the chapter's absolute elevations is :func:`sensorimotor.plants.mujoco_arm`
-with ``absolute=True``.
+model (relative joints) in the chapter's absolute elevations is
+:func:`sensorimotor.plants.in_chapter_angles`.
 """
 
 from __future__ import annotations

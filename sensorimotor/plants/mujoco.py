@@ -35,7 +35,9 @@ Example:
 from __future__ import annotations
 
 import math
+import numbers
 import os
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 from importlib import resources
@@ -58,6 +60,7 @@ _INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 # measured by tests/benchmarks/bench_mujoco.py on 2 cores: a Python loop of mj_step wins below 8 rows,
 # rollout on one thread from 8, on every thread from 32 (1.6×) to 64 rows (1.9×)
 _LOOPED_ROWS, _THREADED_ROWS = 8, 64
+_CACHED = 12  # per-model scratch entries kept (data, integrator variants, actuator constants)
 #: which joints to keep: all (None), these names, or "actuated"
 Joints = Sequence[str] | Literal["actuated"] | None
 
@@ -99,6 +102,8 @@ class MujocoPlant(Plant):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not 0 < max_speed < math.inf:
             raise ValueError(f"max_speed must be positive and finite, got {max_speed}")
+        if threads is not None and not (isinstance(threads, int) and threads >= 1):
+            raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
         _check_model(mujoco, model)
         self.model = self.params = model
         n = model.nq
@@ -126,7 +131,7 @@ class MujocoPlant(Plant):
         self.name = model.names[: model.names.index(b"\0")].decode() or "model"  # from_name sets the CLI's name
         self.threads = threads or max(1, min(2, os.cpu_count() or 1))
         # per model: MjData scratch, integrator variants, actuator constants (see _cached)
-        self._cache: dict[tuple[int, str], tuple[Any, Any]] = {}
+        self._cache: OrderedDict[tuple[int, str], tuple[Any, Any]] = OrderedDict()
 
     # ------------------------------------------------------------------ construction
 
@@ -146,14 +151,18 @@ class MujocoPlant(Plant):
         """
         mujoco = _mujoco()
         text = isinstance(source, str) and "<mujoco" in source
-        if not text and not Path(source).is_file():
-            raise FileNotFoundError(f"no MJCF file at {source}")
+        try:
+            found = text or Path(source).is_file()
+        except (OSError, TypeError):  # not a path at all (too long, a number)
+            found = False
+        if not found:
+            raise FileNotFoundError(f"no MJCF file at {str(source)[:200]} (give a path, or XML text holding <mujoco>)")
         try:
             spec = mujoco.MjSpec.from_string(source) if text else mujoco.MjSpec.from_file(str(source))
             if joints == "actuated":
                 joints = _actuated_joints(mujoco, spec.copy().compile())
             if joints is not None:
-                _keep_joints(spec, joints)
+                _keep_joints(mujoco, spec, joints)
             model = spec.compile()
         except ValueError as err:
             where = "the MJCF text" if text else str(source)
@@ -215,8 +224,8 @@ class MujocoPlant(Plant):
         mujoco = _mujoco()
         for name, factor in (("mass_scale", mass_scale), ("armature_scale", armature_scale),
                              ("damping_scale", damping_scale)):  # fmt: skip
-            if not (isinstance(factor, int | float) and 0 < factor < math.inf):
-                raise ValueError(f"{name} must be positive and finite, got {factor}")
+            if not (_real(factor) and 0 < factor < math.inf):
+                raise ValueError(f"{name} must be a positive finite number, got {factor!r}")
         model = self.model.__copy__()
         model.body_mass[1:] *= mass_scale
         model.body_inertia[1:] *= mass_scale
@@ -227,15 +236,8 @@ class MujocoPlant(Plant):
         for body, load in (payload or {}).items():
             if body not in bodies[1:]:
                 raise ValueError(f"no body {body!r} to carry a payload; the model's bodies are {', '.join(bodies[1:])}")
-            mass, point = (load, None) if isinstance(load, int | float) else load
-            at = model.body_ipos[bodies.index(body)].copy() if point is None else np.asarray(point, dtype=float)
-            if not (
-                isinstance(mass, int | float) and 0 <= mass < math.inf and at.shape == (3,) and np.isfinite(at).all()
-            ):
-                raise ValueError(
-                    f"the payload of {body!r} must be a finite mass >= 0 kg, or (kg, (x, y, z)); got {load!r}"
-                )
-            _add_point_mass(mujoco, model, bodies.index(body), float(mass), at)
+            mass, at = _payload(body, load, model.body_ipos[bodies.index(body)])
+            _add_point_mass(mujoco, model, bodies.index(body), mass, at)
         mujoco.mj_setConst(model, mujoco.MjData(model))
         plant = MujocoPlant(model, max_speed=self.max_speed, threads=self.threads)
         plant.name = f"{self.name} (perturbed)"
@@ -263,7 +265,8 @@ class MujocoPlant(Plant):
 
     def simplified_inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
         """``φ₀(q, q̈) = M(q) q̈ + G(q)`` as controls ``(B, m)``: the inverse at zero speed (Coriolis
-        forces and damping left out), from the configuration ``q[:, :n]`` and ``q̈ = qdot[:, n:]``."""
+        forces and damping left out; joint springs and active constraints, which the configuration
+        alone sets, stay in), from the configuration ``q[:, :n]`` and ``q̈ = qdot[:, n:]``."""
         return self._inverse(q, qdot, params, at_rest=True)
 
     def control_matrix(self, q: Tensor, params: Any = None) -> Tensor:
@@ -301,6 +304,8 @@ class MujocoPlant(Plant):
         x, c = self._pair(q, u, "controls u", self.control_dim)
         model = self._variant(self._model(params), method)
         h = float(model.opt.timestep)
+        if not 0 < dt < math.inf:
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
         steps = round(dt / h)
         if steps < 1 or abs(steps * h - dt) > 1e-9 * max(1.0, dt):
             raise ValueError(f"dt = {dt:g} s must be a positive whole multiple of the model's timestep {h:g} s")
@@ -309,6 +314,7 @@ class MujocoPlant(Plant):
         if len(x) < _LOOPED_ROWS:
             out, data = np.empty_like(x), datas[0]
             for b in range(len(x)):
+                mujoco.mj_resetData(model, data)  # no warm start or time carried over, as in a rollout
                 data.qpos[:], data.qvel[:], data.ctrl[:] = x[b, :n], x[b, n:], c[b]
                 for _ in range(steps):
                     mujoco.mj_step(model, data)
@@ -358,12 +364,17 @@ class MujocoPlant(Plant):
         return params
 
     def _cached(self, model: Any, what: str, make: Callable[[], Any]) -> Any:
-        """``make()`` for ``model``, made once per live model (the entry keeps the model it was made for)."""
+        """``make()`` for ``model``, kept for the last few models used. An entry holds its model, so
+        the id cannot be reused while it is cached. Models are not to be changed in place once a
+        plant uses them (:meth:`perturbed` makes changed copies)."""
         key = (id(model), what)
-        entry = self._cache.get(key)
-        if entry is None or entry[0] is not model:
-            entry = self._cache[key] = (model, make())
-        return entry[1]
+        if key in self._cache:
+            self._cache.move_to_end(key)
+        else:
+            self._cache[key] = (model, make())
+            while len(self._cache) > _CACHED:
+                self._cache.popitem(last=False)
+        return self._cache[key][1]
 
     def _data(self, model: Any) -> Any:
         return self._datas_of(model)[0]
@@ -535,6 +546,11 @@ def _check_model(mujoco, model) -> None:
             raise ValueError(f"actuator {name!r} has biastype {model.actuator_biastype[a]}; 'none' or 'affine' only")
 
 
+def actuated_joints(plant: MujocoPlant) -> list[str]:
+    """The names of ``plant``'s joints that some actuator moves (at the reference pose)."""
+    return _actuated_joints(_mujoco(), plant.model)
+
+
 def _actuated_joints(mujoco, model) -> list[str]:
     """The joints some actuator moves at the reference pose."""
     data = mujoco.MjData(model)
@@ -548,14 +564,61 @@ def _actuated_joints(mujoco, model) -> list[str]:
     return [model.joint(j).name for j in sorted(moved)]
 
 
-def _keep_joints(spec, joints: Sequence[str]) -> None:
+def _keep_joints(mujoco, spec, joints: Sequence[str]) -> None:
+    """Remove every joint not in ``joints`` from ``spec`` (its body is welded at the reference pose),
+    with the actuators that drive only removed joints; tendons and equality constraints over a
+    removed joint are refused (they would change meaning)."""
     names = [j.name for j in spec.joints]
-    unknown = [j for j in joints if j not in names]
-    if unknown or not joints:
-        raise ValueError(f"joints must name some of the model's joints ({', '.join(names)}); got {list(joints)}")
+    if isinstance(joints, str) or not joints or any(j not in names for j in joints):
+        raise ValueError(
+            f"joints must be a list of some of the model's joints ({', '.join(names)}) or 'actuated'; got {joints!r}"
+        )
+    full = spec.copy().compile()
+    removed = {full.joint(name).id: name for name in names if name not in joints}
+    wrap_joint = int(mujoco.mjtWrap.mjWRAP_JOINT)
+    for t in range(full.ntendon):
+        for w in range(full.tendon_adr[t], full.tendon_adr[t] + full.tendon_num[t]):
+            if int(full.wrap_type[w]) == wrap_joint and int(full.wrap_objid[w]) in removed:
+                tendon, joint = full.tendon(t).name or t, removed[int(full.wrap_objid[w])]
+                raise ValueError(f"tendon {tendon!r} runs over joint {joint!r}, which joints= removes; keep that joint")
+    for e in range(full.neq):
+        ends = {int(full.eq_obj1id[e]), int(full.eq_obj2id[e])}
+        if int(full.eq_type[e]) == int(mujoco.mjtEq.mjEQ_JOINT) and ends & set(removed):
+            raise ValueError(
+                f"equality {full.equality(e).name or e!r} constrains a joint that joints= removes; keep it"
+            )
+    actuators = list(spec.actuators)
+    joint_transmission = int(mujoco.mjtTrn.mjTRN_JOINT)
+    for a in range(full.nu):
+        if int(full.actuator_trntype[a]) == joint_transmission and int(full.actuator_trnid[a, 0]) in removed:
+            spec.delete(actuators[a])
     for joint in list(spec.joints):
         if joint.name not in joints:
             spec.delete(joint)
+
+
+def _real(x: Any) -> bool:
+    """A real number (Python, numpy), not a bool."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _payload(body: str, load: Any, centre: np.ndarray) -> tuple[float, np.ndarray]:
+    """``(kg, point (3,))`` from a payload given as kg (at the body's centre of mass ``centre``) or
+    as ``(kg, (x, y, z))``."""
+    mass, point = math.nan, None
+    if _real(load):
+        mass, point = float(load), centre.copy()
+    elif isinstance(load, tuple | list) and len(load) == 2 and _real(load[0]) and _point(load[1]):
+        mass, point = float(load[0]), np.asarray(load[1], dtype=float)
+    if not (0 <= mass < math.inf) or point is None or not np.isfinite(point).all():
+        raise ValueError(
+            f"the payload of {body!r} must be a finite mass >= 0 kg, or (kg, (x, y, z)) in m; got {load!r}"
+        )
+    return mass, point
+
+
+def _point(x: Any) -> bool:
+    return isinstance(x, tuple | list | np.ndarray) and len(x) == 3 and all(_real(v) for v in x)
 
 
 def _add_point_mass(mujoco, model, body: int, mass: float, at: np.ndarray) -> None:

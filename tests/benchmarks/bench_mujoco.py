@@ -5,8 +5,8 @@ states and torques, ten steps per call:
 
 1. **Plain loop**: one ``MjData``, ``mj_step`` arm after arm in Python (the essential work plus the
    least Python a user would write);
-2. **MujocoPlant.step**: the library's path, ``mujoco.rollout`` over the batch from torch tensors
-   (one thread below 1024 arms, every thread from there);
+2. **MujocoPlant.step**: the library's path from torch tensors: a loop below 8 arms,
+   ``mujoco.rollout`` on one thread from 8, on every thread from 64;
 3. **rollout, 1 and 2 threads**: the same call forced onto one or two ``MjData``, to show where the
    threshold sits on this machine;
 4. **Lagrangian arm**: :class:`sensorimotor.plants.Arm`'s batched torch RK4 for the same steps.
