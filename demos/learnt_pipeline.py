@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from pda import PDAController  # noqa: E402
+from pda import PDAController, default_dtype  # noqa: E402
 from pda.plotting import plot_geometry  # noqa: E402
 from pda.retina import Retina  # noqa: E402
 from pda.self_organisation import SelfOrganisingLayer  # noqa: E402
@@ -57,6 +57,7 @@ def fig4c(net: PDAController) -> np.ndarray:
     return run
 
 
+@default_dtype(torch.float64)  # the run in float64; the caller's default comes back after it
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=int, default=320_000, help="retinal images to self-organise on")
@@ -65,7 +66,6 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("pda-demo"), help="output folder (default pda-demo)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    torch.set_default_dtype(torch.float64)
     learnt, layer = learnt_network(args.images, args.samples, args.seed, not args.no_progress)
     nets = {"pre-wired": PDAController.prewired(), "self-organised": learnt}
 

@@ -22,7 +22,7 @@ import torch  # noqa: E402
 from scipy import ndimage  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from pda import PDAController  # noqa: E402
+from pda import PDAController, default_dtype  # noqa: E402
 from pda.checkpoint import load  # noqa: E402
 from sensorimotor.io import write_outputs  # noqa: E402
 from sensorimotor.maps.grid import GridMap  # noqa: E402
@@ -45,6 +45,7 @@ def random_case(trial: int, size: int, rng: np.random.Generator) -> tuple[GridMa
     return grid, start, goal
 
 
+@default_dtype(torch.float64)  # the run in float64; the caller's default comes back after it
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maps", type=int, default=6, help="random maps to navigate (default 6)")
@@ -53,7 +54,6 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("pda-demo"), help="output folder (default pda-demo)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    torch.set_default_dtype(torch.float64)
     net = PDAController.prewired() if args.checkpoint is None else load(args.checkpoint)
     size = net.retina.size
     rng = np.random.default_rng(args.seed)

@@ -7,6 +7,7 @@ Layers, in data-flow order (SPEC §4): :class:`Retina` → :class:`GeometryLayer
 
 from pda.control import ControlLayer
 from pda.controller import PDAController
+from pda.defaults import default_dtype
 from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.interneurons import Interneurons
@@ -25,6 +26,7 @@ __all__ = [
     "Plan",
     "PlanStatus",
     "Retina",
+    "default_dtype",
     "descend",
     "steepest_descent",
 ]

@@ -38,7 +38,6 @@ from pda.retina import Retina
 FORMAT = "pda-checkpoint"
 VERSION = 1
 _TENSORS = ("positions", "pairs", "conductance", "commands")  # and the filters, and "weight" (default 0)
-_PLANNER = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size")
 
 
 def save(
@@ -78,7 +77,7 @@ def _contents(net: PDAController, metadata: dict | None, generator: torch.Genera
             "radius": retina.radius,
             "dim": retina.dim,
         },  # fmt: skip
-        "planner": {name: getattr(planner, name) for name in _PLANNER},
+        "planner": planner.settings(),
         "tensors": {
             **_filters(net.geometry.filters.detach().cpu()),
             "positions": graph.positions.detach().cpu(),
@@ -173,7 +172,8 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAContr
         retina = Retina(**data["retina"], dtype=graph.positions.dtype)
         filters = _read_filters(tensors, graph.num_nodes, retina.num_pixels)
         geometry = GeometryLayer(filters.to(graph.positions.dtype), graph)
-        planner = DiffusionPlanner(graph, **{k: v for k, v in data["planner"].items() if k in _PLANNER})
+        settings = DiffusionPlanner.SETTINGS
+        planner = DiffusionPlanner(graph, **{k: v for k, v in data["planner"].items() if k in settings})
         dtype = graph.positions.dtype
         control = ControlLayer(commands.to(dtype), tensors["weight"].to(dtype))
         net = PDAController(retina, geometry, planner, Interneurons(graph), control)

@@ -65,6 +65,13 @@ class LateralGraph(nn.Module):
         self.register_buffer("out_edges", self._out_edges(self.edges[:, 0], k), persistent=False)
         self.register_load_state_dict_post_hook(LateralGraph._rebuild_out_edges)
 
+    def state(self) -> tuple:
+        """A key that changes whenever the positions, edges or conductances change (replaced or
+        written in place, as ``load_state_dict`` does): for caches of what is derived from them."""
+        return tuple(
+            (id(t), -1 if t.is_inference() else t._version) for t in (self.positions, self.edges, self.conductance)
+        )
+
     @staticmethod
     def _rebuild_out_edges(module: LateralGraph, incompatible_keys) -> None:
         """After ``load_state_dict`` the edges may be new: derive ``out_edges`` from them again."""

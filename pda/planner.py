@@ -217,6 +217,8 @@ class DiffusionPlanner(nn.Module):
 
     METHODS = ("direct", "spreading")
     BACKENDS = ("auto", "dense", "sparse")
+    #: the constructor's settings besides the graph, in order: what a checkpoint saves (:meth:`settings`)
+    SETTINGS = ("method", "backend", "tol", "max_sweeps", "relaxation", "dense_limit", "cache_size", "leak")
 
     def __init__(
         self,
@@ -244,7 +246,11 @@ class DiffusionPlanner(nn.Module):
             raise ValueError(f"leak must be a finite number >= 0, got {leak}")
         self.leak = float(leak)
         self._cache: OrderedDict[tuple, _Factor] = OrderedDict()
-        self._pattern: tuple[Tensor, Tensor, Tensor] | None = None  # the graph's CSR layout, for spreading
+        self._pattern: tuple[tuple, tuple[Tensor, Tensor, Tensor]] | None = None  # graph state, CSR layout
+
+    def settings(self) -> dict:
+        """The constructor's settings (``SETTINGS``): ``DiffusionPlanner(graph, **p.settings())`` is ``p`` again."""
+        return {name: getattr(self, name) for name in self.SETTINGS}
 
     def _apply(self, fn, recurse=True):  # buffers move or change dtype: factorisations are stale
         self._cache.clear()
@@ -261,7 +267,7 @@ class DiffusionPlanner(nn.Module):
         """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
         g = self.graph
         key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype)
-        key += (g.positions.device,)
+        key += (g.positions.device, g.state())  # new conductances or edges (load_state_dict): a new key
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
@@ -303,12 +309,12 @@ class DiffusionPlanner(nn.Module):
         The CSR layout of the graph is built once; each blocked set only fills in its values.
         """
         g, k = self.graph, self.graph.num_nodes
-        if self._pattern is None:
+        if self._pattern is None or self._pattern[0] != g.state():
             order = torch.argsort(g.source * k + g.target)
             crow = torch.zeros(k + 1, dtype=torch.long, device=weight.device)
             crow[1:] = torch.cumsum(torch.bincount(g.source, minlength=k), 0)
-            self._pattern = order, crow, g.target[order]
-        order, crow, col = self._pattern
+            self._pattern = g.state(), (order, crow, g.target[order])
+        order, crow, col = self._pattern[1]
         values = weight[order]
         with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
             warnings.simplefilter("ignore", UserWarning)

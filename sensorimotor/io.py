@@ -23,11 +23,9 @@ def write_json(path: str | Path, data) -> Path:
 
 
 def write_outputs(out: str | Path, figures: dict, data: dict, dpi: int = 110) -> list[Path]:
-    """Write matplotlib ``figures`` as PNG (at ``dpi``) and ``data`` as JSON into ``out``, all or
-    none, then close the figures. Keys are file names; a value that is not JSON fails before
-    anything is written."""
-    import matplotlib.pyplot as plt
-
+    """Write matplotlib ``figures`` (``Figure`` objects) as PNG (at ``dpi``) and ``data`` as JSON into
+    ``out``, all or none. Keys are file names; a value that is not JSON fails before anything is
+    written."""
     for value in data.values():
         json.dumps(value, allow_nan=False)
     out = Path(out)
@@ -35,8 +33,4 @@ def write_outputs(out: str | Path, figures: dict, data: dict, dpi: int = 110) ->
         (out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi, format="png")) for name, fig in figures.items()
     ]
     files += [(out / name, lambda tmp, value=value: dump_json(tmp, value)) for name, value in data.items()]
-    try:
-        return atomic_write_all(files)
-    finally:
-        for fig in figures.values():
-            plt.close(fig)
+    return atomic_write_all(files)

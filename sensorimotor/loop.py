@@ -130,9 +130,9 @@ class Run:
     def plot(self, ax=None, size: int = 20, **style):
         """Draw every plant's trajectory in grid units on ``ax`` (a new figure if None); returns ``ax``."""
         if ax is None:
-            import matplotlib.pyplot as plt
+            from matplotlib.figure import Figure
 
-            ax = plt.subplots(figsize=(5, 5))[1]
+            ax = Figure(figsize=(5, 5)).subplots()
         g = self.grid(size).cpu()
         for b in range(self.batch):
             n = int(self.length[b])

@@ -54,10 +54,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     Returns:
         The summary written to ``plan.json``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from pda.plotting import plot_plan
     from sensorimotor.io import atomic_write, write_json
@@ -97,7 +94,8 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     trajectory = run.q[:, 0].double().numpy()
     outcome = run.status[0]
 
-    fig, ax = plt.subplots(figsize=(7.5, 6.5), layout="constrained")
+    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    ax = fig.subplots()
     plot_plan(
         ax,
         graph,
@@ -113,7 +111,6 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     )
     ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
     atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
 
     summary = {
         "config": asdict(config),

@@ -123,8 +123,11 @@ class SDS:
                 f"{unit} >= 2: the sampled integrator is unstable (it needs 0 <= λT < 2, or λ < 2 per step); "
                 "lower the gain or the control period"
             )
-        if self._previous is not None and self._previous[0].shape != q.shape:  # another batch: start afresh
-            self.w = self._previous = None
+        if self._previous is not None and self._previous[0].shape != q.shape:
+            raise ValueError(
+                f"this SDS is running {self._previous[0].shape[0]} plants with its integrator state w; got a batch "
+                f"of shape {tuple(q.shape)}: call reset() to start afresh with another batch"
+            )
         if self.learning_rate is not None and self._previous is not None:
             before, _, applied = self._previous
             self.model.learn(before, q, applied, self.learning_rate)  # the total control with its movement

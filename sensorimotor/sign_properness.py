@@ -175,11 +175,12 @@ def payload_sweep(masses: list[float], samples: int = 4000, seed: int = 0) -> di
 def plot_payload(sweep: dict):
     """Left: ``Λ`` and the largest eigenvalue of ``D + Dᵀ`` against the payload mass; right: the
     smallest eigenvalue of ``D``, which falls like ``1/M``."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     rows = sweep["rows"]
     mass = np.array([r["mass"] for r in rows])
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    (left, right) = fig.subplots(1, 2)
     left.semilogx(mass, [r["value"] for r in rows], "o-", label="Λ = min λ(D + Dᵀ)")
     left.semilogx(mass, [r["largest"] for r in rows], "s-", label="max λ(D + Dᵀ)")
     left.axhline(0, color="k", lw=0.6)

@@ -21,7 +21,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from pda import PDAController
+from pda import PDAController, default_dtype
 from pda.control import ControlLayer
 from sensorimotor.babbling import Babbling, babble
 from sensorimotor.plants import Plant
@@ -35,12 +35,8 @@ def blank_network(size: int = 20, dtype: torch.dtype = torch.float32) -> PDACont
     Built in float64 and then cast, so that the same seed gives the same map bit for bit whatever
     the default dtype of the session.
     """
-    previous = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    try:
+    with default_dtype(torch.float64):
         net = PDAController.prewired(size)
-    finally:
-        torch.set_default_dtype(previous)
     net.control = ControlLayer.blank(net.geometry.graph, 2)
     return net.to(dtype)
 
@@ -185,11 +181,8 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     ``learning_curve.png`` in folder ``out``, as ``(path, write)`` pairs: ``write(file)`` saves one."""
     from pathlib import Path
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure
 
     out = Path(out)
     g, r = net.geometry.graph, net.retina
@@ -199,7 +192,9 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     scale = 0.45 * r.spacing / float(c.norm(dim=1).max().clamp_min(1e-12))
     error = node_error(net, ideal).numpy().reshape(r.size, r.size)  # image_grid: row 0 at the top
 
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.2), layout="constrained")
+    fig = Figure(figsize=(13, 6.2), layout="constrained")
+
+    (ax, ax2) = fig.subplots(1, 2)
     ax.quiver(tail[:, 0], tail[:, 1], scale * c[:, 0].numpy(), scale * c[:, 1].numpy(), angles="xy",
               scale_units="xy", scale=1, width=0.0016, color="tab:blue")  # fmt: skip
     ax.set(xlim=(r.low, r.high), ylim=(r.low, r.high), aspect="equal",
@@ -214,7 +209,8 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     )
     figures = [fig]
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.2), layout="constrained")
+    fig = Figure(figsize=(6.5, 4.2), layout="constrained")
+    ax = fig.subplots()
     n = np.array([p["samples"] for p in report["curve"]])
     cos = np.array([p["cos_mean"] for p in report["curve"]])
     ax.loglog(n, 1 - cos, "o-", ms=3)
@@ -226,7 +222,6 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     def writer(figure):
         def write(file: str) -> None:
             figure.savefig(file, dpi=110, format="png")
-            plt.close(figure)
 
         return write
 

@@ -6,12 +6,25 @@ from pda import LateralGraph
 
 
 @pytest.fixture(autouse=True)
-def _float64_default():
-    """Tests compare against float64 oracles; modules are built in float64 unless a test says so."""
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
+def _global_state_is_left_alone():
+    """Library code leaves torch's default dtype and matplotlib's backend as it found them: every
+    test fails that changes either (a test that needs float64 asks for the ``float64`` fixture)."""
+    import matplotlib
+
+    dtype, backend = torch.get_default_dtype(), matplotlib.get_backend().lower()
     yield
-    torch.set_default_dtype(old)
+    changed = torch.get_default_dtype(), matplotlib.get_backend().lower()
+    torch.set_default_dtype(dtype)
+    assert changed == (dtype, backend), f"the test left global state changed: {changed} instead of {(dtype, backend)}"
+
+
+@pytest.fixture
+def float64():
+    """Build this test's modules in float64 (the oracles are float64); restored afterwards."""
+    from pda import default_dtype
+
+    with default_dtype(torch.float64):
+        yield
 
 
 def random_obstacle_grid(rng: np.random.Generator, size: int, density: float) -> tuple[LateralGraph, torch.Tensor]:

@@ -113,3 +113,18 @@ def test_a_network_made_in_inference_mode_still_works():
         net = PDAController.prewired(8)
         u = net.direction_command(torch.tensor([[0.1, 0.2]]), torch.tensor([[1.0, 0.0]]))
     assert torch.isfinite(u).all() and float(u[0, 0]) > 0
+
+
+def test_every_planner_setting_survives_a_checkpoint(tmp_path):
+    """Issue 13, bug 1: the leak came back as 0. The saved settings are the constructor's own."""
+    import inspect
+
+    from pda import DiffusionPlanner
+
+    parameters = list(inspect.signature(DiffusionPlanner.__init__).parameters)[2:]  # after self, graph
+    assert list(DiffusionPlanner.SETTINGS) == parameters  # a new option cannot be forgotten
+    net = PDAController.prewired()
+    net.planner = DiffusionPlanner(net.geometry.graph, "spreading", tol=1e-7, max_sweeps=500, relaxation=0.8,
+                                   dense_limit=100, cache_size=4, leak=1.0)  # fmt: skip
+    save(net, tmp_path / "leaky.pt")
+    assert load(tmp_path / "leaky.pt").planner.settings() == net.planner.settings()

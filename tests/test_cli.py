@@ -40,3 +40,24 @@ def test_unknown_command_and_help(capsys):
     assert "unknown command 'fly'" in capsys.readouterr().err
     assert main(["--help"]) == 0
     assert "demo" in capsys.readouterr().out
+
+
+def test_commands_leave_matplotlibs_backend_and_pyplot_alone(tmp_path):
+    """Issue 13, bug 4: library code drew through pyplot after matplotlib.use("Agg"); it now draws on
+    Figure objects, so a session's backend and its open figures are as they were."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    from sensorimotor.cli import main
+
+    before = matplotlib.get_backend()
+    matplotlib.use("svg")
+    try:
+        assert (
+            main(["sign-proper", "arm", "--payload", "1", "10", "--samples", "50", "--out", str(tmp_path / "sp")]) == 0
+        )
+        assert main(["reproduce", "bioreactor", "--out", str(tmp_path / "bio"), "--no-progress"]) == 0
+        assert matplotlib.get_backend() == "svg" and plt.get_fignums() == []
+        assert (tmp_path / "sp" / "sign_proper_payload.png").stat().st_size > 10_000
+    finally:
+        matplotlib.use(before)

@@ -7,7 +7,9 @@ import json
 import cv2
 import numpy as np
 import pytest
+import torch
 
+from pda import default_dtype
 from sensorimotor.cli import main
 from sensorimotor.maps.files import read_map
 from sensorimotor.maps.grid import check_path, octile_length
@@ -112,3 +114,16 @@ def test_via_retina_steers_a_plant_and_draws_it(tmp_path, capsys):
     assert row["status"] == "reached" and row["revisits"] == 0
     assert row["length"] < 1.5 * row["optimal"]
     assert cv2.imread(str(out / "plan.png")) is not None
+
+
+def test_via_retina_leaves_the_default_dtype_as_it_found_it(tmp_path):
+    """Issue 13, bug 4: the run is in float64, the session's float32 default survives it, also an error."""
+    image = np.full((20, 20), 255, np.uint8)
+    cv2.imwrite(str(tmp_path / "open.png"), image)
+    argv = ["plan", "--map", str(tmp_path / "open.png"), "--start", "3", "3", "--goal", "15", "15", "--via", "retina",
+            "--no-progress"]  # fmt: skip
+    with default_dtype(torch.float32):
+        assert main(argv) == 0
+        assert torch.get_default_dtype() == torch.float32
+        assert main([*argv[:-1], "--checkpoint", str(tmp_path / "missing.pt")]) == 2
+        assert torch.get_default_dtype() == torch.float32

@@ -13,6 +13,8 @@ from sensorimotor.plants import Additive, PointPlant, Rotation
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 @pytest.fixture(scope="module")
 def net():

@@ -25,6 +25,8 @@ from sensorimotor.plants.arm import absolute, relative
 from sensorimotor.robot import end_body
 from sensorimotor.sign_properness import sign_properness
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 ARM = MujocoPlant.from_xml(ARM_XML)
 REACHER = MujocoPlant.from_gymnasium("Reacher-v5", joints=("joint0", "joint1"))
 

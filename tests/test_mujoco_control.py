@@ -13,6 +13,8 @@ from sensorimotor.joint_goals import GoalsConfig, capped_field, goal_pairs, run_
 from sensorimotor.joint_space import babble_pairs, babbling_for
 from sensorimotor.plants import MujocoPlant
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 def test_arm_reproduction_on_the_mujoco_plant_matches_the_lagrangian_one():
     """With RK4 on both, SDS's λ sweep on the perturbed MJCF arm deviates from the ideal motion

@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 from pda import DiffusionPlanner, LateralGraph, PlanStatus, steepest_descent
 from tests.conftest import random_obstacle_grid
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 def random_graph(rng: np.random.Generator, k: int = 40) -> LateralGraph:
     """A random geometric graph in the unit square with random conductances."""
@@ -229,3 +231,28 @@ def test_dense_and_sparse_agree_on_a_large_grid():
     sparse = DiffusionPlanner(graph, backend="sparse")(src, snk, blocked)
     np.testing.assert_allclose(dense.potential.numpy(), sparse.potential.numpy(), atol=1e-9)
     assert sp.issparse(graph.laplacian(blocked))
+
+
+def test_new_conductances_from_load_state_dict_are_planned_with():
+    """Issue 13, bug 2: after load_state_dict the planner served the old cached factorisation."""
+    from pda import PDAController
+
+    a, b = PDAController.prewired(), PDAController.prewired()
+    g = torch.Generator().manual_seed(0)
+    state = b.state_dict()
+    state["geometry.graph.conductance"] = 0.5 + torch.rand(state["geometry.graph.conductance"].shape, generator=g)
+    half = state["geometry.graph.conductance"].shape[0] // 2
+    state["geometry.graph.conductance"][half:] = state["geometry.graph.conductance"][:half]  # symmetric
+    b.load_state_dict(state)
+    q, goal = torch.tensor([[-0.5, 0.2]]), torch.tensor([[0.5, 0.3]])
+    for method in ("direct", "spreading"):
+        a.planner.method = b.planner.method = method
+        a.plan_command(q, goal, 1.0)  # caches a's factorisation
+        a.load_state_dict(state)  # a now has b's conductances
+        fresh = PDAController.prewired()
+        fresh.load_state_dict(state)
+        fresh.planner.method = method
+        torch.testing.assert_close(
+            a.plan_command(q, goal, 1.0)[1].potential, fresh.plan_command(q, goal, 1.0)[1].potential
+        )
+        a = PDAController.prewired()

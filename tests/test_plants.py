@@ -22,6 +22,9 @@ pieces = st.one_of(
 )
 
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.lists(pieces, max_size=3), st.lists(st.tuples(coords, coords, *([st.floats(-2, 2)] * 2)), min_size=1, max_size=5)

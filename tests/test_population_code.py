@@ -12,6 +12,8 @@ from pda import LateralGraph, PDAController, Retina
 from pda.checkpoint import load, save
 from pda.geometry import GeometryLayer
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 def old_retina_code(size: int, low: float, high: float, radius: float, p: torch.Tensor):
     """The 2-D retina's 9-pixel code as it was written before the n-D generalisation (a plain copy)."""

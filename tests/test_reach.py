@@ -19,6 +19,8 @@ from sensorimotor.reach import JointSpace, ReachConfig, pursuit, random_problems
 from sensorimotor.robot import chapter_arm, mujoco_robot
 from sensorimotor.scene import Scene, Sphere, arm_links
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 @pytest.fixture(scope="module")
 def small_map(tmp_path_factory):

@@ -9,6 +9,9 @@ from pda import Retina
 coord = st.floats(-1.0, 1.0, allow_nan=False)
 
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
+
 def reference_pixels(retina: Retina, p: np.ndarray) -> set[int]:
     """The 3×3 block around the nearest pixel centre, by brute force over all centres."""
     centres = retina.centres.numpy()

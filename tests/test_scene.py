@@ -17,6 +17,8 @@ from scipy.spatial import cKDTree
 from sensorimotor.plants.arm import Arm, ArmParams
 from sensorimotor.scene import Box, Capsule, Scene, Sphere, arm_links, random_obstacles
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 N = 2001  # samples along a segment: spacing |b − a| / 2000
 
 

@@ -13,6 +13,8 @@ from sensorimotor.plants import Additive, PointPlant, Rotation
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 V = [0.5, 0.0]
 B = np.array([0.1, 0.3])
 
@@ -103,3 +105,19 @@ def test_bad_settings_are_refused():
         SDS(model, 1.0)(torch.zeros(1, 2), 0.0, Task.track(V))
     with pytest.raises(ValueError, match="unstable"):
         SDS(model, 50.0)(torch.zeros(1, 2), 0.05, Task.track(V))
+
+
+def test_a_batch_the_integrator_was_not_made_for_is_refused():
+    """Issue 13, bug 3: SDS silently reset w when the batch size changed; now it says so."""
+    from sensorimotor.plants import PointPlant
+    from sensorimotor.tasks import Task
+
+    sds = SDS(AnalyticModel(PointPlant()), gain=1.0)
+    task = Task.track([1.0, 0.0])
+    sds(torch.zeros(3, 2), 0.1, task)
+    sds(torch.full((3, 2), 0.1), 0.1, task)
+    assert bool((sds.w != 0).any())
+    with pytest.raises(ValueError, match="running 3 plants with its integrator state w; .* call reset"):
+        sds(torch.zeros(2, 2), 0.1, task)
+    sds.reset()
+    assert sds(torch.zeros(2, 2), 0.1, task).u.shape == (2, 2)

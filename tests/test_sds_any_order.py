@@ -16,6 +16,9 @@ from sensorimotor.tasks import Schedule, Task
 THETA0, THETA_D = [0.0332, 0.0125, 1.0529], [0.1044, 1.1156, 0.6828]
 
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
+
 def second_order_task() -> Task:  # built inside the tests, under the float64 default of conftest
     return Task.reach(THETA_D, tolerance=0.05, gain=2.0, acceleration_gain=8.0)
 

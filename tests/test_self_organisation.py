@@ -18,6 +18,8 @@ from pda.retina import Retina
 from pda.self_organisation import SelfOrganisingLayer, exponential_decay, neighbourhood, sample_positions
 from sensorimotor.cli import main
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _one_thread():

@@ -20,6 +20,8 @@ from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 from sensorimotor.training import blank_network, border_mask, calibrate, train
 
+pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
+
 
 def random_batch(rng, batch, edges_total, width):
     firing = rng.random((batch, width)) * (rng.random((batch, width)) < 0.5)

@@ -24,16 +24,16 @@ def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
 
 
 def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -> Path:
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from sensorimotor.maps.plotting import plot_grid_plan
 
     plan = planner.solve([path.start], [path.goal], path.leak)
     side = 7.5 * max(grid.width / grid.height, 0.6)
-    fig, ax = plt.subplots(figsize=(side, 7.0), layout="constrained")
+    fig = Figure(figsize=(side, 7.0), layout="constrained")
+    ax = fig.subplots()
     plot_grid_plan(ax, grid, plan, 0, path.path, title)
     target = atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
     return target
 
 
@@ -124,21 +124,22 @@ def main(argv: list[str] | None = None) -> int:
 
 def _via_retina(args) -> int:
     """``--via retina``: steer a point plant with the PDA network, print and draw the run."""
-    import matplotlib.pyplot as plt
     import torch
+    from matplotlib.figure import Figure
 
     from pda.checkpoint import load as load_network
     from pda.controller import PDAController
+    from pda.defaults import default_dtype
     from sensorimotor.navigation import navigate
 
-    torch.set_default_dtype(torch.float64)
     try:
-        grid = load(args.map, args.size, args.seed, args.threshold)
-        net = PDAController.prewired(args.retina) if args.checkpoint is None else load_network(args.checkpoint)
-        t0 = time.perf_counter()
-        nav = navigate(grid, tuple(args.start), tuple(args.goal), net, args.leak or 1.0, args.clearance,
-                       progress=not args.no_progress)  # fmt: skip
-        seconds = time.perf_counter() - t0
+        with default_dtype(torch.float64):  # the run in float64; the session's default is left as it was
+            grid = load(args.map, args.size, args.seed, args.threshold)
+            net = PDAController.prewired(args.retina) if args.checkpoint is None else load_network(args.checkpoint)
+            t0 = time.perf_counter()
+            nav = navigate(grid, tuple(args.start), tuple(args.goal), net, args.leak or 1.0, args.clearance,
+                           progress=not args.no_progress)  # fmt: skip
+            seconds = time.perf_counter() - t0
     except (ValueError, OSError) as err:
         print(f"pda plan: error: {err}", file=sys.stderr)
         return 2
@@ -159,10 +160,10 @@ def _via_retina(args) -> int:
         write_json(args.json, {"scenarios": [result], "summary": summary})
         print(f"wrote {args.json}")
     if args.out is not None:
-        fig, ax = plt.subplots(figsize=(7.5, 6.8), layout="constrained")
+        fig = Figure(figsize=(7.5, 6.8), layout="constrained")
+        ax = fig.subplots()
         nav.plot(ax, f"{grid.name} on the {net.retina.size}×{net.retina.size} retina: {result['status']}")
         ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
         target = atomic_write(args.out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-        plt.close(fig)
         print(f"wrote {target}")
     return 0

@@ -180,8 +180,6 @@ def _network(args: argparse.Namespace, robot: Robot, files: list):
 
 def run(args: argparse.Namespace, config: ReachConfig, robot: Robot) -> int:
     """Run as ``args`` say and write the outputs (all or none)."""
-    import matplotlib.pyplot as plt
-
     from sensorimotor.reach_pictures import animation, plot_joint_space, plot_summary, plot_workspace, write_gif
 
     files: list = []
@@ -220,10 +218,6 @@ def run(args: argparse.Namespace, config: ReachConfig, robot: Robot) -> int:
     files.append((args.out / "reach.json", lambda tmp: dump_json(tmp, data)))
     if args.json is not None:
         files.append((args.json, lambda tmp: dump_json(tmp, data)))
-    try:
-        written = atomic_write_all(files)
-    finally:
-        for fig in figures.values():
-            plt.close(fig)
+    written = atomic_write_all(files)
     print("wrote " + ", ".join(str(x) for x in written))
     return 0

@@ -120,9 +120,6 @@ def main(argv: list[str] | None = None) -> int:
             lines = [f"plant {plant!r} against model {model!r}", r.verdict(), f"largest eigenvalue {r.largest:.4g}"]
             figures = {}
         if args.out is not None:
-            import matplotlib
-
-            matplotlib.use("Agg")
             from sensorimotor.io import write_outputs
 
             write_outputs(args.out, figures, {"sign_proper.json": result})

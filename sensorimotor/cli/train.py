@@ -21,6 +21,7 @@ from pda._files import atomic_write_all
 from pda.checkpoint import load, read_info, save_to
 from pda.control import ControlLayer
 from pda.controller import PDAController
+from pda.defaults import default_dtype
 from pda.retina import Retina
 from pda.self_organisation import DENSITIES, SIMILARITIES, SelfOrganisingLayer, sample_positions
 from sensorimotor.babbling import Babbling
@@ -252,9 +253,7 @@ def run_geometry(args: argparse.Namespace) -> dict:
     the report and the picture (all or none)."""
     seed = 0 if args.seed is None else args.seed
     size = args.grid or 20
-    previous = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)  # the same seed gives the same layer whatever the session's dtype
-    try:
+    with default_dtype(torch.float64):  # the same seed gives the same layer whatever the session's dtype
         retina = Retina(size)
         layer = SelfOrganisingLayer(retina, args.neurons or size * size, args.similarity, seed=seed)
         samples, batch = args.samples or 320_000, args.batch or 256
@@ -263,8 +262,6 @@ def run_geometry(args: argparse.Namespace) -> dict:
         seconds = time.perf_counter() - t0
         held_out = retina(sample_positions(5000, torch.Generator().manual_seed(seed + 1), args.density)).flatten(1)
         net = PDAController.from_geometry(retina, layer.geometry())
-    finally:
-        torch.set_default_dtype(previous)
     report = {
         "stage": "geometry",
         "grid": size,
@@ -295,12 +292,13 @@ def run_geometry(args: argparse.Namespace) -> dict:
 
 
 def _geometry_picture(layer: SelfOrganisingLayer, report: dict):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from pda.plotting import plot_geometry
 
     g = report["against_grid"]
-    fig, ax = plt.subplots(figsize=(6.5, 6.8), layout="constrained")
+    fig = Figure(figsize=(6.5, 6.8), layout="constrained")
+    ax = fig.subplots()
     title = (f"self-organised layer: {report['neurons']} filters, {g['connections']} connections\n"
              f"{100 * g['share_within_1_5']:.1f}% within 1.5 spacings, longest {g['longest']:.2f}; "
              f"topographic error {report['topographic_error']:.4f}")  # fmt: skip
@@ -309,7 +307,6 @@ def _geometry_picture(layer: SelfOrganisingLayer, report: dict):
 
     def write(tmp: str) -> None:
         fig.savefig(tmp, dpi=110, format="png")
-        plt.close(fig)
 
     return write
 

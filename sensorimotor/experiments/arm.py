@@ -201,9 +201,10 @@ def run_sweep(config: ArmConfig, gains: list[float], progress: bool = False) -> 
 def plot_arm(results: dict):
     """Figs. 7 (SDS) and 8 (computed torque): joint angles against time; rows fast/slow sampling,
     columns nominal/perturbed arm. The per-step SDS is dotted in the SDS panels."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, sharey=True, constrained_layout=True)
+    fig = Figure(figsize=(16, 6.5), layout="constrained")
+    axes = fig.subplots(2, 4, sharex=True, sharey=True)
     theta_d, colors = results["theta_d"], ("C0", "C1", "C2")
     p = results["parameters"]
     for i, sampling in enumerate(("fast", "slow")):
@@ -236,7 +237,8 @@ def plot_arm(results: dict):
 def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
     """The arm in its vertical plane (horizontal reach against height), every ``every`` seconds of the
     first 2.5 s, under SDS and computed torque, nominal and perturbed; the goal pose dashed."""
-    import matplotlib.pyplot as plt
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure
 
     arm = Arm()  # the lengths are the same for every parameter set
 
@@ -247,7 +249,8 @@ def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
             [np.zeros((len(points), 1)), points[..., 2]], 1
         )
 
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.8), sharex=True, sharey=True, constrained_layout=True)
+    fig = Figure(figsize=(16, 4.8), layout="constrained")
+    axes = fig.subplots(1, 4, sharex=True, sharey=True)
     goal_r, goal_z = links([results["theta_d"]])
     for ax, (name, plant) in zip(axes, ((c, a) for c in ("sds", "computed_torque") for a in ARMS)):
         r = results["runs"][name][sampling][plant]
@@ -255,7 +258,7 @@ def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
         keep = [int(np.argmin(np.abs(t - x))) for x in np.arange(0, min(t[-1], 2.5) + 1e-9, every)]
         rs, zs = links(theta[keep])
         for i, (x, z) in enumerate(zip(rs, zs)):
-            ax.plot(x, z, "o-", color=plt.cm.viridis(i / max(len(keep) - 1, 1)), lw=1.5, ms=3)
+            ax.plot(x, z, "o-", color=colormaps["viridis"](i / max(len(keep) - 1, 1)), lw=1.5, ms=3)
         ax.plot(goal_r[0], goal_z[0], "k--", lw=1, label="θ_d")
         ax.set(title=f"{_LABELS[name]}, {plant}", xlabel="horizontal reach, m", aspect="equal")
     axes[0].set_ylabel("height, m")
@@ -268,10 +271,11 @@ def plot_sweep(sweep: dict):
     """The λ sweep: the largest distance of SDS on the perturbed arm from the perfectly tracked
     motion, against λ; runs that did not reach
     ``θ_d`` are marked by their status."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     gain, error = np.array(sweep["gain"]), np.array(sweep["max_deviation"])
-    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    fig = Figure(figsize=(6, 4.2), layout="constrained")
+    ax = fig.subplots()
     ax.loglog(gain, error, "o-", label="SDS, perturbed arm, T = 10 ms")
     for g, e, status in zip(gain, error, sweep["status"]):
         if status != "reached goal":
@@ -304,9 +308,6 @@ def table(results: dict) -> str:
 
 def reproduce(config: ArmConfig, out: Path, sweep: list[float] | None = None, progress: bool = True) -> dict:
     """Run, then write ``arm.png``, ``arm_poses.png``, ``arm_lambda.png`` and ``arm.json`` to ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     from sensorimotor.io import write_outputs
 
     results = run_arm(config, progress)

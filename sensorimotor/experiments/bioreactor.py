@@ -181,9 +181,10 @@ def run_bioreactor(config: BioreactorConfig, progress: bool = False) -> dict:
 
 def plot_bioreactor(results: dict):
     """Figs. 5–6: error percentages (top) and controls against the ideal equilibrium controls (bottom)."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(13, 6.5), layout="constrained")
+    axes = fig.subplots(2, 3, sharex=True)
     for j, name in enumerate(RUNS):
         r = results[name]
         t, e = np.array(r["t"]), error_percent(np.array(r["c"]), np.array(r["target"]))
@@ -213,11 +214,12 @@ def plot_bioreactor(results: dict):
 def plot_sweep(results: dict):
     """The λ sweep: the wrong model's largest deviation from the perfect model's trajectory, and the
     RMS tracking error of the speed field, against λ (log–log, with a ``1/λ`` reference)."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     s = results["lambda_sweep"]
     gain = np.array(s["gain"])
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    axes = fig.subplots(1, 2)
     for ax, key, label in (
         (axes[0], "max_deviation", "max ‖c(t) − c_perfect(t)‖"),
         (axes[1], "rms_tracking_error", "RMS ‖v(c) − ċ‖"),
@@ -252,9 +254,6 @@ def table(results: dict) -> str:
 
 def reproduce(config: BioreactorConfig, out: Path, progress: bool = True) -> dict:
     """Run, then write ``bioreactor.png``, ``bioreactor_lambda.png`` and ``bioreactor.json`` to ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     from sensorimotor.io import write_outputs
 
     results = run_bioreactor(config, progress)

@@ -253,9 +253,10 @@ def _trajectory(ax, run: Run, marker: str, label: str, color: str, every: int = 
 
 def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
     """The four panels of Fig. 4 (grid units 0…20); returns the matplotlib figure."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 10.5), layout="constrained")
+    fig = Figure(figsize=(11, 10.5), layout="constrained")
+    axes = fig.subplots(2, 2)
     (ax_a, ax_f), (ax_b, ax_c) = axes
     add, mul, inh = (runs[k] for k in ("additive", "multiplicative", "inhomogeneous"))
     pa, pm = results["additive"]["params"], results["multiplicative"]["params"]
@@ -303,11 +304,12 @@ def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
 
 def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
     """Deviation from the straight path along the way, one curve per λ, and over-compensation vs λ."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     pc = results["inhomogeneous"]["params"]
     start, goal = np.asarray(pc["start"]), np.asarray(pc["goal"])
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    (ax, ax2) = fig.subplots(1, 2)
     d = (goal - start) / np.linalg.norm(goal - start)
     for entry in results["inhomogeneous"]["lambda_sweep"]:
         run = runs["inhomogeneous"][f"lambda={entry['lambda']:g}"]
@@ -374,9 +376,6 @@ def table(results: dict) -> str:
 
 def reproduce(config: Fig4Config, out: Path, progress: bool = True) -> dict:
     """Run, then write ``fig4.png``, ``fig4_lambda.png`` and ``fig4.json`` to ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     from sensorimotor.io import write_outputs
 
     results, runs = run_fig4(config, progress)
