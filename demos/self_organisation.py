@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from pda._files import atomic_write_all  # noqa: E402
+from pda.atomic import atomic_write_all  # noqa: E402
 from pda.plotting import plot_geometry  # noqa: E402
 from pda.retina import Retina  # noqa: E402
 from pda.self_organisation import SelfOrganisingLayer, sample_positions  # noqa: E402

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import torch
 
-from pda._files import atomic_write
+from pda.atomic import atomic_write
 from pda.control import ControlLayer
 from pda.controller import PDAController
 from pda.geometry import GeometryLayer

@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from pda import _checks
+from pda import checks
 from pda.control import ControlLayer
 from pda.geometry import GeometryLayer
 from pda.interneurons import Interneurons
@@ -123,7 +123,7 @@ class PDAController(nn.Module):
 
     # ----------------------------------------------------------------------- sensing
     def _positions(self, name: str, x: Tensor) -> Tensor:
-        _checks.in_box(name, x, self.retina.low, self.retina.high, self.retina.dim)
+        checks.in_box(name, x, self.retina.low, self.retina.high, self.retina.dim)
         return x.to(self.retina.centres.dtype)
 
     @property
@@ -293,7 +293,7 @@ class PDAController(nn.Module):
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
         """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``(B, n)``."""
         plant = self._positions("plant position", plant)
-        velocity = _checks.as_batch("velocity", velocity, self.dim)
+        velocity = checks.as_batch("velocity", velocity, self.dim)
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
         gate, edges = self.gate(plant), self.local(plant)
@@ -308,7 +308,7 @@ class PDAController(nn.Module):
             dt: the time ``Δt`` over which the displacement was seen.
         """
         plant = self._positions("plant position", plant)
-        velocity = _checks.as_batch("velocity", velocity, self.dim).to(plant.dtype)
+        velocity = checks.as_batch("velocity", velocity, self.dim).to(plant.dtype)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
         goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)

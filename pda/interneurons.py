@@ -24,7 +24,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from pda import _checks
+from pda import checks
 from pda.graph import LateralGraph
 
 
@@ -89,7 +89,7 @@ class Interneurons(nn.Module):
 
     def from_direction(self, direction: Tensor, gate: Tensor, edges: Tensor | None = None) -> Tensor:
         """Firing preset from a desired direction ``(B, d)`` (planner off); ``(B, E)`` or ``(B, S)``."""
-        _checks.as_batch("direction", direction, self.graph.dim)
+        checks.as_batch("direction", direction, self.graph.dim)
         g, direction = self.graph, direction.to(gate.dtype)
         if edges is None:
             # x_ab = g_a · [⟨v, ê_ab⟩]₊

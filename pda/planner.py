@@ -49,7 +49,7 @@ import torch
 from cholespy import CholeskySolverD, MatrixType
 from torch import Tensor, nn
 
-from pda import _checks
+from pda import checks
 from pda.graph import LateralGraph
 
 
@@ -234,8 +234,8 @@ class DiffusionPlanner(nn.Module):
     ):
         super().__init__()
         self.graph = graph
-        self.method = _checks.choice("method", method, self.METHODS)
-        self.backend = _checks.choice("backend", backend, self.BACKENDS)
+        self.method = checks.choice("method", method, self.METHODS)
+        self.backend = checks.choice("backend", backend, self.BACKENDS)
         if not 0 < relaxation <= 1:
             raise ValueError(f"relaxation must lie in (0, 1], got {relaxation}")
         if max_sweeps < 1:
@@ -341,7 +341,7 @@ class DiffusionPlanner(nn.Module):
         """
         g = self.graph
         k, dtype, device = g.num_nodes, g.positions.dtype, g.positions.device
-        source, sink = _checks.shaped("source", source, k).to(dtype), _checks.shaped("sink", sink, k).to(dtype)
+        source, sink = checks.shaped("source", source, k).to(dtype), checks.shaped("sink", sink, k).to(dtype)
         b = source.shape[0]
         if sink.shape[0] != b:
             raise ValueError(f"source and sink batch sizes differ ({b} and {sink.shape[0]})")
@@ -394,7 +394,7 @@ class DiffusionPlanner(nn.Module):
         weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
 
         if initial is not None:
-            initial = _checks.as_batch("initial", initial, k).to(dtype).expand(b, k)
+            initial = checks.as_batch("initial", initial, k).to(dtype).expand(b, k)
         potential, iterations, converged = self._solve(rhs, factors, which, initial)
         if self.method == "spreading" and not self.leak:
             ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)

@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from pda import _checks
+from pda import checks
 
 
 class Retina(nn.Module):
@@ -110,7 +110,7 @@ class Retina(nn.Module):
             ``values (B, 3ⁿ)``. At the border the ``3ⁿ`` block is shifted inwards and the pixels
             beyond the nearest pixel's neighbours get value 0, so every row stays ``3ⁿ`` distinct pixels.
         """
-        _checks.in_box("positions", positions, self.low, self.high, self.dim)
+        checks.in_box("positions", positions, self.low, self.high, self.dim)
         positions = positions.to(self.centres.dtype)
         index = self._index(positions)  # (B, n)
         block = torch.tensor(list(itertools.product(range(3), repeat=self.dim)), device=positions.device)  # (3ⁿ, n)
@@ -149,7 +149,7 @@ class Retina(nn.Module):
         """Occupancy images ``(B, H, W)`` with ``H, W >= R`` → ``(B, R, R)`` by area averaging (2-D retinas)."""
         if self.dim != 2:
             raise ValueError(f"obstacle images are 2-D; this retina is {self.dim}-D: give blocked nodes instead")
-        images = _checks.images("obstacle image", images, self.size).to(self.centres.dtype)
+        images = checks.images("obstacle image", images, self.size).to(self.centres.dtype)
         if images.shape[1:] == (self.size, self.size):
             return images
         return F.adaptive_avg_pool2d(images[:, None], self.size)[:, 0]

@@ -40,7 +40,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from pda import _checks
+from pda import checks
 from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.retina import Retina
@@ -65,7 +65,7 @@ def neighbourhood(ranks: Tensor, width: float) -> Tensor:
 
 def sample_positions(n: int, generator: torch.Generator, density: str = "uniform", low=-1.0, high=1.0) -> Tensor:
     """``(n, 2)`` object positions: ``"uniform"`` over the box, or ``"right"`` (3× denser where x > mid)."""
-    _checks.choice("density", density, DENSITIES)
+    checks.choice("density", density, DENSITIES)
     u = torch.rand(n, 2, generator=generator, dtype=torch.float64)
     if density == "right":  # x: density 1 on the left half, 3 on the right half (CDF inverted)
         x = u[:, 0]
@@ -107,7 +107,7 @@ class SelfOrganisingLayer(nn.Module):
         if num_neurons < 3:
             raise ValueError(f"num_neurons must be at least 3, got {num_neurons}")
         self.retina = retina
-        self.similarity_name = _checks.choice("similarity", similarity, SIMILARITIES)
+        self.similarity_name = checks.choice("similarity", similarity, SIMILARITIES)
         k = int(num_neurons)
         self.rate = self._schedule("rate", rate, upper=1.0)
         self.width = self._schedule("width", width or (k / 20, 0.01))
@@ -214,7 +214,7 @@ class SelfOrganisingLayer(nn.Module):
         """
         if samples < 1 or batch < 1:
             raise ValueError(f"samples and batch must be positive, got {samples} and {batch}")
-        _checks.choice("density", density, DENSITIES)
+        checks.choice("density", density, DENSITIES)
         generator = torch.Generator().manual_seed(0) if generator is None else generator
         steps = math.ceil(samples / batch)
         r = self.retina

@@ -1,11 +1,11 @@
-"""Output files that are either complete or absent (see :func:`pda._files.atomic_write`)."""
+"""Output files that are either complete or absent (see :func:`pda.atomic.atomic_write`)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from pda._files import atomic_write, atomic_write_all
+from pda.atomic import atomic_write, atomic_write_all
 
 __all__ = ["atomic_write", "dump_json", "write_json", "write_outputs"]
 

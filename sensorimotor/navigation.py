@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pda import DiffusionPlanner, PDAController, PlanStatus, _checks
+from pda import DiffusionPlanner, PDAController, PlanStatus, checks
 from sensorimotor.loop import Run, simulate
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.models import PDAModel
@@ -159,7 +159,7 @@ def navigate(
     q0, target = frame.to_state(cells).unbind(0)
     tolerance = net.retina.spacing / 2
     task = Task.reach(target, speed, tolerance, obstacles=frame.obstacles(), clearance=clearance)
-    model = PathFollowingModel(net, leak) if _checks.choice("steering", steering, ("path", "flow")) == "path" else None
+    model = PathFollowingModel(net, leak) if checks.choice("steering", steering, ("path", "flow")) == "path" else None
     model = model or PDAModel(net)
     run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0[None], duration, period, substeps=1,
                    progress=progress, desc="navigating")  # fmt: skip

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 from sensorimotor.plants import NOMINAL, PERTURBED, Arm, ArmParams, MujocoPlant, Plant, Scheduled
 from sensorimotor.plants.mujoco import actuated_joints as mujoco_actuated_joints
 from sensorimotor.scene import arm_links
@@ -139,7 +139,7 @@ def capsule_segments(plant: MujocoPlant, theta: Tensor, geoms: list[int]) -> Ten
     end nearer its body's frame (the joint) to the other."""
     import mujoco
 
-    _checks.as_batch("configurations theta", theta, plant.model.nq)
+    checks.as_batch("configurations theta", theta, plant.model.nq)
     model, x = plant.model, theta.detach().to("cpu", torch.float64).numpy()
     data = mujoco.MjData(model)
     centre, frame = np.empty((len(x), model.ngeom, 3)), np.empty((len(x), model.ngeom, 9))

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 
 
 @dataclass(frozen=True)
@@ -70,7 +70,7 @@ class Task:
             value = getattr(self, name)
             if value is not None:
                 value = torch.as_tensor(value, dtype=torch.float64)  # kept exact; cast to the states' dtype in use
-                _checks.as_batch(name, value.reshape(1, -1))
+                checks.as_batch(name, value.reshape(1, -1))
                 object.__setattr__(self, name, value.reshape(-1))
         if not (0 < self.speed < math.inf and (self.tolerance is None or 0 < self.tolerance < math.inf)):
             raise ValueError(

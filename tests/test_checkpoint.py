@@ -98,7 +98,7 @@ def test_metadata_must_be_json_and_files_get_the_usual_permissions(tmp_path):
 
 
 def test_group_writes_are_all_or_none(tmp_path):
-    from pda._files import atomic_write_all
+    from pda.atomic import atomic_write_all
 
     def fail(tmp):
         raise OSError("disk full")

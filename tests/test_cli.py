@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from sensorimotor.cli import main
 
@@ -61,3 +62,15 @@ def test_commands_leave_matplotlibs_backend_and_pyplot_alone(tmp_path):
         assert (tmp_path / "sp" / "sign_proper_payload.png").stat().st_size > 10_000
     finally:
         matplotlib.use(before)
+
+
+def test_the_main_api_is_exported_from_sensorimotor():
+    import sensorimotor
+    from sensorimotor.plants import MujocoPlant
+    from sensorimotor.sds import SDS
+
+    assert sensorimotor.SDS is SDS and sensorimotor.MujocoPlant is MujocoPlant
+    for name in sensorimotor.__all__:
+        assert getattr(sensorimotor, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        sensorimotor.nope  # noqa: B018

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from pda._files import atomic_write_all
+from pda.atomic import atomic_write_all
 from pda.checkpoint import load, read_info, save_to
 from pda.control import ControlLayer
 from pda.controller import PDAController

@@ -33,7 +33,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pda._files import atomic_write
+from pda.atomic import atomic_write
 from sensorimotor.maps.grid import GridMap
 
 __all__ = [

@@ -21,7 +21,7 @@ import inspect
 import numpy as np
 from scipy import ndimage
 
-from pda import _checks
+from pda import checks
 from sensorimotor.maps.grid import GridMap
 
 __all__ = ["MAPS", "blocks", "keep_largest_component", "make_map", "maze", "random_free_pair", "rooms"]
@@ -229,7 +229,7 @@ def make_map(kind: str, size: int = 32, seed: Seed = 0, **options) -> GridMap:
     Raises:
         ValueError: an unknown kind or option, or parameters the kind refuses.
     """
-    _checks.choice("map kind", kind, tuple(MAPS))
+    checks.choice("map kind", kind, tuple(MAPS))
     allowed = [p for p in inspect.signature(MAPS[kind]).parameters if p not in ("width", "height", "seed")]
     for key in options:
         if key not in allowed:

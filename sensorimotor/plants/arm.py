@@ -35,7 +35,7 @@ from dataclasses import dataclass, fields, replace
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 from sensorimotor.plants.base import Plant, constant
 
 
@@ -182,7 +182,7 @@ class Arm(Plant):
         return torch.stack([elbow, end], dim=1)
 
     def _check(self, q: Tensor, x: Tensor, name: str) -> None:
-        _checks.as_batch("state q", q, 6)
+        checks.as_batch("state q", q, 6)
         if x.shape[0] != q.shape[0]:
             raise ValueError(f"{name} has {x.shape[0]} rows, the states {q.shape[0]}")
 
@@ -194,7 +194,7 @@ def relative(q: Tensor) -> Tensor:
     """The chapter's states ``(θ, θ̇) (B, 6)`` (absolute elevations) in the relative joint angles of
     the MJCF arm (:data:`sensorimotor.plants.ARM_XML`): ``φ = (θ₁, θ₂, θ₃ − θ₂)``, speeds alike.
     The torques are the same in both (the MJCF drives ``θ₃`` through a tendon)."""
-    _checks.as_batch("arm states q", q, 6)
+    checks.as_batch("arm states q", q, 6)
     phi = q.clone()
     phi[:, 2], phi[:, 5] = q[:, 2] - q[:, 1], q[:, 5] - q[:, 4]
     return phi
@@ -202,7 +202,7 @@ def relative(q: Tensor) -> Tensor:
 
 def absolute(q: Tensor) -> Tensor:
     """The inverse of :func:`relative`: ``θ = (φ₁, φ₂, φ₂ + φ₃)`` from MJCF arm states ``(B, 6)``."""
-    _checks.as_batch("arm states q", q, 6)
+    checks.as_batch("arm states q", q, 6)
     theta = q.clone()
     theta[:, 2], theta[:, 5] = q[:, 1] + q[:, 2], q[:, 4] + q[:, 5]
     return theta

@@ -17,7 +17,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 
 
 def constant(name: str, value, zero: bool = False) -> float | Tensor:
@@ -84,7 +84,7 @@ class Plant(ABC):
 
     def check_state(self, name: str, q: Tensor) -> Tensor:
         """Validate states ``(B, n)``: shape, finiteness, inside the state space."""
-        _checks.as_batch(name, q, self.state_dim)
+        checks.as_batch(name, q, self.state_dim)
         inside = self.contains(q)
         if not bool(inside.all()):
             row = int((~inside).nonzero()[0])

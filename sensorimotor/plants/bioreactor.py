@@ -32,7 +32,7 @@ import torch
 from scipy.optimize import brentq
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 from sensorimotor.plants.base import Plant, constant
 
 
@@ -153,8 +153,8 @@ class Bioreactor(Plant):
         return p
 
     def _check(self, q: Tensor, x: Tensor, name: str) -> None:
-        _checks.as_batch("state c", q, 2)
-        _checks.as_batch(name, x, 2)
+        checks.as_batch("state c", q, 2)
+        checks.as_batch(name, x, 2)
         if x.shape[0] != q.shape[0]:
             raise ValueError(f"{name} has {x.shape[0]} rows, the states {q.shape[0]}")
 

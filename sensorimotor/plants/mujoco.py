@@ -48,7 +48,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 from sensorimotor.plants.arm import NOMINAL, ArmParams
 from sensorimotor.plants.base import Plant
 from sensorimotor.plants.coordinates import LinearCoordinates
@@ -515,7 +515,7 @@ def in_chapter_angles(plant: MujocoPlant) -> LinearCoordinates:
 
 def _rows(name: str, x: Tensor, width: int) -> np.ndarray:
     """``x (B, width)`` checked (shape, finite) and as a float64 array: one conversion, then numpy."""
-    _checks.shaped(name, x, width)
+    checks.shaped(name, x, width)
     out = x.detach().to("cpu", torch.float64).numpy()
     finite = np.isfinite(out).all(axis=1)
     if not finite.all():

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from pda import _checks
+from pda import checks
 from sensorimotor.plants.base import Plant
 
 
@@ -161,7 +161,7 @@ class PointPlant(Plant):
 
     def _params(self, params, q: Tensor, x: Tensor, name: str):
         params = self.params if params is None else self._check_params(params)
-        _checks.as_batch(name, x, 2)
+        checks.as_batch(name, x, 2)
         if q.shape != x.shape:
             raise ValueError(f"states {tuple(q.shape)} and {name} {tuple(x.shape)} must both be (B, 2)")
         for p in params:
