@@ -53,7 +53,7 @@ def fig4c(net: PDAController) -> np.ndarray:
     task = Task.reach([0.85, 0.85], 0.5, 0.05)
     q0 = torch.tensor([[-0.85, -0.85]])
     run = simulate(PointPlant(RadialRotation(torch.tensor([math.pi / 2]))), SDS(PDAModel(net), 2.0), task, q0,
-                   10.0, 0.02, 2)[0]  # fmt: skip
+                   duration=10.0, period=0.02, substeps=2)[0]  # fmt: skip
     return run
 
 

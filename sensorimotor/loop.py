@@ -147,6 +147,7 @@ def simulate(
     controller: SDS,
     task: Task | Schedule,
     q0: Tensor,
+    *,
     duration: float,
     period: float = 0.02,
     substeps: int = 4,

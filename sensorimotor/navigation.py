@@ -130,6 +130,7 @@ def navigate(
     start,
     goal,
     net: PDAController | None = None,
+    *,
     leak: float = 1.0,
     clearance: int = 1,
     speed: float = 1.0,
@@ -161,7 +162,7 @@ def navigate(
     task = Task.reach(target, speed, tolerance, obstacles=frame.obstacles(), clearance=clearance)
     model = PathFollowingModel(net, leak) if checks.choice("steering", steering, ("path", "flow")) == "path" else None
     model = model or PDAModel(net)
-    run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0[None], duration, period, substeps=1,
+    run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0[None], duration=duration, period=period, substeps=1,
                    progress=progress, desc="navigating")  # fmt: skip
     return Navigation(run[0], model, frame, task, cells[0], cells[1])
 

@@ -87,8 +87,8 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     task = Task.reach(goal[0], config.speed, tolerance, obstacles=obstacles, clearance=config.clearance)
     t0 = time.perf_counter()
     run = simulate(
-        PointPlant(), SDS(model, gain=0.0), task, start, config.max_steps * config.dt, config.dt, substeps=1,
-        progress=progress, desc="steering",
+        PointPlant(), SDS(model, gain=0.0), task, start, duration=config.max_steps * config.dt, period=config.dt,
+        substeps=1, progress=progress, desc="steering",
     )[0]  # fmt: skip
     steer_seconds = time.perf_counter() - t0
     trajectory = run.q[:, 0].double().numpy()

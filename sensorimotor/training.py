@@ -130,6 +130,7 @@ def train(
     plant: Plant,
     samples: int,
     generator: torch.Generator,
+    *,
     batch: int = 2048,
     how: Babbling | None = None,
     progress: bool = False,

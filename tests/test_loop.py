@@ -26,16 +26,20 @@ def analytic(gain=2.0):
 
 
 def test_statuses_reached_left_out_of_time():
-    reach = simulate(PointPlant(), analytic(), Task.reach([0.5, 0.5], speed=1.0), torch.tensor([[-0.5, -0.5]]), 5.0)
+    reach = simulate(
+        PointPlant(), analytic(), Task.reach([0.5, 0.5], speed=1.0), torch.tensor([[-0.5, -0.5]]), duration=5.0
+    )
     assert reach.status == ["reached goal"]
     final = reach.q[-1, 0]
     assert float((final - torch.tensor([0.5, 0.5])).norm()) <= 0.05
     # the straight line of length √2 at speed 1, sampled every 0.02 s
     assert reach.t[-1] == pytest.approx((2**0.5 - 0.05), abs=0.021)
-    left = simulate(PointPlant(Additive([0.0, 1.0])), analytic(0.0), Task.track([0.5, 0.0]), torch.zeros(1, 2), 5.0)
+    left = simulate(
+        PointPlant(Additive([0.0, 1.0])), analytic(0.0), Task.track([0.5, 0.0]), torch.zeros(1, 2), duration=5.0
+    )
     assert left.status == ["left the state space"] and float(left.q[-1, 0, 1]) > 1.0
     assert float(left.q[-2, 0, 1]) <= 1.0  # only the last sample lies outside
-    late = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(1, 2), 0.5)
+    late = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(1, 2), duration=0.5)
     assert late.status == ["out of time"] and len(late.t) == 26
 
 
@@ -45,9 +49,9 @@ def test_collision_and_unreachable(net):
     start, goal = torch.tensor([[-0.5, 0.0]]), [0.5, 0.0]
     task = Task.reach(goal, speed=1.0, obstacles=wall)
     # the analytic model follows the straight line into the wall; the planner knows better
-    hit = simulate(PointPlant(), analytic(), task, start, 3.0)
+    hit = simulate(PointPlant(), analytic(), task, start, duration=3.0)
     assert hit.status == ["collision"] and bool(task.collides(hit.q[-1], torch.tensor(-1.0), torch.tensor(1.0)))
-    blocked = simulate(PointPlant(), SDS(PDAModel(net), 2.0), task, start, 3.0)
+    blocked = simulate(PointPlant(), SDS(PDAModel(net), 2.0), task, start, duration=3.0)
     assert blocked.status == ["unreachable"] and len(blocked.t) == 1
 
 
@@ -58,7 +62,7 @@ def test_a_plant_that_ends_does_not_disturb_the_rest_of_the_batch(net):
     task = Task.reach([0.6, 0.6], speed=1.0, obstacles=wall, clearance=1)
     plant = PointPlant(Additive(torch.tensor([[1.5, 0.0], [0.0, 0.0]])))  # plant 0 drifts east, hard
     q0 = torch.tensor([[-0.6, 0.6], [-0.6, 0.6]])
-    run = simulate(plant, SDS(PDAModel(net), 0.0), task, q0, 8.0, substeps=2, sensor_noise=0.01, seed=3)
+    run = simulate(plant, SDS(PDAModel(net), 0.0), task, q0, duration=8.0, substeps=2, sensor_noise=0.01, seed=3)
     assert run.status == ["collision", "reached goal"]
     assert int(run.length[0]) < int(run.length[1])
     assert float(run[1].q[-1, 0, 1]) == pytest.approx(0.6, abs=0.06)
@@ -68,7 +72,7 @@ def test_a_plant_that_ends_does_not_disturb_the_rest_of_the_batch(net):
 def test_a_fast_plant_cannot_jump_over_the_goal():
     # 0.3 per period against a tolerance of 0.05: the goal is passed between samples, not at one
     task = Task.reach([0.41, 0.0], speed=3.0, tolerance=0.05)
-    run = simulate(PointPlant(), analytic(0.0), task, torch.tensor([[-0.5, 0.0]]), 2.0, period=0.1, substeps=1)
+    run = simulate(PointPlant(), analytic(0.0), task, torch.tensor([[-0.5, 0.0]]), duration=2.0, period=0.1, substeps=1)
     assert run.status == ["reached goal"]
     last = run[0]
     assert float((last.q[-1, 0] - torch.tensor([0.41, 0.0])).norm()) == pytest.approx(0.05, abs=1e-9)
@@ -81,14 +85,14 @@ def test_a_batch_runs_like_its_plants_one_by_one():
     gains = torch.tensor([0.0, 2.0, 5.0])
     q0 = torch.tensor([[-0.8, 0.0], [-0.5, 0.5], [-0.9, -0.9]])
     task = Task.track([0.6, 0.2])
-    batch = simulate(plant, SDS(AnalyticModel(PointPlant()), gains), task, q0, 4.0)
+    batch = simulate(plant, SDS(AnalyticModel(PointPlant()), gains), task, q0, duration=4.0)
     for b in range(3):
         one = simulate(
             PointPlant(Rotation(float(plant.params[0].alpha[b]))),
             SDS(AnalyticModel(PointPlant()), float(gains[b])),
             task,
             q0[b : b + 1],
-            4.0,
+            duration=4.0,
         )
         assert batch[b].status == one.status
         torch.testing.assert_close(batch[b].q, one.q, rtol=0, atol=1e-12)
@@ -97,7 +101,11 @@ def test_a_batch_runs_like_its_plants_one_by_one():
 
 def test_run_serialises_and_truncates(tmp_path):
     run = simulate(
-        PointPlant(), analytic(), Task.reach([0.0, 0.5], speed=1.0), torch.tensor([[0.0, 0.0], [0.0, -0.9]]), 3.0
+        PointPlant(),
+        analytic(),
+        Task.reach([0.0, 0.5], speed=1.0),
+        torch.tensor([[0.0, 0.0], [0.0, -0.9]]),
+        duration=3.0,
     )
     assert run.status == ["reached goal", "reached goal"] and run.length[0] < run.length[1]
     first = run[0]
@@ -119,7 +127,7 @@ def test_run_serialises_and_truncates(tmp_path):
 def test_sensing_noise_is_seeded(net):
     def go(seed):
         controller = SDS(PDAModel(net), 3.0)
-        return simulate(PointPlant(), controller, Task.track([0.5, 0.0]), torch.tensor([[-0.5, 0.1]]), 0.4,
+        return simulate(PointPlant(), controller, Task.track([0.5, 0.0]), torch.tensor([[-0.5, 0.1]]), duration=0.4,
                         sensor_noise=0.02, seed=seed)  # fmt: skip
 
     a, b, c = go(1), go(1), go(2)
@@ -129,28 +137,30 @@ def test_sensing_noise_is_seeded(net):
 
 def test_bad_loop_settings_are_refused():
     with pytest.raises(ValueError, match="outside the state space"):
-        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.tensor([[1.5, 0.0]]), 1.0)
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.tensor([[1.5, 0.0]]), duration=1.0)
     with pytest.raises(ValueError, match="duration > 0"):
-        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 0.0)
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), duration=0.0)
     with pytest.raises(ValueError, match="either a constant velocity field or a goal"):
         Task()
     with pytest.raises(ValueError, match="one \\(H, W\\) image"):
         Task.reach([0.0, 0.0], obstacles=torch.zeros(2, 4, 4))
     with pytest.raises(ValueError, match="goal row 0"):
-        simulate(PointPlant(), analytic(), Task.reach([2.0, 0.0]), torch.zeros(1, 2), 1.0)
+        simulate(PointPlant(), analytic(), Task.reach([2.0, 0.0]), torch.zeros(1, 2), duration=1.0)
     with pytest.raises(ValueError, match="velocity field has 3 components"):
-        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0, 0.0]), torch.zeros(1, 2), 1.0)
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0, 0.0]), torch.zeros(1, 2), duration=1.0)
     with pytest.raises(ValueError, match="Rotation is given for 3 plants, the states for 1"):
-        simulate(PointPlant(Rotation(torch.zeros(3))), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 1.0)
+        simulate(
+            PointPlant(Rotation(torch.zeros(3))), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), duration=1.0
+        )
     with pytest.raises(ValueError, match="integer substeps"):
-        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), 1.0, substeps=2.5)
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), duration=1.0, substeps=2.5)
     with pytest.raises(ValueError, match="finite duration"):
-        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), float("inf"))
+        simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), duration=float("inf"))
     wall = torch.zeros(20, 20)
     wall[:, 9:11] = 1.0
     with pytest.raises(ValueError, match="inside an obstacle"):
-        simulate(PointPlant(), analytic(), Task.reach([0.5, 0.0], obstacles=wall), torch.zeros(1, 2), 1.0)
-    run = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(2, 2), 0.1)
+        simulate(PointPlant(), analytic(), Task.reach([0.5, 0.0], obstacles=wall), torch.zeros(1, 2), duration=1.0)
+    run = simulate(PointPlant(), analytic(), Task.track([0.1, 0.0]), torch.zeros(2, 2), duration=0.1)
     assert run[-1].length.tolist() == [run.length[1].item()]
     with pytest.raises(IndexError):
         run[2]
@@ -163,7 +173,7 @@ def test_closed_loop_runs_on_cuda(net):
     wall = torch.zeros(20, 20)
     wall[:14, 9:11] = 1.0
     task = Task.reach([0.6, 0.6], obstacles=wall)
-    run = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(gpu), 3.0), task, q0.double(), 1.0)
-    cpu = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(net), 3.0), task, q0.double().cpu(), 1.0)
+    run = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(gpu), 3.0), task, q0.double(), duration=1.0)
+    cpu = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(net), 3.0), task, q0.double().cpu(), duration=1.0)
     assert run.q.device.type == "cuda"
     torch.testing.assert_close(run.q.cpu(), cpu.q, rtol=0, atol=1e-9)

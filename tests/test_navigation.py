@@ -34,14 +34,14 @@ def wall_task(clearance: int) -> tuple[torch.Tensor, Task]:
 def test_steering_by_the_flow_at_the_plant_fails_at_a_symmetric_wall(net):
     """The problem: the unit map's flows balance at the plant, which crashes or hovers."""
     q0, task = wall_task(1)
-    run = simulate(PointPlant(), SDS(PDAModel(net), gain=0.0), task, q0, 8.0, 0.02, substeps=1)
+    run = simulate(PointPlant(), SDS(PDAModel(net), gain=0.0), task, q0, duration=8.0, period=0.02, substeps=1)
     assert run.status[0] != "reached goal"
 
 
 def test_the_committed_path_passes_a_symmetric_wall_without_revisiting_a_node(net):
     q0, task = wall_task(1)
     model = PathFollowingModel(net)
-    run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0, 8.0, 0.02, substeps=1)
+    run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0, duration=8.0, period=0.02, substeps=1)
     assert run.status[0] == "reached goal"
     nodes = torch.stack(model.visits)[:, 0]
     nodes = nodes[torch.cat([torch.tensor([True]), nodes[1:] != nodes[:-1]])].tolist()

@@ -158,12 +158,23 @@ def test_arm_and_bioreactor_runs_on_cuda_match_the_cpu():
     q0 = torch.tensor([THETA0 + [0.0, 0.0, 0.0]] * 2, dtype=torch.float64)
     arms = Arm(ArmParams.stack([NOMINAL, PERTURBED]))
     runs = [
-        simulate(arms, SDS(model(), gain=30.0, differencing=0.3), second_order_task(), q0.to(d), 0.5, 0.01, 1)
+        simulate(
+            arms,
+            SDS(model(), gain=30.0, differencing=0.3),
+            second_order_task(),
+            q0.to(d),
+            duration=0.5,
+            period=0.01,
+            substeps=1,
+        )
         for d in ("cpu", "cuda")
     ]
     torch.testing.assert_close(runs[1].q.cpu(), runs[0].q)
     reactor_model = AnalyticModel(Bioreactor(BioreactorParams(gamma=torch.tensor([0.48, 0.432]))))
     c0 = torch.tensor([[0.0737, 0.8760]] * 2, dtype=torch.float64)
     task = Task.hold([0.1287, 0.8688], 0.3)
-    runs = [simulate(Bioreactor(), SDS(reactor_model, 1.0), task, c0.to(d), 3.0, 0.3, 30) for d in ("cpu", "cuda")]
+    runs = [
+        simulate(Bioreactor(), SDS(reactor_model, 1.0), task, c0.to(d), duration=3.0, period=0.3, substeps=30)
+        for d in ("cpu", "cuda")
+    ]
     torch.testing.assert_close(runs[1].q.cpu(), runs[0].q)

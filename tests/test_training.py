@@ -164,7 +164,7 @@ def test_a_map_trained_in_free_space_goes_around_obstacles_it_never_saw(trained_
     assert summary["steering"]["outcome"] == "reached goal"  # the obstacles enter only through the planner
     net = load(trained_map[0]).double()
     task = Task.reach([0.6, 0.6], speed=1.0, obstacles=wall_and_shelf(20)[0], clearance=1)
-    run = simulate(PointPlant(), SDS(PDAModel(net), 0.0), task, torch.tensor([[-0.6, 0.6]]), 20.0)
+    run = simulate(PointPlant(), SDS(PDAModel(net), 0.0), task, torch.tensor([[-0.6, 0.6]]), duration=20.0)
     assert run.status == ["reached goal"] and float(run.q[:, 0, 1].min()) < -0.3  # round the wall's foot
 
 
@@ -175,7 +175,7 @@ def test_learning_while_controlling_absorbs_the_compensation():
     net = PDAController.prewired().double()
 
     def settled_w(learning_rate):
-        run = simulate(plant, SDS(PDAModel(net), 4.0, learning_rate=learning_rate), task, q0, 6.0)[0]
+        run = simulate(plant, SDS(PDAModel(net), 4.0, learning_rate=learning_rate), task, q0, duration=6.0)[0]
         inside = (run.q[:, 0].abs().amax(1) <= 0.6) & (run.t > 0.75)
         return float(run.w[inside, 0].norm(dim=1).mean())
 

@@ -137,8 +137,8 @@ def _via_retina(args) -> int:
             grid = load(args.map, args.size, args.seed, args.threshold)
             net = PDAController.prewired(args.retina) if args.checkpoint is None else load_network(args.checkpoint)
             t0 = time.perf_counter()
-            nav = navigate(grid, tuple(args.start), tuple(args.goal), net, args.leak or 1.0, args.clearance,
-                           progress=not args.no_progress)  # fmt: skip
+            nav = navigate(grid, tuple(args.start), tuple(args.goal), net, leak=args.leak or 1.0,
+                           clearance=args.clearance, progress=not args.no_progress)  # fmt: skip
             seconds = time.perf_counter() - t0
     except (ValueError, OSError) as err:
         print(f"pda plan: error: {err}", file=sys.stderr)

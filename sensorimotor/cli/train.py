@@ -221,7 +221,7 @@ def run(args: argparse.Namespace, how: Babbling) -> dict:
         generator.manual_seed(seed)
     plant = make_plant(plant_name)
     samples, batch = args.samples or 200_000, args.batch or 2048
-    stats = train(net, plant, samples, generator, batch, how, progress=not args.no_progress)
+    stats = train(net, plant, samples, generator, batch=batch, how=how, progress=not args.no_progress)
     kappa = None if args.no_calibrate else calibrate(net, plant, generator, how)
     report = {
         "plant": plant_name,

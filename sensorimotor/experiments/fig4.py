@@ -122,8 +122,8 @@ def _simulate(config: Fig4Config, plant, gains, task, start, batch: int, progres
     q0 = _tensor(start).expand(batch, 2).clone()
     controller = SDS(_model(config), _tensor(gains))
     return simulate(
-        plant, controller, task, q0, config.duration, config.period, config.substeps,
-        config.noise, config.seed, progress, desc,
+        plant, controller, task, q0, duration=config.duration, period=config.period, substeps=config.substeps,
+        sensor_noise=config.noise, seed=config.seed, progress=progress, desc=desc,
     )  # fmt: skip
 
 

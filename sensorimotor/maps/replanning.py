@@ -382,6 +382,7 @@ class ReplanningRun:
 
 def run_replanning(
     scenario: Scenario,
+    *,
     steps: int = 400,
     tol: float = 1e-9,
     budget: int = 256,

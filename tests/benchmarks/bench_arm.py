@@ -87,7 +87,14 @@ def batched(q0: torch.Tensor):
     task = Task.reach(THETA_D.tolist(), tolerance=1e-6, gain=2.0, acceleration_gain=8.0)  # nobody stops early
     model = AnalyticModel(Arm(NOMINAL.scaled(0.9)), simplified=True)
     return simulate(
-        Arm(PERTURBED), SDS(model, 30.0, differencing=0.3), task, q0, DURATION, PERIOD, 1, integrator="euler"
+        Arm(PERTURBED),
+        SDS(model, 30.0, differencing=0.3),
+        task,
+        q0,
+        duration=DURATION,
+        period=PERIOD,
+        substeps=1,
+        integrator="euler",
     )
 
 

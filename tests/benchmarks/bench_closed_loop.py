@@ -34,7 +34,9 @@ def loop_rate(model, batch: int, steps: int, dtype) -> float:
     plant, task = PointPlant(RadialRotation()), Task.reach([0.85, 0.85], speed=0.5, tolerance=1e-3)
     q0 = starts(batch, dtype)
     period = 0.01  # short steps: no plant reaches the goal within the run
-    seconds = best_of(lambda: simulate(plant, SDS(model, 2.0), task, q0, steps * period, period, substeps=2), 3)
+    seconds = best_of(
+        lambda: simulate(plant, SDS(model, 2.0), task, q0, duration=steps * period, period=period, substeps=2), 3
+    )
     return (steps + 1) / seconds
 
 
