@@ -91,6 +91,26 @@ def babbling_for(plant: Plant, period: float | None = None, torque: float | None
     return JointBabbling(period, torque, substeps=max(1, round(period / step)), centre=tuple(centre.tolist()))
 
 
+def load_joint_map(path, *, plants: tuple[str, ...], dim: int, joints: tuple[str, ...] | None = None) -> PDAController:
+    """The joint-space map saved at ``path`` by ``pda train``, after checking that it is one
+    (``kind``), of one of ``plants`` (the ``--plant`` names), over ``dim`` joints and, where the
+    file records them and ``joints`` is given, over those joints.
+
+    Raises:
+        ValueError: another kind of checkpoint or another plant's map, naming the command that makes one.
+    """
+    from pda.checkpoint import load, read_info
+
+    info, _ = read_info(path)
+    net = load(path)
+    recorded = info.get("joints")
+    same = joints is None or recorded is None or list(recorded) == list(joints)
+    if info.get("kind") != "joint-space map" or info.get("plant") not in plants or net.dim != dim or not same:
+        raise ValueError(f"--checkpoint {path} is not a joint-space map of {plants[0]}; make one with "
+                         f"pda train --plant {plants[0]} --out map.pt")  # fmt: skip
+    return net
+
+
 def _configuration_dim(plant: Plant) -> int:
     if plant.state_dim % 2 or plant.actuated != slice(plant.state_dim // 2, plant.state_dim):
         raise ValueError(

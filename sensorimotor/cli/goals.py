@@ -17,9 +17,9 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-from pda.checkpoint import load, read_info
 from sensorimotor.cli._parser import Parser
 from sensorimotor.joint_goals import GoalsConfig, run_goals
+from sensorimotor.joint_space import load_joint_map
 from sensorimotor.plants import MujocoPlant
 
 _HELP = {
@@ -66,12 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         plant = MujocoPlant.from_name(args.plant, joints=joints)
         net = None
         if args.checkpoint is not None:
-            info, _ = read_info(args.checkpoint)
-            same_joints = info.get("joints", list(plant.joint_names)) == list(plant.joint_names)
-            if info.get("kind") != "joint-space map" or info.get("plant") != args.plant or not same_joints:
-                raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of {args.plant}; make one "
-                                 f"with pda train --plant {args.plant} --out map.pt")  # fmt: skip
-            net = load(args.checkpoint)
+            dim = plant.state_dim // 2
+            net = load_joint_map(args.checkpoint, plants=(args.plant,), dim=dim, joints=plant.joint_names)
         result = run_goals(plant, config, net=net, progress=not args.no_progress)
         from sensorimotor.io import write_outputs
 

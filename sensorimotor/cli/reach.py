@@ -26,10 +26,17 @@ from pathlib import Path
 
 import torch
 
-from pda.checkpoint import load, read_info, save_to
+from pda.checkpoint import save_to
 from sensorimotor.cli._parser import Parser
 from sensorimotor.io import atomic_write_all, dump_json
-from sensorimotor.joint_space import DEFAULT_SAMPLES, DEFAULT_SIZE, babbling_for, joint_network, train_joint_map
+from sensorimotor.joint_space import (
+    DEFAULT_SAMPLES,
+    DEFAULT_SIZE,
+    babbling_for,
+    joint_network,
+    load_joint_map,
+    train_joint_map,
+)
 from sensorimotor.plants import MujocoPlant, relative
 from sensorimotor.reach import JointSpace, ReachConfig, ReachSummary, random_problems, reach
 from sensorimotor.robot import ARMS, Robot, chapter_arm, mujoco_robot
@@ -155,14 +162,9 @@ def _default_angles(args: argparse.Namespace, angles: list[float] | None, shippe
 def _network(args: argparse.Namespace, robot: Robot, files: list):
     name = "arm" if args.plant == "arm" else args.plant
     if args.checkpoint is not None:
-        info, _ = read_info(args.checkpoint)
-        net = load(args.checkpoint)
-        plants = ("arm", "arm-perturbed") if args.plant == "arm" else (args.plant,)
-        joints = info.get("joints", list(robot.joint_names)) if args.plant != "arm" else list(robot.joint_names)
-        if net.dim != robot.dim or info.get("plant") not in plants or joints != list(robot.joint_names):
-            raise ValueError(f"--checkpoint {args.checkpoint} is not a joint-space map of {name}; make one with "
-                             f"pda train --plant {name} --out map.pt")  # fmt: skip
-        return net
+        if args.plant == "arm":
+            return load_joint_map(args.checkpoint, plants=("arm", "arm-perturbed"), dim=robot.dim)
+        return load_joint_map(args.checkpoint, plants=(args.plant,), dim=robot.dim, joints=robot.joint_names)
     print(
         f"no --checkpoint: training a {DEFAULT_SIZE}³ joint-space map on {DEFAULT_SAMPLES:,} babbling samples "
         f"(pda train --plant {name} does the same; it is saved as {args.out / 'arm-map.pt'})",

@@ -400,10 +400,15 @@ class MujocoPlant(Plant):
 
         return self._cached(model, method, copy)
 
-    def _actuation(self, model: Any, data: Any) -> tuple[np.ndarray, np.ndarray | None]:
+    def _actuators(self, model: Any) -> tuple:
+        """The actuator constants of ``model`` (:func:`_actuator_constants`), computed once per model."""
+        return self._cached(model, "actuators", lambda: _actuator_constants(_mujoco(), model))
+
+    @staticmethod
+    def _actuation(model: Any, data: Any, constants: tuple) -> tuple[np.ndarray, np.ndarray | None]:
         """``Rᵀ diag(gain) (n, m)`` and the control-free force ``Rᵀ bias (n,)`` (None: no bias) at
-        ``data``'s state; constant transmissions (joints, fixed tendons) are computed once per model."""
-        gain, bias, constant = self._cached(model, "actuators", lambda: _actuator_constants(_mujoco(), model))
+        ``data``'s state, from the model's actuator ``constants`` (:meth:`_actuators`)."""
+        gain, bias, constant = constants
         if constant is not None and bias is None:
             return constant, None
         moment = np.zeros((model.nu, model.nv))
@@ -418,13 +423,13 @@ class MujocoPlant(Plant):
         mujoco = _mujoco()
         x = _rows("state q", q, self.state_dim)
         model, n = self._model(params), self.model.nq
-        data = self._data(model)
+        data, constants = self._data(model), self._actuators(model)
         mass, force = np.empty((len(x), n, n)), np.empty((len(x), n, model.nu))
         for b in range(len(x)):
             data.qpos[:], data.qvel[:] = x[b, :n], x[b, n:] if with_speed else 0.0
             mujoco.mj_forward(model, data)
             mujoco.mj_fullM(model, data, mass[b])
-            force[b] = self._actuation(model, data)[0]
+            force[b] = self._actuation(model, data, constants)[0]
         return mass, force
 
     def _inverse(self, q: Tensor, qdot: Tensor, params: Any, at_rest: bool) -> Tensor:
@@ -432,12 +437,12 @@ class MujocoPlant(Plant):
         x, acc = self._pair(q, qdot, "qdot", self.state_dim)
         model, n = self._model(params), self.model.nq
         acc = acc[:, n:]
-        data = self._data(model)
+        data, constants = self._data(model), self._actuators(model)
         force, needed = np.empty((len(x), n, model.nu)), np.empty((len(x), n))
         for b in range(len(x)):
             data.qpos[:], data.qvel[:], data.qacc[:] = x[b, :n], 0.0 if at_rest else x[b, n:], acc[b]
             mujoco.mj_inverse(model, data)
-            force[b], free = self._actuation(model, data)
+            force[b], free = self._actuation(model, data, constants)
             needed[b] = data.qfrc_inverse if free is None else data.qfrc_inverse - free
         return q.new_tensor(_controls(force, needed))
 
