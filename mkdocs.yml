@@ -14,6 +14,7 @@ nav:
   - Path planning: planning.md
   - Reaching among obstacles: reach.md
   - MuJoCo plants: mujoco.md
+  - Reliability: reliability.md
   - API reference: api.md
 plugins:
   - search

@@ -39,14 +39,19 @@ def main(argv: list[str] | None = None) -> None:
 
     fig, ax = plt.subplots(figsize=(6.5, 6.5), layout="constrained")
     pos = net.geometry.graph.positions
-    ax.scatter(pos[blocked, 0], pos[blocked, 1], marker="s", s=260, c="black", label="obstacle")
+    ax.scatter(pos[blocked, 0], pos[blocked, 1], marker="s", s=260, c="black")
     q, c = positions[ok].numpy(), u[ok].numpy()
-    ax.quiver(q[:, 0], q[:, 1], c[:, 0], c[:, 1], color="tab:blue", scale=25, width=0.004, label="command u")
+    ax.quiver(q[:, 0], q[:, 1], c[:, 0], c[:, 1], color="tab:blue", scale=25, width=0.004)
+    # legend entries of a legend's size: a small square for the obstacle pixels, an arrow for the commands
+    ax.plot([], [], ls="none", marker="s", ms=9, color="black", label="obstacle")
+    ax.plot([], [], ls="none", marker=r"$\rightarrow$", ms=13, color="tab:blue", label="command u = Φ(q, v)")
     ax.plot(0.6, 0.6, "*", ms=18, color="gold", mec="black", label="goal")
     ax.set(
         xlim=(-1, 1),
         ylim=(-1, 1),
         aspect="equal",
+        xlabel="x (state units)",
+        ylabel="y (state units)",
         title=f"Φ(q, v) for {len(positions)} plants in one batch ({seconds * 1e3:.0f} ms)",
     )
     ax.legend(loc="lower left", fontsize=8)

@@ -87,10 +87,12 @@ def main(argv: list[str] | None = None) -> dict:
             "wall": {k: s[k] for k in ("status", "seconds", "length", "revisits")},
         }  # fmt: skip
     axes[1].plot([-0.85, 0.85], [-0.85, 0.85], "k:", lw=1, label="straight line")
-    axes[1].set(xlim=(-1, 1), ylim=(-1, 1), aspect="equal", title="Fig. 4c: rotation α(q) = π/2 (1 − ‖q‖)₊, λ = 2")
+    axes[1].set(xlim=(-1, 1), ylim=(-1, 1), aspect="equal", title="Fig. 4c: rotation α(q) = π/2 (1 − ‖q‖)₊, λ = 2",
+                xlabel="x (state units)", ylabel="y (state units)")  # fmt: skip
     ys, xs = np.nonzero(~wall)
     axes[2].scatter(-1 + (xs + 0.5) * 0.1, 1 - (ys + 0.5) * 0.1, marker="s", s=60, c="black", label="wall")
-    axes[2].set(xlim=(-1, 1), ylim=(-1, 1), aspect="equal", title="wall map, goal straight behind it")
+    axes[2].set(xlim=(-1, 1), ylim=(-1, 1), aspect="equal", title="wall map, goal straight behind it",
+                xlabel="x (state units)", ylabel="y (state units)")  # fmt: skip
     for ax in axes[1:]:
         ax.legend(loc="lower right", fontsize=8)
     write_outputs(args.out, {"learnt_pipeline.png": fig}, {"learnt_pipeline.json": summary}, dpi=90)

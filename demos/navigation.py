@@ -23,7 +23,7 @@ from scipy import ndimage  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from pda import PDAController, default_dtype  # noqa: E402
-from pda.checkpoint import load  # noqa: E402
+from pda.checkpoint import load_trained  # noqa: E402
 from sensorimotor.io import write_outputs  # noqa: E402
 from sensorimotor.maps.grid import GridMap  # noqa: E402
 from sensorimotor.maps.procedural import make_map  # noqa: E402
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("pda-demo"), help="output folder (default pda-demo)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    net = PDAController.prewired() if args.checkpoint is None else load(args.checkpoint)
+    net = PDAController.prewired() if args.checkpoint is None else load_trained(args.checkpoint)
     size = net.retina.size
     rng = np.random.default_rng(args.seed)
 
@@ -66,11 +66,11 @@ def main(argv: list[str] | None = None) -> dict:
     for grid, start, goal in tqdm(cases, desc="navigating", disable=args.no_progress):
         runs.append(navigate(grid, start, goal, net, duration=15.0))
 
-    # the symmetric wall once more, steered by the unit map's flow at the plant (SPEC §4's command)
+    # the symmetric wall once more, steered by the unit map's flow at the plant (the papers' command)
     flow = navigate(*cases[0], net, duration=15.0, steering="flow")
 
-    panels = [(flow, "wall, steered by the flow at the plant")] + [
-        (r, f"{'wall' if i == 0 else r.frame.grid.name}, committed descent path") for i, r in enumerate(runs)
+    panels = [(flow, "wall: steered by the flow at the plant")] + [
+        (r, f"{'wall' if i == 0 else r.frame.grid.name}: committed descent path") for i, r in enumerate(runs)
     ]
     cols = 3
     rows = math.ceil(len(panels) / cols)
@@ -79,9 +79,16 @@ def main(argv: list[str] | None = None) -> dict:
         s = run.summary()
         revisits = "" if s["revisits"] is None else f", {s['revisits']} nodes revisited"
         run.plot(ax, f"{title}\n{s['status']}, {s['length']:.1f} cells{revisits}")
+        ax.title.set_fontsize(9)  # the maps' names are long: the titles stay within their panels
     for ax in axes.flat[len(panels) :]:
         ax.axis("off")
-    axes.flat[0].legend(loc="lower left", fontsize=6, framealpha=0.9)
+    entries = {}  # every panel's legend entries once (the flow panel has no committed path)
+    for ax in axes.flat[: len(panels)]:
+        entries.update(zip(*reversed(ax.get_legend_handles_labels())))
+    if len(panels) < rows * cols:  # in an empty slot, off the maps
+        axes.flat[len(panels)].legend(entries.values(), entries.keys(), loc="center", fontsize=9)
+    else:
+        fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncols=4, fontsize=8)
     summary = {
         "flow_steering_at_the_wall": _short(flow.summary()),
         "committed_path": [_short(r.summary()) | {"map": r.frame.grid.name} for r in runs],

@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> dict:
     for leak, r in ratios.items():
         label = f"{'unit' if leak == 0 else 'leaky'} map: mean {r.mean():.3f}, worst {r.max():.2f}"
         axes[2].hist(r, bins=bins, alpha=0.6, label=label)
-    axes[2].set(xlabel="length / optimal", ylabel="scenarios", yscale="log",
+    axes[2].set(xlabel="path length / optimal length (ratio)", ylabel="scenarios (count)", yscale="log",
                 title=f"{len(scenarios)} scenarios of {grid.name}")  # fmt: skip
     axes[2].legend()
     target = atomic_write(args.out / "path_quality.png", lambda tmp: fig.savefig(tmp, dpi=90, format="png"))

@@ -17,6 +17,7 @@ in the right half (``density="right"``). Writes
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -28,6 +29,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from pda.atomic import atomic_write_all  # noqa: E402
+from pda.defaults import default_dtype  # noqa: E402
 from pda.plotting import plot_geometry  # noqa: E402
 from pda.retina import Retina  # noqa: E402
 from pda.self_organisation import SelfOrganisingLayer, sample_positions  # noqa: E402
@@ -35,6 +37,10 @@ from sensorimotor.io import dump_json  # noqa: E402
 
 DENSITIES = {"uniform": "uniform positions", "right": "3× denser in the right half"}
 BANDS = 10  # column bands of the centre histogram (2 pixel columns each on the 20×20 retina)
+
+
+#: wall-clock seconds of the default run on an idle 2-core machine (docs/reliability.md)
+MEASURED_SECONDS = 40
 
 
 def learn(density: str, args: argparse.Namespace, retina: Retina) -> tuple[SelfOrganisingLayer, dict]:
@@ -79,7 +85,7 @@ def picture(layers: dict, metrics: dict, retina: Retina):
     axes[2].axhline(layers["uniform"].num_neurons / BANDS, color="0.4", ls="--", lw=0.8, label="K / bands")
     axes[2].axvline((retina.low + retina.high) / 2, color="0.4", lw=0.8)
     shares = ", ".join(f"{100 * metrics[d]['share_right']:.1f}% ({d})" for d in layers)
-    axes[2].set(xlabel="centre x", ylabel="filter centres", xlim=(retina.low, retina.high),
+    axes[2].set(xlabel="centre x (state units)", ylabel="filter centres (count)", xlim=(retina.low, retina.high),
                 title=f"filter centres per column band\nin the right half: {shares}")  # fmt: skip
     axes[2].legend(fontsize=8, loc="upper left")
     return fig
@@ -105,15 +111,16 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     if args.samples < 1 or args.neurons < 3 or args.batch < 1:
         parser.error("--samples and --batch must be positive and --neurons at least 3")
-    previous = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)  # as pda train --stage geometry: the same seed gives the same layer
-    try:
+    print(
+        f"learning two {args.neurons}-neuron layers from {args.samples:,} images each; with the defaults this "
+        f"takes about {MEASURED_SECONDS} s on an idle 2-core machine (each layer is one pda train --stage geometry)",
+        file=sys.stderr,
+    )
+    with default_dtype(torch.float64):  # as pda train --stage geometry: the same seed gives the same layer
         retina = Retina(20)
         layers, metrics = {}, {}
         for density in DENSITIES:
             layers[density], metrics[density] = learn(density, args, retina)
-    finally:
-        torch.set_default_dtype(previous)
     summary = {"samples": args.samples, "seed": args.seed, "neurons": args.neurons, "batch": args.batch} | metrics
     figures = [picture(layers, metrics, retina), single(layers["uniform"], metrics["uniform"], retina)]
     atomic_write_all([

@@ -1,6 +1,6 @@
 """PDA neurocontroller (position-and-direction to action), in PyTorch.
 
-Layers, in data-flow order (SPEC §4): :class:`Retina` → :class:`GeometryLayer` (with its
+Layers, in data-flow order: :class:`Retina` → :class:`GeometryLayer` (with its
 :class:`LateralGraph`) → :class:`DiffusionPlanner` → :class:`Interneurons` →
 :class:`ControlLayer`, assembled in :class:`PDAController`.
 """

@@ -6,8 +6,10 @@ A checkpoint is a ``torch.save`` file of plain dicts, numbers, strings and tenso
 learning changes: the geometry layer's filters ``(K, P)`` (dense, or for a sparse layer their
 ``filter_indices (2, nnz)`` and ``filter_values (nnz,)``), the lateral graph (node positions
 ``(K, n)``, connections ``(U, 2)``, conductances ``(U,)``) and the control layer's commands
-``(E, m)`` with their firing mass ``(E,)`` (so that training can resume). ``metadata`` holds what the trainer records
-(plant, samples, seed, quality) as plain JSON values, and ``generator`` (optional) the state of
+``(E, m)`` with their firing mass ``(E,)`` (so that training can resume). ``holds`` says what the
+file holds: the layers of every network, and ``"commands"`` once they are trained (a
+``pda train --stage geometry`` file has none; :func:`load_trained` refuses it). ``metadata`` holds
+what the trainer records (plant, samples, seed, quality) as plain JSON values, and ``generator`` (optional) the state of
 the random generator, so that resumed training continues the stream of random draws.
 
 Example:
@@ -37,6 +39,7 @@ from pda.retina import Retina
 
 FORMAT = "pda-checkpoint"
 VERSION = 1
+LAYERS = ("retina", "geometry", "graph", "planner")  # what every checkpoint holds; "commands" once trained
 _TENSORS = ("positions", "pairs", "conductance", "commands")  # and the filters, and "weight" (default 0)
 
 
@@ -86,11 +89,19 @@ def _contents(net: PDAController, metadata: dict | None, generator: torch.Genera
             "commands": net.control.commands.detach().cpu(),
             "weight": net.control.weight.detach().cpu(),
         },
+        "holds": list(holds(net)),
         "metadata": metadata,
     }
     if generator is not None:
         data["generator"] = generator.get_state()
     return data
+
+
+def holds(net: PDAController) -> tuple[str, ...]:
+    """What ``net`` holds: its layers, and ``"commands"`` when any command is non-zero (trained or
+    pre-wired; a freshly self-organised layer has none)."""
+    trained = bool(net.control.commands.count_nonzero())
+    return LAYERS + (("commands",) if trained else ())
 
 
 def _filters(filters: torch.Tensor) -> dict:
@@ -136,6 +147,8 @@ def _read(path: str | Path, map_location) -> dict:
     for key in ("retina", "planner", "tensors", "metadata"):
         if not isinstance(data.get(key), dict):
             raise ValueError(f"{path}: checkpoint entry {key!r} is missing or not a mapping")
+    if "holds" in data and not (isinstance(data["holds"], list) and set(data["holds"]) <= {*LAYERS, "commands"}):
+        raise ValueError(f"{path}: the entry 'holds' must list some of {', '.join((*LAYERS, 'commands'))}")
     if "generator" in data and not (
         isinstance(data["generator"], torch.Tensor) and data["generator"].dtype == torch.uint8
     ):
@@ -179,4 +192,26 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> PDAContr
         net = PDAController(retina, geometry, planner, Interneurons(graph), control)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: malformed checkpoint: {err}") from None
+    return net
+
+
+def load_trained(path: str | Path, map_location: str | torch.device = "cpu", *, dim: int = 2) -> PDAController:
+    """:func:`load` for a command that steers a plant: the network must be ``dim``-dimensional and
+    hold trained commands.
+
+    Raises:
+        ValueError: another kind of network (a joint-space map, a geometry layer without commands),
+            naming the command that makes the right one; or anything :func:`load` refuses.
+    """
+    net = load(path, map_location)
+    if net.dim != dim:
+        raise ValueError(
+            f"{path} holds a network over {net.dim} dimensions (a joint-space map: pda reach and pda goals use it); "
+            f"this command needs a {dim}-D network, made by pda train --out map.pt"
+        )
+    if "commands" not in holds(net):
+        raise ValueError(
+            f"{path} holds a geometry layer without trained commands (as pda train --stage geometry writes it); "
+            f"train its commands first with pda train --geometry {path} --out map.pt and give that map"
+        )
     return net

@@ -1,4 +1,4 @@
-"""The control layer: one command per interneuron, summed by the control neurons (SPEC §4).
+"""The control layer: one command per interneuron, summed by the control neurons.
 
 Each interneuron ``e`` stores a command ``c_e ∈ Rᵐ`` (its weights onto the ``m`` control
 neurons); the control neurons emit::
@@ -9,7 +9,7 @@ The commands are buffers ``(E, m)``, one row per
 interneuron, so that a Hebbian step on a batch of firing patterns ``x (B, E)`` and commands
 ``u (B, m)`` is one scatter of the whole batch; they are not optimiser parameters.
 
-**Hebbian learning** (000 §5.1, direct inverse modelling). Each experience sample associates the
+**Hebbian learning** (1997 paper §5.1, direct inverse modelling). Each experience sample associates the
 command ``u`` that was executed with the interneuron firing ``x`` of the movement it caused::
 
     c_e ← c_e + η_e x_e (u − c_e)

@@ -1,9 +1,9 @@
 """The assembled PDA neurocontroller: retina → geometry layer → planner → interneurons → control.
 
-SPEC §4 (000 §5, 002 §4). The network offers the two uses of one inverse model that SDS needs
-(SPEC §2): ``Φ(q, v)`` for the planned speed and ``Φ(q, q̇)`` for the experienced speed.
+The network offers the two uses of one inverse model that SDS needs (1997 paper §5, chapter §4):
+``Φ(q, v)`` for the planned speed and ``Φ(q, q̇)`` for the experienced speed.
 
-* :meth:`PDAController.direction_command` — ``Φ(q, v)`` with the planner off (000 Fig. 4a/b):
+* :meth:`PDAController.direction_command` — ``Φ(q, v)`` with the planner off (the 1997 paper's Fig. 4a/b):
   interneurons preset from the direction ``v``; linear in ``v``.
 * :meth:`PDAController.plan_command` — ``Φ(q, v)`` with the planner on: the plant's occupancy is
   the source, the goal's the sink, obstacles block nodes; the firing pattern is scaled so that
@@ -14,6 +14,8 @@ SPEC §4 (000 §5, 002 §4). The network offers the two uses of one inverse mode
 """
 
 from __future__ import annotations
+
+import numbers
 
 import torch
 from torch import Tensor, nn
@@ -76,7 +78,7 @@ class PDAController(nn.Module):
         dtype: torch.dtype | None = None,
         **planner_options,
     ) -> PDAController:
-        """The ideal pre-wired network of Fig. 4 (000 §5.2) on a ``size × size`` retina over
+        """The ideal pre-wired network of Fig. 4 (1997 paper §5.2) on a ``size × size`` retina over
         ``[low, high]²`` (``sizeⁿ`` over ``[low, high]ⁿ`` with ``dim = n``), in ``dtype``.
 
         Gaussian filters on the pixels, the lattice of all neighbours (the 8-neighbour grid in 2-D),
@@ -188,9 +190,9 @@ class PDAController(nn.Module):
             clearance: grow the obstacles by this many retina pixels first (a safety margin that
                 keeps planned paths away from walls and corners).
         """
+        if isinstance(clearance, bool) or not isinstance(clearance, numbers.Integral) or clearance < 0:
+            raise ValueError(f"clearance must be a whole number of pixels >= 0, got {clearance!r}")
         image = self.retina.resample(obstacles)
-        if clearance < 0:
-            raise ValueError(f"clearance must be a non-negative number of pixels, got {clearance}")
         if clearance:
             image = torch.nn.functional.max_pool2d(image[:, None], 2 * clearance + 1, 1, clearance)[:, 0]
         return self.geometry.blocked(image, threshold)
@@ -268,9 +270,14 @@ class PDAController(nn.Module):
         edges = self.interneurons.local(gate) if edges is None else edges
         firing = self.interneurons.from_potential(plan.potential, gate, edges)
         encoded = self.interneurons.readout(firing, edges).norm(dim=1, keepdim=True)
-        speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device).reshape(-1, 1)
+        speed = torch.as_tensor(speed, dtype=firing.dtype, device=firing.device)
+        if speed.numel() not in (1, len(firing)) or speed.ndim > 2:
+            raise ValueError(
+                f"speed must be a number or a (B,) = ({len(firing)},) tensor, got shape {tuple(speed.shape)}"
+            )
+        speed = speed.reshape(-1, 1)
         if not bool(torch.isfinite(speed).all()) or bool((speed < 0).any()):
-            raise ValueError("speed must be finite and non-negative")
+            raise ValueError(f"speed must be finite and non-negative, got {speed.flatten().tolist()[:4]}")
         scale = torch.where(encoded > 0, speed / encoded.clamp_min(torch.finfo(firing.dtype).tiny), 0.0)
         return self.control(firing * scale, edges)
 
@@ -320,7 +327,7 @@ class PDAController(nn.Module):
         """The firing of a movement from ``plant`` to ``moved`` (``(B, n)`` positions).
 
         The planning problem with "plant" at ``q`` and "goal" at ``q′``, through retina and
-        geometry layer (000 §5.1); only the interneurons of gated nodes can fire.
+        geometry layer (1997 paper §5.1); only the interneurons of gated nodes can fire.
 
         Returns:
             ``edges (B, S)`` local interneuron indices (``E`` pads) and their ``firing (B, S)``.

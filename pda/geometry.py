@@ -1,6 +1,6 @@
 """The geometry-discretising layer: spatial filters over the retina and their lateral graph.
 
-SPEC §4 (000 §5.2): each of the ``K`` discretising neurons has a feed-forward weight vector over
+(1997 paper §5.2): each of the ``K`` discretising neurons has a feed-forward weight vector over
 the retina, a localised Gaussian spatial filter; neighbouring neurons are joined by lateral
 connections (a :class:`~pda.graph.LateralGraph`). An object's retinal image activates several
 neurons — its coarse-coded **occupancy** of the discretisation points::
@@ -25,6 +25,7 @@ import math
 import torch
 from torch import Tensor, nn
 
+from pda import memory
 from pda.graph import LateralGraph
 from pda.retina import Retina
 
@@ -56,7 +57,7 @@ class GeometryLayer(nn.Module):
 
     @classmethod
     def prewired(cls, retina: Retina, width: float = 0.5, truncate: float = 3.0) -> GeometryLayer:
-        """Ideal layer (000 §5.2): one Gaussian filter centred on each pixel, the lattice of all
+        """Ideal layer (1997 paper §5.2): one Gaussian filter centred on each pixel, the lattice of all
         ``3ⁿ − 1`` neighbours (the 8-neighbour grid in 2-D).
 
         Args:
@@ -69,6 +70,9 @@ class GeometryLayer(nn.Module):
         centres = retina.centres
         sigma = width * retina.spacing
         if retina.dim == 2:
+            k = retina.num_pixels  # the filters (K, P) and three temporaries of that size
+            memory.require(4 * k * k * centres.element_size(), f"a {retina.size}×{retina.size} retina's dense filters "
+                           f"({k:,} × {k:,})", "use a smaller retina")  # fmt: skip
             dist = torch.cdist(centres, centres)
             filters = torch.exp(-0.5 * (dist / sigma) ** 2) * (dist <= truncate * sigma)
             graph = LateralGraph.image_grid(retina.size, retina.low, retina.high).to(centres.dtype)

@@ -1,6 +1,6 @@
 """The lateral graph: discretisation points and the directed connections between them.
 
-SPEC §4 (000 §5.1, 002 §4): neighbouring discretising neurons are joined by lateral
+(1997 paper §5.1, chapter §4): neighbouring discretising neurons are joined by lateral
 ("geometrical") connections; each connection carries two interneurons, one per direction.
 A :class:`LateralGraph` stores ``K`` node positions and ``U`` undirected connections as
 ``E = 2U`` directed edges: edge ``e < U`` runs ``pairs[e, 0] → pairs[e, 1]`` and edge ``e + U``
@@ -250,7 +250,7 @@ class LateralGraph(nn.Module):
     def laplacian(self, blocked: Tensor | None = None) -> sp.csr_matrix:
         """The weighted Laplacian ``(K, K)`` of the free subgraph, as a scipy CSR matrix (float64).
 
-        Connections of blocked nodes carry nothing (SPEC §4: the no-flux boundary).
+        Connections of blocked nodes carry nothing (the no-flux boundary).
         """
         keep = np.ones(self.num_edges, bool) if blocked is None else self.free_edges(blocked).cpu().numpy()
         src, dst = self.source.cpu().numpy()[keep], self.target.cpu().numpy()[keep]

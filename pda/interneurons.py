@@ -1,4 +1,4 @@
-"""Interneurons: two per lateral connection, one per direction (SPEC §4; 000 §5.1).
+"""Interneurons: two per lateral connection, one per direction (1997 paper §5.1).
 
 The interneuron of the directed connection ``a → b`` fires with the flow along it, as a
 directional derivative of the activity map, and only near the plant (gated by the plant's

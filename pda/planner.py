@@ -1,6 +1,6 @@
 """The diffusion path planner: the equilibrium activity map of unit spreading on the lateral graph.
 
-SPEC §4 (000 §5.1): unit total inflow enters at the nodes the plant occupies, unit total outflow
+(1997 paper §5.1): unit total inflow enters at the nodes the plant occupies, unit total outflow
 leaves at the nodes the goal occupies, and connections of blocked nodes carry nothing (a no-flux,
 Neumann boundary). The settled activity ``φ`` solves the graph Poisson problem on the free
 subgraph::
@@ -22,7 +22,7 @@ Two solvers give the same map:
 The plant's component is the one holding its most strongly occupied free node. A goal with no
 occupancy in that component is **unreachable**: a status, with ``φ = 0`` and no flow.
 
-**Leaky spreading** (``leak = κ > 0``; SPEC §6, beyond the papers). Activity is lost as it spreads,
+**Leaky spreading** (``leak = κ > 0``). Activity is lost as it spreads,
 the screened Poisson problem of the goal alone::
 
     (L + κ I) φ = −s_goal
@@ -479,7 +479,7 @@ class DiffusionPlanner(nn.Module):
                     omega = 1.0 if sweeps == 0 else 1 / (1 - rho2 / 2) if sweeps == 1 else 1 / (1 - rho2 * omega / 4)
                     phi, previous = previous + omega * (phi + inverse * residual(phi) - previous), phi
                 else:
-                    # φ ← φ + ω D⁻¹ (s − L φ)       (000 §5.1: activity spreads along free connections)
+                    # φ ← φ + ω D⁻¹ (s − L φ)       (1997 paper §5.1: activity spreads along free connections)
                     phi = phi + self.relaxation * inverse * residual(phi)
                 sweeps += 1
         iterations[~done] = sweeps

@@ -14,6 +14,12 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 
+def arrow_legend_entry(ax: Axes, label: str = "planned direction (net flow at each node)") -> None:
+    """Give the white flow arrows a legend entry: an empty stand-in line whose marker is a white
+    arrow outlined in dark grey (readable on a white legend), picked up by ``ax.legend()``."""
+    ax.plot([], [], ls="none", marker=r"$\rightarrow$", ms=13, mfc="white", mec="0.25", mew=0.6, label=label)
+
+
 def node_flow(graph: LateralGraph, flow: Tensor) -> Tensor:
     """Net flow vector ``(K, d)`` at every node: ``Σ_{a→b} [f_ab]₊ ê_ab``."""
     vec = flow.clamp_min(0)[:, None] * graph.directions()  # (E, d)
@@ -33,6 +39,7 @@ def plot_plan(
     title: str | None = None,
     solid: Tensor | None = None,
     label: str = "activity φ",
+    units: str = "state units",
 ) -> None:
     """Draw one plan of a 2-D graph on a matplotlib axis.
 
@@ -46,6 +53,10 @@ def plot_plan(
         start: the plant's position, marked with a circle.
         goal: the goal's position, marked with a star.
         label: the colour bar's label (e.g. when ``potential`` is ``log10 |φ|`` of a leaky map).
+        units: the unit of the node positions, for the axis labels.
+
+    Every drawn element has a legend label (the arrows through an empty stand-in line), so
+    ``ax.legend()`` explains the picture.
     """
     pos = graph.positions.detach().cpu().double().numpy()
     phi = potential.detach().cpu().double().numpy()
@@ -59,9 +70,12 @@ def plot_plan(
         pos[free, 0], pos[free, 1], c=phi[free], s=size, marker="s", cmap="viridis", vmin=low, vmax=high, linewidths=0
     )
     margin = blocked & ~solid
+    # the cells are drawn as large squares; their legend entries are small squares (stand-in lines)
     if margin.any():
-        ax.scatter(pos[margin, 0], pos[margin, 1], c="0.45", s=size, marker="s", linewidths=0, label="clearance")
-    ax.scatter(pos[solid, 0], pos[solid, 1], c="black", s=size, marker="s", linewidths=0, label="obstacle")
+        ax.scatter(pos[margin, 0], pos[margin, 1], c="0.45", s=size, marker="s", linewidths=0)
+        ax.plot([], [], ls="none", marker="s", ms=9, color="0.45", label="clearance")
+    ax.scatter(pos[solid, 0], pos[solid, 1], c="black", s=size, marker="s", linewidths=0)
+    ax.plot([], [], ls="none", marker="s", ms=9, color="black", label="obstacle")
     vec = node_flow(graph, flow).detach().cpu().double().numpy()
     norm = np.linalg.norm(vec, axis=1)
     show = free & (norm > 0)
@@ -77,6 +91,7 @@ def plot_plan(
         width=0.004,
         pivot="middle",
     )
+    arrow_legend_entry(ax)
     if path is not None:
         ax.plot(path[:, 0], path[:, 1], color="orange", lw=2, label="steepest descent of φ")
     if trajectory is not None:
@@ -88,14 +103,23 @@ def plot_plan(
     ax.set_aspect("equal")
     ax.set_xlim(pos[:, 0].min() - spacing / 2, pos[:, 0].max() + spacing / 2)
     ax.set_ylim(pos[:, 1].min() - spacing / 2, pos[:, 1].max() + spacing / 2)
-    ax.figure.colorbar(art, ax=ax, fraction=0.046, pad=0.04, label=label)
+    ax.set(xlabel=f"x ({units})", ylabel=f"y ({units})")
+    ax.figure.colorbar(art, ax=ax, label=label)
     if title:
         ax.set_title(title)
 
 
-def plot_geometry(ax: Axes, graph: LateralGraph, retina, title: str | None = None, widths: Tensor | None = None):
+def plot_geometry(
+    ax: Axes,
+    graph: LateralGraph,
+    retina,
+    title: str | None = None,
+    widths: Tensor | None = None,
+    units: str = "state units",
+):
     """Draw a geometry layer: filter centres (dots, sized by ``widths (K,)`` if given), the lateral
-    connections between them, and the retina's pixel centres (faint crosses) for reference."""
+    connections between them, and the retina's pixel centres (faint crosses) for reference; axes
+    labelled in ``units``."""
     pos = graph.positions.detach().cpu().double().numpy()
     pairs = graph.edges[: graph.num_edges // 2].cpu().numpy()
     pixels = retina.centres.detach().cpu().double().numpy()
@@ -106,6 +130,7 @@ def plot_geometry(ax: Axes, graph: LateralGraph, retina, title: str | None = Non
     ax.add_collection(LineCollection(segments, colors="tab:blue", linewidths=0.8, alpha=0.8, label="connections"))
     size = 12 if widths is None else 40 * (widths.detach().cpu().double().numpy() / retina.spacing) ** 2
     ax.scatter(pos[:, 0], pos[:, 1], s=size, color="tab:red", zorder=3, label="filter centres")
-    ax.set(xlim=(retina.low, retina.high), ylim=(retina.low, retina.high), aspect="equal")
+    ax.set(xlim=(retina.low, retina.high), ylim=(retina.low, retina.high), aspect="equal",
+           xlabel=f"x ({units})", ylabel=f"y ({units})")  # fmt: skip
     if title:
         ax.set_title(title)

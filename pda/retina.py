@@ -1,4 +1,4 @@
-"""The sensory layer: a coarse population code over a box ``[low, high]ⁿ`` (SPEC §4; 000 §5.2).
+"""The sensory layer: a coarse population code over a box ``[low, high]ⁿ`` (1997 paper §5.2).
 
 The box is cut into ``Rⁿ`` cells ("pixels"); the 2-D case is the papers' artificial ``R × R``
 retina. An object at position ``p`` excites the pixel nearest to ``p`` and its ``3ⁿ − 1``
@@ -20,6 +20,7 @@ coordinate ``j`` at ``low + (i_j + ½)h``, the order of :meth:`pda.LateralGraph.
 from __future__ import annotations
 
 import itertools
+import numbers
 import warnings
 
 import torch
@@ -59,8 +60,10 @@ class Retina(nn.Module):
         dtype: torch.dtype | None = None,
     ):
         super().__init__()
-        if size < 3:
-            raise ValueError(f"retina size must be at least 3 (the 3 × 3 code of a point), got {size}")
+        if isinstance(size, bool) or not isinstance(size, numbers.Integral) or size < 3:
+            raise ValueError(
+                f"retina size must be a whole number, at least 3 (the 3 × 3 code of a point), got {size!r}"
+            )
         if not high > low:
             raise ValueError(f"the state space needs low < high, got [{low}, {high}]")
         if not radius > 0:
@@ -119,7 +122,7 @@ class Retina(nn.Module):
         flat = self._flat(cells)
         dist = (self.centres[flat] - positions[:, None, :]).norm(dim=-1)
         rho = self.radius * self.spacing
-        # x_k = min(1, ρ / ‖c_k − p‖)   (000 §5.2: inversely proportional to the distance, in [0, 1])
+        # x_k = min(1, ρ / ‖c_k − p‖)   (1997 paper §5.2: inversely proportional to the distance, in [0, 1])
         return flat, (rho / dist.clamp_min(rho)) * near
 
     def forward(self, positions: Tensor) -> Tensor:

@@ -1,4 +1,4 @@
-"""The self-organising geometry-discretising layer (SPEC §4; 000 §5.2, 002 §4).
+"""The self-organising geometry-discretising layer (1997 paper §5.2, chapter §4).
 
 Instead of pre-wiring, the layer learns from retinal images of objects at random positions:
 
@@ -40,7 +40,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from pda import checks
+from pda import checks, memory
 from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.retina import Retina
@@ -109,6 +109,9 @@ class SelfOrganisingLayer(nn.Module):
         self.retina = retina
         self.similarity_name = checks.choice("similarity", similarity, SIMILARITIES)
         k = int(num_neurons)
+        # the connections' ages (K, K) with their temporaries, and the filters (K, P)
+        memory.require(4 * k * (8 * k + retina.num_pixels * retina.centres.element_size()),
+                       f"a self-organising layer of {k:,} neurons", "use fewer neurons")  # fmt: skip
         self.rate = self._schedule("rate", rate, upper=1.0)
         self.width = self._schedule("width", width or (k / 20, 0.01))
         self.lifetime = self._schedule("lifetime", lifetime or (20.0, 100.0))

@@ -1,4 +1,4 @@
-"""Motor babbling: experience samples ``(q, u, q′)`` from any plant (000 §5.1).
+"""Motor babbling: experience samples ``(q, u, q′)`` from any plant (1997 paper §5.1).
 
 Positions are drawn uniformly over the state space (or follow a random walk), commands uniformly
 over the control box, and the plant makes one step of ``duration`` seconds with the command held.

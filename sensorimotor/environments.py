@@ -14,7 +14,7 @@ from ``reset(seed=…)``.
 ===========  =====================================================  ==================================
 state        ``(c₁, c₂)`` in ``[0.001, 1] × [0, 1]``               ``(θ, θ̇)``, ``|θ| ≤ π``, ``|θ̇| ≤ 20``
 action       ``(u, v)`` in ``[0, 3] × [0, 1]``                      torques in ``[−600, 600]³`` N m
-start        ``(0.0737, 0.8760)`` ± 0.002                           ``θ(0)`` of 002 §3.2 ± 0.01, at rest
+start        ``(0.0737, 0.8760)`` ± 0.002                           ``θ(0)`` of chapter §3.2 ± 0.01, at rest
 reward       ``−Σᵢ |cᵢ − cᵢ*| / cᵢ*`` per step                       ``−‖(θ − θ_d, θ̇)‖`` per step
 terminated   leaving the state space                                reaching ``‖(θ − θ_d, θ̇)‖ < 0.05``,
                                                                     or leaving the state space
@@ -98,7 +98,12 @@ class PlantEnv(gymnasium.Env):
         return self._observation(), {}
 
     def step(self, action):
-        u = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"action contains NaN or infinite values: {action.tolist()}")
+        u = np.clip(action, self.action_space.low, self.action_space.high)
         u = torch.from_numpy(u)[None]
         dt = self.period / self.substeps
         for s in range(self.substeps):
@@ -115,7 +120,7 @@ class PlantEnv(gymnasium.Env):
 
 
 class BioreactorEnv(PlantEnv):
-    """The bioreactor (002 §3.1) holding a set point (see the module docstring).
+    """The bioreactor (chapter §3.1) holding a set point (see the module docstring).
 
     Args:
         setpoint: ``(c₁*, c₂*)``, the chapter's first set point by default.
@@ -150,7 +155,7 @@ class BioreactorEnv(PlantEnv):
 
 
 class ArmEnv(PlantEnv):
-    """The 3-joint arm (002 §3.2) moving to ``theta_d`` (see the module docstring).
+    """The 3-joint arm (chapter §3.2) moving to ``theta_d`` (see the module docstring).
 
     Args:
         theta_d: the goal configuration.

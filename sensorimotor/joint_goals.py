@@ -1,11 +1,11 @@
 """Random joint-space goals on a mechanical plant (a MuJoCo model): SDS beside computed torque.
 
 Each problem starts at rest at a random configuration and asks for another, both drawn uniformly
-``margin`` inside every joint's range. The field is the second-order one of 002 §3.2 with the speed
+``margin`` inside every joint's range. The field is the second-order one of chapter §3.2 with the speed
 capped, ``s(θ) = (θ_d − θ) min(Λ_p, v / ‖θ_d − θ‖)``, ``a = Λ_a (s − θ̇)``; a run succeeds when
 ``‖(θ − θ_d, θ̇)‖`` falls below the tolerance within the duration. The controllers:
 
-* ``sds_exact`` — SDS with differencing (002 Theorem 2.4) around the plant's own simplified inverse
+* ``sds_exact`` — SDS with differencing (the chapter's Theorem 2.4) around the plant's own simplified inverse
   ``φ₀(θ, θ̈) = M(θ) θ̈ + G(θ)`` (``mj_inverse`` at zero speed);
 * ``sds_wrong`` — the same around the wrong model's ``φ̂₀``;
 * ``sds_map`` — the same around the PDA map learnt by babbling (:class:`~sensorimotor.models.JointMapModel`,
@@ -235,7 +235,7 @@ class GoalRuns:
             ax.step(np.r_[0.0, times, horizon], np.r_[0.0, share, share[-1] if len(share) else 0.0], where="post",
                     ls=styles[name], lw=2.2 if name == "sds_exact" else 1.5,
                     label=f"{LABELS[name]} ({100 * len(times) / len(self.goals):.0f}%)")  # fmt: skip
-        ax.set(xlabel="time, s", ylabel="share of goals reached", xlim=(0, horizon), ylim=(0, 1.02),
+        ax.set(xlabel="time (s)", ylabel="share of goals reached (fraction)", xlim=(0, horizon), ylim=(0, 1.02),
                title=f"{self.plant}: {len(self.goals)} random joint goals")  # fmt: skip
         ax.legend(loc="lower right", fontsize=8)
         return fig

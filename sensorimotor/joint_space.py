@@ -1,12 +1,12 @@
 """The PDA network in a robot's configuration space: the learnt map of a second-order plant.
 
-002 §3.2 and §4: for a mechanical plant with state ``q = (θ, θ̇)`` the network discretises the
+chapter §3.2 and §4: for a mechanical plant with state ``q = (θ, θ̇)`` the network discretises the
 configuration space ``θ ∈ [low, high]ⁿ`` (an ``Rⁿ`` lattice, the ``n``-D population code of
 :class:`pda.Retina`) and its direction input is an **acceleration**: ``Φ(θ, a)`` approximates the
 direction part ``M(θ) a`` of the simplified inverse dynamics ``φ₀(θ, a) = M(θ) a + G(θ)``. Gravity,
 Coriolis forces and friction are left to SDS's integrator and its differencing feedforward.
 
-**Babbling** (000 §5.1, direct inverse modelling): at random configurations, at rest, the plant
+**Babbling** (1997 paper §5.1, direct inverse modelling): at random configurations, at rest, the plant
 tries two random torques ``u₁, u₂`` for one control period ``T`` each and senses its speeds; the
 experienced accelerations are ``a_i = (θ̇_i − θ̇₀) / T``. Their difference ``Δa = a₁ − a₂`` is the
 motion the torque difference ``Δu = u₁ − u₂`` caused: gravity and every other torque the state
@@ -284,20 +284,24 @@ def plot_joint_training(net: PDAController, plant: Plant, report: dict) -> Figur
     if dim == 3:
         middle = int(net.retina.nearest(torch.zeros(1, dim, dtype=r.centres.dtype))[0]) // size**2
         image = per_node.reshape(size, size, size)[middle].numpy()  # [θ₂, θ₃] at the θ₁ nearest to 0
-        title = f"mean angle to M(θ) ê per node at θ1 = {float(g.positions[middle * size**2, 0]):.2f} rad"
+        title = f"mean angle to M(θ) ê per node at θ₁ = {float(g.positions[middle * size**2, 0]):.2f} rad"
     else:
         image, title = per_node.reshape((size,) * dim + (1,) * (2 - dim)).numpy(), "mean angle to M(θ) ê per node"
     names = getattr(plant, "joint_names", ("base", "upper-arm elevation", "forearm elevation"))
     x, y = (1, 2) if dim == 3 else (0, 1)
     im = ax.imshow(image.T, origin="lower", extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0,
                    aspect="auto")  # fmt: skip
-    ax.set(xlabel=f"θ{x + 1} ({names[x]}), rad", ylabel=f"θ{y + 1} ({names[y]}), rad" if dim > 1 else "", title=title)
-    fig.colorbar(im, ax=ax, label="degrees")
+    sub = "₁₂₃"
+    ax.set(xlabel=f"θ{sub[x]}, {names[x]} (rad)", ylabel=f"θ{sub[y]}, {names[y]} (rad)" if dim > 1 else "", title=title)
+    if dim == 1:  # a single row of nodes: no second joint on the y axis
+        ax.set_yticks([])
+    fig.colorbar(im, ax=ax, label="mean angle to M(θ) ê (deg)")
     n = [c["samples"] for c in report["curve"]]
     cos = [1 - c["cos_mean"] for c in report["curve"]]
     ax2.loglog(n, cos, "o-", ms=3)
     ax2.axhline(0.01, color="0.5", ls=":", label="cos = 0.99")
-    ax2.set(xlabel="babbling samples (torque pairs)", ylabel="1 − mean interior cosine", title="learning curve")
+    ax2.set(xlabel="babbling samples (torque pairs)", ylabel="1 − mean interior cosine (dimensionless)",
+            title="learning curve")  # fmt: skip
     ax2.legend()
     q = report["quality"]["interior"]
     error = 100 * report["map_error"]["relative_error_mean"]

@@ -1,4 +1,4 @@
-"""Closed loops: a plant, an SDS controller and a task, in sampled time (SPEC §2, §5.1).
+"""Closed loops: a plant, an SDS controller and a task, in sampled time.
 
 The plant is integrated at ``dt = period / substeps`` (Runge–Kutta); the controller runs every
 control ``period`` on the sensed positions (zero-order hold in between). With the PDA network as
@@ -162,7 +162,7 @@ def simulate(
     Args:
         period: the control period ``T`` (zero-order hold).
         substeps: plant integration steps per control period.
-        integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, 002 §3); None: the
+        integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, chapter §3); None: the
             plant's own (Runge–Kutta, or a MuJoCo model's integrator).
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
             drawn from a generator seeded with ``seed``. A reading outside the state space is

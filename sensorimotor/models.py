@@ -1,13 +1,13 @@
-"""Inverse models that SDS uses twice (SPEC §2): ``Φ(q, v(q))`` and ``Φ(q, q̇)``.
+"""Inverse models that SDS uses twice: ``Φ(q, v(q))`` and ``Φ(q, q̇)``.
 
 Any object with the two methods of :class:`InverseModel` works. Three are provided:
 
 * :class:`AnalyticModel` — the exact inverse of a (nominal) plant, ``u = Φ*(q, q̇)``, or its
-  simplified inverse dynamics ``φ₀(θ, θ̈)`` for a second-order plant (002 §3.2).
+  simplified inverse dynamics ``φ₀(θ, θ̈)`` for a second-order plant (chapter §3.2).
 * :class:`PDAModel` — the PDA network. The planned use is the planner's descent to the task's
-  goal (planner on) or the interneurons preset from ``v(q)`` (planner off, 000 §5.3–5.4). The
+  goal (planner on) or the interneurons preset from ``v(q)`` (planner off, 1997 paper §5.3–5.4). The
   experienced use senses the plant through the retina twice, at the start and end of the last
-  control period, and plans from the first image to the second (the pathway of 000 §5.1).
+  control period, and plans from the first image to the second (the pathway of 1997 paper §5.1).
 * :class:`JointMapModel` — the PDA network over a robot's configuration space, ``Φ(θ, a) ≈ M(θ) a``.
 """
 
@@ -109,7 +109,7 @@ class PDAModel:
 
 
 class JointMapModel:
-    """The PDA network as the simplified inverse dynamics of a mechanical plant (002 §3.2, §4).
+    """The PDA network as the simplified inverse dynamics of a mechanical plant (chapter §3.2, §4).
 
     The network senses the configuration ``θ = q[:, :n]`` (its retina covers the configuration
     space) and its interneurons are preset from an acceleration: ``Φ(θ, a) ≈ M(θ) a``, learnt by

@@ -3,7 +3,7 @@
 The map is rasterised onto the state space ``[-1, 1]²`` (padded to a square with obstacle), the
 plant is sensed through the retina, and every control step the network re-plans from where the
 plant is. Steering by the raw flow at the plant can stall where flows balance, e.g. in front of
-a wall with the goal straight behind it (SPEC §4's map is symmetric there), and the unit map,
+a wall with the goal straight behind it (the unit map is symmetric there), and the unit map,
 whose source moves with the plant, can send it back and forth. :class:`PathFollowingModel`
 therefore plans the **leaky goal field** (which does not depend on the plant) and **commits** to
 its descent path: it tracks the node the plant is at, advances to the next node of the path when

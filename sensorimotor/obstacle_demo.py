@@ -62,9 +62,9 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     if config.checkpoint is None:
         net = PDAController.prewired(config.size, method=config.method)
     else:
-        from pda.checkpoint import load
+        from pda.checkpoint import load_trained
 
-        net = load(config.checkpoint)
+        net = load_trained(config.checkpoint)
         if net.retina.size != config.size:
             raise ValueError(f"the checkpoint holds a {net.retina.size}×{net.retina.size} network, not {config.size}")
         net.planner = DiffusionPlanner(net.geometry.graph, config.method)
@@ -94,7 +94,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     trajectory = run.q[:, 0].double().numpy()
     outcome = run.status[0]
 
-    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    fig = Figure(figsize=(7.5, 7.2), layout="constrained")
     ax = fig.subplots()
     plot_plan(
         ax,
@@ -109,7 +109,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
         solid=solid[0],
         title=f"PDA network {config.size}×{config.size}: activity map, flow and path",
     )
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=8)  # below the map: it hides none of it
     atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
     summary = {

@@ -1,6 +1,6 @@
 """Reaching among obstacles: the PDA network in the arm's joint space, beside OMPL + computed torque.
 
-The chapter's argument (002 §3.2, §4): the network discretises the *configuration space*, learns
+The chapter's argument (chapter §3.2, §4): the network discretises the *configuration space*, learns
 the simplified inverse dynamics there (:mod:`sensorimotor.joint_space`), avoids obstacles without
 retraining because obstacles only change the activity map, and SDS makes the crude map good enough.
 
@@ -10,11 +10,11 @@ meets an obstacle at any of the ``3ⁿ`` corner, edge and centre configurations 
 (``cell_samples = 3``; 1 checks the node alone). The base joint does not wrap around at ±π.
 
 **PDA + SDS.** Every control step the network re-plans the **leaky map** ``(L + κ) φ = −s_goal``
-on the free lattice (one factorisation per scene, cached; SPEC §6) and descends it from the free
+on the free lattice (one factorisation per scene, cached) and descends it from the free
 node nearest to the arm. The configuration-space field ``s(θ)`` pursues that descent path: it
 heads at ``speed`` for the point ``lookahead`` radians further along it, and for the goal itself,
 ``s = (θ_d − θ) min(Λ_p, speed / ‖θ_d − θ‖)``, once the path's end is that close. The second-order
-task ``a = Λ_a (s(θ) − θ̇)`` drives SDS with differencing (002 Theorem 2.4) around the learnt map,
+task ``a = Λ_a (s(θ) − θ̇)`` drives SDS with differencing (the chapter's Theorem 2.4) around the learnt map,
 ``D = Φ(θ, a) − Φ(θ, θ̈)``, ``u = Λ_f D + w``, ``ẇ = λ D``.
 
 **Baseline.** OMPL's RRT-Connect with path simplification (:mod:`sensorimotor.ompl_planner`) in

@@ -69,7 +69,7 @@ def _frame(ax, reach: Reach, run: ReachRun, upto: int, every: int, title: str) -
     ax.plot(*points[:, -1].T, color=COLOURS[run.controller], lw=1, label="end effector")
     ax.plot(*_links(reach, np.asarray([reach.goal]))[0].T, "--", color="tab:green", lw=2, label="goal pose")
     r = reach.robot.reach
-    ax.set(xlim=(-r, r), ylim=(-r, r), zlim=(-r / 1.4, r), xlabel="x, m", ylabel="y, m", zlabel="z, m")
+    ax.set(xlim=(-r, r), ylim=(-r, r), zlim=(-r / 1.4, r), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     ax.set_box_aspect((1, 1, 0.86))
     ax.set_title(title, fontsize=9)
 
@@ -122,8 +122,8 @@ def plot_joint_space(reach: Reach, space: JointSpace) -> Figure:
     ax.scatter(*np.asarray([reach.start]).T, s=60, c="tab:green", marker="o", label="start")
     ax.scatter(*np.asarray([reach.goal]).T, s=90, c="tab:green", marker="*", label="goal")
     names = reach.robot.joint_names
-    ax.set(xlabel=f"θ1 ({names[0]}), rad", ylabel=f"θ2 ({names[1]}), rad", zlabel=f"θ3 ({names[2]}), rad")
-    ax.legend(loc="upper left", fontsize=7, bbox_to_anchor=(0.0, 1.0))
+    ax.set(xlabel=f"θ₁, {names[0]} (rad)", ylabel=f"θ₂, {names[1]} (rad)", zlabel=f"θ₃, {names[2]} (rad)")
+    fig.legend(loc="outside lower center", ncols=2, fontsize=8)  # below the axes: it hides none of the paths
     ax.set_title(f"joint space, {round(graph.num_nodes ** (1 / 3))}³ lattice; lattice optimum "
                  f"{reach.optimal_joint_length:.2f} rad", fontsize=10)  # fmt: skip
     return fig
@@ -179,9 +179,8 @@ def plot_summary(summary: ReachSummary) -> Figure:
     for a in (ax, ax2):
         a.set_xticks(np.arange(len(arms)), arms)
         a.set_xlabel("arm")
-    ax.set(ylabel="reached without collision, %", ylim=(0, 105), title=f"{summary.problems} random scenes")
-    ax2.axhline(1.15, color="0.4", ls=":", label="1.15")
-    ax2.set(ylabel="joint path length / lattice optimum (mean)", title="path length of the reached runs")
-    ax.legend(loc="lower left", fontsize=8)
-    ax2.legend(loc="lower left", fontsize=8)
+    ax.set(ylabel="reached without collision (%)", ylim=(0, 105), title=f"{summary.problems} random scenes")
+    ax2.axhline(1.15, color="0.4", ls=":", label="1.15 × the lattice optimum")
+    ax2.set(ylabel="joint path length / lattice optimum (mean, ratio)", title="path length of the reached runs")
+    fig.legend(*ax2.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize=8)  # hides no bar
     return fig

@@ -1,6 +1,6 @@
 """What reaching among obstacles needs of a robot: its arms, its nominal model, its links.
 
-:func:`chapter_arm` is the Lagrangian 3-joint arm of 002 §3.2 (its three arms batched in one plant);
+:func:`chapter_arm` is the Lagrangian 3-joint arm of chapter §3.2 (its three arms batched in one plant);
 :func:`mujoco_robot` is any MuJoCo model with 3 joints (one plant per arm, stepped by MuJoCo).
 The links are the robot's capsules as segments ``(B, L, 2, 3)`` in metres; the scene gives them
 its own radius (:class:`sensorimotor.scene.Scene`).

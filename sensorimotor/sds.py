@@ -1,4 +1,4 @@
-"""Static and dynamic state feedback (SDS, SPEC §2–3; 000 §3, Fig. 1; 002 §2, Figs. 1–3).
+"""Static and dynamic state feedback (SDS, 1997 paper §3, Fig. 1; chapter §2, Figs. 1–3).
 
 One inverse model ``Φ`` is used twice, at the planned and at the experienced speed, and the
 difference ``D = Φ(q, v(q)) − Φ(q, q̇)`` is integrated into the compensatory signal ``w``::
@@ -6,14 +6,14 @@ difference ``D = Φ(q, v(q)) − Φ(q, q̇)`` is integrated into the compensator
     u = u_f + w,    ẇ = λ D − σ w,    ‖w‖ ≤ w_max
 
 The feedforward ``u_f`` is the model at the planned speed, ``u_f = Φ(q, v(q))`` (first-order
-plants, 002 Theorem 2.3, Fig. 2), or, with ``differencing=Λ_f``, the difference itself,
-``u_f = Λ_f D`` (plants of any order, 002 Theorem 2.4, Fig. 3: no estimate of the drift is
+plants, the chapter's Theorem 2.3, Fig. 2), or, with ``differencing=Λ_f``, the difference itself,
+``u_f = Λ_f D`` (plants of any order, the chapter's Theorem 2.4, Fig. 3: no estimate of the drift is
 needed). For a second-order plant with state ``q = (θ, θ̇)`` the task's field is ``v(q) = (s, a)``
 and the model is the simplified inverse dynamics ``φ₀(θ, θ̈)``, so ``D = φ₀(θ, a) − φ₀(θ, θ̈)``
 with ``θ̈`` measured from the sensed speeds. Non-adaptive computed torque is the same object
 with the feedback off (:func:`computed_torque`).
 
-With ``learning_rate=η`` the model also learns while it controls (SPEC §2): every period the
+With ``learning_rate=η`` the model also learns while it controls: every period the
 movement ``q_{k-1} → q_k`` is associated with the **total** control ``u_{k-1}`` (feedforward plus
 compensation) that produced it, so the feedforward map absorbs what ``w`` had to make up for.
 
@@ -32,7 +32,7 @@ For constant fields and an exact model this gives Proposition 2's limits for ``0
 The differencing feedforward uses the latest difference, ``u_k = Λ_f D_k + w_k`` (0 in the first
 period, before anything was sensed).
 
-Two conventions for the gain (SPEC §5.3): a continuous-time ``λ`` (1/s) adds ``λ T D`` per control
+Two conventions for the gain: a continuous-time ``λ`` (1/s) adds ``λ T D`` per control
 period, so the controller does not change with the sampling rate; ``per_step=True`` adds ``λ D``
 per control step, as the chapter's integrator did, so faster sampling means a stronger controller.
 """
@@ -150,7 +150,7 @@ class SDS:
 
 
 def computed_torque(model: InverseModel) -> SDS:
-    """Non-adaptive computed torque ``u = Φ̂(q, v(q))`` (002 §3.2), the baseline of SDS.
+    """Non-adaptive computed torque ``u = Φ̂(q, v(q))`` (chapter §3.2), the baseline of SDS.
 
     For a second-order task ``v = (s, a)`` with ``s = Λ_p (θ_d − θ)`` and ``a = Λ_a (s − θ̇)`` this is
     ``u = φ̂₀(θ, k_v (0 − θ̇) + k_p (θ_d − θ))`` with ``k_v = Λ_a`` and ``k_p = Λ_a Λ_p``: SDS's own

@@ -1,4 +1,4 @@
-"""Sign-properness of a perturbation (SPEC §2; 000 §3 and Appendix C; 002 Theorems 2.2–2.4).
+"""Sign-properness of a perturbation (1997 paper §3 and Appendix C; the chapter's Theorems 2.2–2.4).
 
 The true plant's control matrix ``Â(q)`` and the model's ``A(q)`` (the rows the controls act on:
 ``q̇`` of a first-order plant, ``θ̈`` of the arm) define the perturbation ``D(q) = Â(q) A(q)⁺``
@@ -10,7 +10,7 @@ The true plant's control matrix ``Â(q)`` and the model's ``A(q)`` (the rows the
 states, refines the smallest sample by a bounded local search, and reports where the infimum is
 attained, together with the smallest real part of the eigenvalues of ``D`` itself.
 
-For the arm, ``D = M_M(θ)⁻¹ M(θ)`` when the end mass becomes ``M`` (000 Appendix C;
+For the arm, ``D = M_M(θ)⁻¹ M(θ)`` when the end mass becomes ``M`` (the 1997 paper's Appendix C;
 :func:`payload_sweep`). The eigenvalues of ``D`` are positive and the smallest falls like ``1/M``,
 as the appendix says; but ``D`` is not normal, and ``D + Dᵀ`` is uniformly positive definite only
 for end masses in a band around the model's (for the nominal arm, from M₂/9 to 9 M₂, 1.11 to 90 kg):
@@ -33,7 +33,9 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 from torch import Tensor
+from tqdm import tqdm
 
+from pda import memory
 from sensorimotor.plants import Plant
 from sensorimotor.plants.arm import NOMINAL, Arm
 
@@ -90,6 +92,11 @@ class SignProperness:
         }
 
 
+#: the sizes of ``D + Dᵀ``'s eigenvalues a verdict is trusted at: beyond, plant and model differ by
+#: more than twelve decades and the rounding of float64 decides the sign
+SCALES = (1e-12, 1e12)
+
+
 def perturbation(plant: Plant, model: Plant, q: Tensor) -> Tensor:
     """``D(q) = Â(q) A(q)⁺ (B, r, r)`` for the true ``plant`` and the ``model`` at states ``q (B, n)``."""
     return plant.control_matrix(q) @ torch.linalg.pinv(model.control_matrix(q))
@@ -116,6 +123,8 @@ def sign_properness(
     high: Tensor | None = None,
     seed: int = 0,
     batch: int = 4096,
+    *,
+    progress: bool = False,
 ) -> SignProperness:
     """Estimate ``Λ`` over ``samples`` states drawn uniformly from ``[low, high]`` by a generator
     seeded with ``seed``, then refine the smallest by L-BFGS-B within the box.
@@ -124,8 +133,8 @@ def sign_properness(
     acting on ``θ̈``) the speeds are held at 0, since ``M(θ)⁻¹`` does not depend on them.
 
     Raises:
-        ValueError: ``samples < 1``, a box of the wrong size or empty, or plant and model that
-            differ in their dimensions.
+        ValueError: ``samples < 1``, a box of the wrong size or empty, plant and model that
+            differ in their dimensions, or by more than float64 resolves (``SCALES``).
     """
     if plant.state_dim != model.state_dim or plant.control_dim != model.control_dim:
         raise ValueError(
@@ -141,10 +150,20 @@ def sign_properness(
         raise ValueError(
             f"the box needs low <= high, both ({plant.state_dim},); got {low.tolist()} and {high.tolist()}"
         )
+    n, r = plant.state_dim, plant.control_dim  # the states, their spectra and their batch's matrices
+    memory.require(8 * (samples * (2 * n + r + 1) + 16 * batch * r * r), f"{samples:,} sampled states")
     generator = torch.Generator().manual_seed(seed)
-    states = low + torch.rand(samples, plant.state_dim, generator=generator, dtype=torch.float64) * (high - low)
-    spectra = [_spectra(plant, model, states[i : i + batch]) for i in range(0, samples, batch)]
+    states = low + torch.rand(samples, n, generator=generator, dtype=torch.float64) * (high - low)
+    starts = tqdm(range(0, samples, batch), desc="sampling D", unit="batch", disable=not progress, leave=False)
+    spectra = [_spectra(plant, model, states[i : i + batch]) for i in starts]
     eig, own = torch.cat([e for e, _ in spectra]), torch.cat([o for _, o in spectra])
+    scale = float(eig.abs().max())
+    if not (SCALES[0] <= scale <= SCALES[1]):  # NaN fails too
+        raise ValueError(
+            f"D + Dᵀ has eigenvalues of size {scale:.3g}: plant and model differ by more than float64 can resolve "
+            f"(a verdict needs sizes in [{SCALES[0]:g}, {SCALES[1]:g}]); check their parameters ({plant!r} against "
+            f"{model!r})"
+        )
     best = int(eig[:, 0].argmin())
 
     def objective(x: np.ndarray) -> float:
@@ -159,7 +178,7 @@ def sign_properness(
 
 
 def payload_sweep(masses: list[float], samples: int = 4000, seed: int = 0) -> dict:
-    """000 Appendix C: the arm picking up or releasing a payload, end mass ``M₂ → M`` against a
+    """the 1997 paper's Appendix C: the arm picking up or releasing a payload, end mass ``M₂ → M`` against a
     model of the nominal arm. For each ``M``: ``Λ``, the largest eigenvalue, and ``M·Λ``.
 
     The joint angles are sampled over ``[−π, π]³``."""
@@ -184,13 +203,15 @@ def plot_payload(sweep: dict):
     left.semilogx(mass, [r["value"] for r in rows], "o-", label="Λ = min λ(D + Dᵀ)")
     left.semilogx(mass, [r["largest"] for r in rows], "s-", label="max λ(D + Dᵀ)")
     left.axhline(0, color="k", lw=0.6)
-    left.set(xlabel="end mass M, kg", ylabel="eigenvalue of D + Dᵀ", title="the SP matrix: positive only in a band")
+    left.set(xlabel="end mass M (kg)", ylabel="eigenvalue of D + Dᵀ (dimensionless)",
+             title="the SP matrix: positive only in a band")  # fmt: skip
     own = np.array([r["perturbation_smallest"] for r in rows])
     right.loglog(mass, own, "o-", label="min Re λ(D)")
     right.loglog(mass, own[-1] * mass[-1] / mass, "k:", label="∝ 1/M")
-    right.set(xlabel="end mass M, kg", ylabel="eigenvalue of D", title="D = M_M⁻¹ M: eigenvalues fall like 1/M")
+    right.set(xlabel="end mass M (kg)", ylabel="eigenvalue of D (dimensionless)",
+              title="D = M_M⁻¹ M: eigenvalues fall like 1/M")  # fmt: skip
     for ax in (left, right):
         ax.axvline(sweep["model_M2"], color="grey", ls="--", lw=0.8, label="model's M₂")
         ax.legend()
-    fig.suptitle("000 Appendix C: the arm picking up or releasing a payload")
+    fig.suptitle("The 1997 paper's Appendix C: the arm picking up or releasing a payload")
     return fig

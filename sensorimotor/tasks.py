@@ -1,16 +1,16 @@
-"""Control tasks: a speed field to track, or a goal to reach (SPEC §1, §3).
+"""Control tasks: a speed field to track, or a goal to reach.
 
 A :class:`Task` gives the speed field ``v(q)`` that the analytic inverse model follows. With a
-goal, the PDA network plans its own field instead (the planner's descent, SPEC §4); the task's
+goal, the PDA network plans its own field instead (the planner's descent); the task's
 explicit field is then one of
 
 * the straight line to the goal at constant ``speed``, ``v(q) = speed · (goal − q)/‖goal − q‖``
-  (000 §5.5);
-* with ``gain=Λ``, the proportional field ``v(q) = Λ (goal − q)`` (the bioreactor's, 002 §3.1);
+  (1997 paper §5.5);
+* with ``gain=Λ``, the proportional field ``v(q) = Λ (goal − q)`` (the bioreactor's, chapter §3.1);
 * with ``acceleration_gain=Λ_a`` as well, a second-order task for a plant with state
   ``q = (θ, θ̇)`` and a configuration ``goal = θ_d``: the configuration-space speed field
   ``s(θ) = Λ (θ_d − θ)`` and the acceleration field ``a(θ, θ̇) = Λ_a (s(θ) − θ̇)`` make the
-  state-space field ``v(q) = (s, a)`` (002 §3.2, SPEC §3). The goal state is ``(θ_d, 0)``.
+  state-space field ``v(q) = (s, a)`` (chapter §3.2). The goal state is ``(θ_d, 0)``.
   A planned ``field`` ``s(θ)`` (e.g. around obstacles, :mod:`sensorimotor.reach`) may take the
   place of ``Λ (θ_d − θ)``.
 
@@ -99,12 +99,12 @@ class Task:
 
     @classmethod
     def track(cls, velocity: Tensor | list[float]) -> Task:
-        """Track the constant speed field ``v(q) = velocity`` (000 §5.3–5.4)."""
+        """Track the constant speed field ``v(q) = velocity`` (1997 paper §5.3–5.4)."""
         return cls(velocity_field=torch.as_tensor(velocity, dtype=torch.float64))
 
     @classmethod
     def reach(cls, goal: Tensor | list[float], speed: float = 1.0, tolerance: float | None = 0.05, **kwargs) -> Task:
-        """Move to ``goal`` at ``speed`` (000 §5.5), optionally around ``obstacles``; ``gain`` and
+        """Move to ``goal`` at ``speed`` (1997 paper §5.5), optionally around ``obstacles``; ``gain`` and
         ``acceleration_gain`` choose the proportional or the second-order field instead."""
         goal = torch.as_tensor(goal, dtype=torch.float64)
         return cls(goal=goal, speed=speed, tolerance=tolerance, **kwargs)
@@ -198,7 +198,7 @@ class Task:
 @dataclass(frozen=True)
 class Schedule:
     """Tasks that take over at given times: ``Schedule(((0, a), (50, b)))`` runs ``a`` until
-    ``t = 50``, then ``b`` (set-point changes, 002 §3.1).
+    ``t = 50``, then ``b`` (set-point changes, chapter §3.1).
 
     Attributes:
         phases: ``(start, task)`` pairs, the first starting at 0, starts increasing.

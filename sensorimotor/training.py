@@ -1,4 +1,4 @@
-"""Training the PDA map by motor babbling and Hebbian association (000 §5.1; SPEC §4).
+"""Training the PDA map by motor babbling and Hebbian association (1997 paper §5.1).
 
 :func:`train` feeds babbling samples ``(q, u, q′)`` of a plant to :meth:`pda.PDAController.learn`
 in batches; :func:`quality` compares every learnt command with the ideal one for its connection,
@@ -7,7 +7,7 @@ the linear part of the plant's exact inverse along the connection at its tail no
     c*_ab = Φ*(p_a, ê_ab) − Φ*(p_a, 0)
 
 (for ``q̇ = F(α) u`` that is ``F(−α) ê_ab``). The PDA map only has to be *proportional* to the
-inverse dynamics (SPEC §1), so quality is the cosine between ``c_ab`` and ``c*_ab``, and the
+inverse dynamics, so quality is the cosine between ``c_ab`` and ``c*_ab``, and the
 gain ``⟨c_ab, c*_ab⟩ / ‖c*_ab‖²`` is reported with its spread.
 """
 
@@ -198,11 +198,12 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     (ax, ax2) = fig.subplots(1, 2)
     ax.quiver(tail[:, 0], tail[:, 1], scale * c[:, 0].numpy(), scale * c[:, 1].numpy(), angles="xy",
               scale_units="xy", scale=1, width=0.0016, color="tab:blue")  # fmt: skip
-    ax.set(xlim=(r.low, r.high), ylim=(r.low, r.high), aspect="equal",
+    ax.set(xlim=(r.low, r.high), ylim=(r.low, r.high), aspect="equal", xlabel="x (state units)",
+           ylabel="y (state units)",
            title=f"learnt commands c_ab, drawn from each node a ({report['plant']})")  # fmt: skip
     im = ax2.imshow(error, extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0)
-    ax2.set(title="mean angle to the ideal command per node (degrees)")
-    fig.colorbar(im, ax=ax2, shrink=0.85)
+    ax2.set(xlabel="x (state units)", ylabel="y (state units)", title="mean angle to the ideal command per node")
+    fig.colorbar(im, ax=ax2, shrink=0.85, label="mean angle to the ideal command (deg)")
     q = report["quality"]
     fig.suptitle(
         f"{report['samples_total']:,} samples: interior cos {q['interior']['cos_mean']:.4f} "
@@ -216,7 +217,7 @@ def plot_training(net: PDAController, plant: Plant, report: dict, out) -> list:
     cos = np.array([p["cos_mean"] for p in report["curve"]])
     ax.loglog(n, 1 - cos, "o-", ms=3)
     ax.axhline(0.01, color="0.5", ls=":", label="cos = 0.99")
-    ax.set(xlabel="babbling samples", ylabel="1 − mean interior cosine", title="learning curve")
+    ax.set(xlabel="babbling samples (count)", ylabel="1 − mean interior cosine (dimensionless)", title="learning curve")
     ax.legend()
     figures.append(fig)
 

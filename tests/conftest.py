@@ -18,6 +18,23 @@ def _global_state_is_left_alone():
     assert changed == (dtype, backend), f"the test left global state changed: {changed} instead of {(dtype, backend)}"
 
 
+@pytest.fixture(autouse=True)
+def _saved_figures_are_readable(monkeypatch):
+    """Every figure a test saves is checked first (``tests/figures.py``): no text or legend cut off,
+    every shown axis labelled."""
+    from matplotlib.figure import Figure
+
+    from tests.figures import assert_readable
+
+    save = Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        assert_readable(self, name=str(fname), dpi=kwargs.get("dpi"))
+        return save(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+
+
 @pytest.fixture
 def float64():
     """Build this test's modules in float64 (the oracles are float64); restored afterwards."""

@@ -13,7 +13,7 @@ BETA, GAMMA, S = 0.02, 0.48, 1.0
 
 
 def reference(c, u):
-    """002 eq. (9), written out in numpy."""
+    """the chapter's eq. (9), written out in numpy."""
     (c1, c2), (flow, feed) = c, u
     growth = c1 * (1 - c2) * np.exp(c2 / GAMMA)
     return np.array(
@@ -45,7 +45,7 @@ def test_equilibrium_controls_at_the_chapters_set_points():
     plant = Bioreactor()
     c = torch.tensor([[0.1287, 0.8688], [0.1737, 0.7978]], dtype=torch.float64)
     u = plant.equilibrium_controls(c)
-    assert u[:, 0].tolist() == pytest.approx([0.8012, 1.0652], abs=1e-4)  # as 002 §3.1 states
+    assert u[:, 0].tolist() == pytest.approx([0.8012, 1.0652], abs=1e-4)  # as chapter §3.1 states
     for ci, ui in zip(c.numpy(), u.numpy()):  # the feed from eq. (9) solved in numpy (the scan reads 0.0001, 0.0004)
         a = np.array([[-ci[0], -ci[0]], [-ci[1], S - ci[1]]])
         np.testing.assert_allclose(ui, np.linalg.solve(a, -reference(ci, (0.0, 0.0))), rtol=1e-10)
@@ -68,7 +68,7 @@ def test_the_branch_is_at_rest_and_the_hopf_point_against_an_independent_search(
     c2_hopf = brentq(trace, 0.8, 0.9)
     hopf = plant.hopf(v)
     assert hopf.c[1] == pytest.approx(c2_hopf, abs=1e-6)
-    assert hopf.u == pytest.approx(0.829, abs=1e-3)  # 002 §3.1: u = 0.829
+    assert hopf.u == pytest.approx(0.829, abs=1e-3)  # chapter §3.1: u = 0.829
     c, u = torch.tensor([hopf.c], dtype=torch.float64), torch.tensor([[hopf.u, v]], dtype=torch.float64)
     eig = torch.linalg.eigvals(plant.jacobian(c, u))[0]
     assert eig.real.abs().max() < 1e-9 and eig.imag.abs().tolist() == pytest.approx([hopf.frequency] * 2)

@@ -48,7 +48,7 @@ def test_leaky_map_solves_the_screened_poisson_problem(seed, method):
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.0, 0.4), st.floats(0.05, 4.0))
 def test_every_node_of_a_leaky_map_but_the_goal_has_a_strictly_lower_neighbour(seed, density, leak):
-    """No local minimum but the goal (SPEC §6): the descent cannot get stuck."""
+    """No local minimum but the goal : the descent cannot get stuck."""
     rng = np.random.default_rng(seed)
     graph, blocked = random_obstacle_grid(rng, 12, density)
     free = np.flatnonzero(~blocked.numpy())
@@ -129,7 +129,7 @@ def test_every_moving_ai_scenario_is_solved_with_a_valid_path(benchmark, leak):
         check_path(grid, p.path)  # free cells, 8-moves, no corner cutting
         assert p.length == pytest.approx(octile_length(p.path))
         assert p.length >= s.optimal - 1e-3  # nothing beats the benchmark's optimum
-    if leak:  # the leaky map closes the gap to the optimal length (SPEC §6)
+    if leak:  # the leaky map closes the gap to the optimal length
         assert summary["mean_length_ratio"] <= 1.15 and summary["worst_length_ratio"] <= 2.0
 
 

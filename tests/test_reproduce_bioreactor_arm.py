@@ -1,5 +1,5 @@
 """``pda reproduce bioreactor`` and ``pda reproduce arm``: the files, their structure, and the
-chapter's claims (002 §3; SPEC §5.2–5.3)."""
+chapter's claims (chapter §3)."""
 
 import contextlib
 import io

@@ -1,4 +1,4 @@
-"""SDS for plants of any order (002 §2, Theorem 2.4): the differencing scheme on the arm, the
+"""SDS for plants of any order (chapter §2, Theorem 2.4): the differencing scheme on the arm, the
 gain conventions, computed torque, second-order tasks and schedules."""
 
 import math

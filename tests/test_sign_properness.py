@@ -1,4 +1,4 @@
-"""Sign-properness: analytic cases, the arm's payload (000 Appendix C) against numpy, the CLI."""
+"""Sign-properness: analytic cases, the arm's payload (the 1997 paper's Appendix C) against numpy, the CLI."""
 
 import json
 import math
@@ -38,7 +38,7 @@ def test_a_wrong_gamma_is_an_additive_perturbation():
 
 
 def elevation_inertia(m2, c):
-    """The arm's elevation block (SPEC §5.3) with end mass ``m2`` and ``c = cos(θ₂ − θ₃)``."""
+    """The arm's elevation block  with end mass ``m2`` and ``c = cos(θ₂ − θ₃)``."""
     p = NOMINAL
     return np.array([[(p.M1 + m2) * p.L1**2, m2 * p.L1 * p.L2 * c], [m2 * p.L1 * p.L2 * c, m2 * p.L2**2]])
 

@@ -211,8 +211,8 @@ def test_resume_continues_the_stored_map_and_random_stream(calibrated, tmp_path)
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--samples", "0"], "must be a positive integer"),
-        (["--samples", "-5"], "must be a positive integer"),
+        (["--samples", "0"], "must lie in [1, "),
+        (["--samples", "-5"], "must lie in [1, "),
         (["--plant", "pendulum"], "invalid choice: 'pendulum'"),
         (["--resume", "{garbage}"], "not a readable PDA checkpoint"),
         (["--resume", "{missing}"], "no checkpoint at"),
@@ -220,8 +220,8 @@ def test_resume_continues_the_stored_map_and_random_stream(calibrated, tmp_path)
         (["--resume", "{small}", "--plant", "point-rotated"], "for plant 'point', not 'point-rotated'"),
         (["--resume", "{small}", "--seed", "3"], "--seed cannot be given with --resume"),
         (["--grid", "4"], "must lie in [8, 200]"),
-        (["--seed", "99999999999999999999"], "must lie in [0, 2**63)"),
-        (["--json", "{folder}"], "is a folder; give a file"),
+        (["--seed", "99999999999999999999"], "must lie in [0, 9,223,372,036,854,775,807]"),
+        (["--json", "{folder}"], "is a folder, not a file to write"),
         (["--duration", "1e6"], "stayed inside the state space"),
     ],
 )

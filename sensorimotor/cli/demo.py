@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.obstacle_demo import DemoConfig, run_demo
 
 
@@ -13,7 +13,7 @@ def main(argv: list[str] | None = None) -> int:
     """``pda demo [--out DIR] [--start X Y] [--goal X Y] [--method direct|spreading] [--max-steps N]``."""
     d = DemoConfig()
     p = Parser(prog="pda demo", description=__doc__)
-    p.add_argument("--out", type=Path, default=Path("pda-demo"), help="output folder (default: pda-demo)")
+    p.add_argument("--out", type=output_folder, default="pda-demo", help="output folder (default: pda-demo)")
     p.add_argument(
         "--start", type=float, nargs=2, default=d.start, metavar=("X", "Y"), help="plant position in [-1, 1]²"
     )

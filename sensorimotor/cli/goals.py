@@ -10,14 +10,13 @@ row is left out. The wrong model scales the masses and the rotor inertias (``--m
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from dataclasses import fields
 from pathlib import Path
 
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.joint_goals import GoalsConfig, run_goals
 from sensorimotor.joint_space import load_joint_map
 from sensorimotor.plants import MujocoPlant
@@ -40,13 +39,12 @@ _HELP = {
 
 def main(argv: list[str] | None = None) -> int:
     """``pda goals [--plant P] [--joints J,…] [--checkpoint MAP] [--problems N] [--out DIR] [--json]``."""
-    p = Parser(prog="pda goals", description=__doc__.replace("``", ""),
-               formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = Parser(prog="pda goals", description=__doc__)
     p.add_argument("--plant", default="gym:Reacher-v5",
                    help="mujoco:FILE.xml, mujoco:arm or gym:ENV_ID (default gym:Reacher-v5)")  # fmt: skip
     p.add_argument("--joints", help="the joints to keep, comma-separated (default: the actuated ones)")
     p.add_argument("--checkpoint", type=Path, help="the plant's learnt map (pda train --plant P)")
-    p.add_argument("--out", type=Path, default=Path("pda-goals"), help="output folder (default pda-goals)")
+    p.add_argument("--out", type=output_folder, default="pda-goals", help="output folder (default pda-goals)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     d = GoalsConfig()
@@ -57,8 +55,6 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=getattr(d, f.name),
                        help=f"{_HELP[f.name]} (default {getattr(d, f.name)})")  # fmt: skip
     args = p.parse_args(argv)
-    if args.out.exists() and not args.out.is_dir():
-        p.error(f"--out {args.out} is a file; give a folder")
     t0 = time.perf_counter()
     try:
         config = GoalsConfig(**{f.name: getattr(args, f.name) for f in fields(GoalsConfig) if f.name != "period"})

@@ -8,12 +8,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_file, output_folder
 from sensorimotor.io import atomic_write, write_json
 from sensorimotor.maps.files import read_map, read_scen
 from sensorimotor.maps.grid import GridMap
-from sensorimotor.maps.planning import GridPlanner, summarise
+from sensorimotor.maps.planning import GridPlanner, require_memory, summarise
 from sensorimotor.maps.procedural import MAPS, make_map
+
+#: maps with more cells than this report each phase of the work (progress on)
+LARGE = 250_000
+
+
+def _phase(args, cells: int, text: str) -> None:
+    if not args.no_progress and cells > LARGE:
+        print(f"pda plan: {text}", file=sys.stderr, flush=True)
 
 
 def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
@@ -21,6 +29,10 @@ def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
     if spec in MAPS and not Path(spec).exists():
         return make_map(spec, size, seed)
     return read_map(spec, threshold=threshold)
+
+
+def _procedural(args) -> bool:
+    return args.map in MAPS and not Path(args.map).exists()
 
 
 def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -> Path:
@@ -49,8 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", type=int, default=64, help="size of a procedural map (default 64)")
     p.add_argument("--seed", type=int, default=0, help="seed of a procedural map (default 0)")
     p.add_argument("--threshold", type=int, default=128, help="images: gray value >= this is free (default 128)")
-    p.add_argument("--out", type=Path, help="folder for plan.png (the plan, or the worst scenario)")
-    p.add_argument("--json", type=Path, help="write scenarios (start, goal, status, length, path) and a summary")
+    p.add_argument("--out", type=output_folder, help="folder for plan.png (the plan, or the worst scenario)")
+    p.add_argument("--json", type=output_file, help="write scenarios (start, goal, status, length, path) and a summary")
     p.add_argument(
         "--via", choices=("grid", "retina"), default="grid",
         help="plan on the map's own grid (default), or steer a plant with the PDA network through the retina",
@@ -78,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.via == "retina" and args.start is not None and args.goal is not None:
         return _via_retina(args)
     try:
+        if _procedural(args):  # refuse what cannot fit before making the map
+            require_memory(args.size**2, 1, f"planning on a {args.size}×{args.size} map")
+            _phase(args, args.size**2, f"making the {args.size}×{args.size} {args.map} map")
         grid = load(args.map, args.size, args.seed, args.threshold)
         if args.scen is None:
             scenarios, optimal = [(tuple(args.start), tuple(args.goal))], None
@@ -86,15 +101,20 @@ def main(argv: list[str] | None = None) -> int:
         else:
             found = read_scen(args.scen, grid, None if args.map in MAPS else args.map)[: args.limit]
             scenarios, optimal = [(s.start, s.goal) for s in found], [s.optimal for s in found]
+        cells = int(grid.free.sum())
+        require_memory(cells, len(scenarios), f"planning {len(scenarios)} paths on {grid.name!r}")
         t0 = time.perf_counter()
+        _phase(args, cells, f"building the graph of {cells:,} free cells and factorising its diffusion map")
         planner = GridPlanner(grid, leak=args.leak)
         starts, goals = np.array([s for s, _ in scenarios]), np.array([g for _, g in scenarios])
+        _phase(args, cells, f"planning {len(scenarios):,} path{'s' if len(scenarios) > 1 else ''}")
         paths = planner.plan(starts, goals, progress=not args.no_progress and len(scenarios) > 64)
         seconds = time.perf_counter() - t0
     except (ValueError, OSError) as err:
         print(f"pda plan: error: {err}", file=sys.stderr)
         return 2
     if optimal is None:  # one plan: compare with Dijkstra's shortest octile path
+        _phase(args, cells, "the shortest path by Dijkstra's algorithm, for comparison")
         optimal = [float(grid.distances(paths[0].goal)[paths[0].start[1], paths[0].start[0]])]
         optimal = [o if np.isfinite(o) else 0.0 for o in optimal]
     summary = summarise(paths, optimal, seconds) | {"map": args.map, "leak": args.leak}
@@ -127,7 +147,7 @@ def _via_retina(args) -> int:
     import torch
     from matplotlib.figure import Figure
 
-    from pda.checkpoint import load as load_network
+    from pda.checkpoint import load_trained
     from pda.controller import PDAController
     from pda.defaults import default_dtype
     from sensorimotor.navigation import navigate
@@ -135,7 +155,7 @@ def _via_retina(args) -> int:
     try:
         with default_dtype(torch.float64):  # the run in float64; the session's default is left as it was
             grid = load(args.map, args.size, args.seed, args.threshold)
-            net = PDAController.prewired(args.retina) if args.checkpoint is None else load_network(args.checkpoint)
+            net = PDAController.prewired(args.retina) if args.checkpoint is None else load_trained(args.checkpoint)
             t0 = time.perf_counter()
             nav = navigate(grid, tuple(args.start), tuple(args.goal), net, leak=args.leak or 1.0,
                            clearance=args.clearance, progress=not args.no_progress)  # fmt: skip
@@ -163,7 +183,7 @@ def _via_retina(args) -> int:
         fig = Figure(figsize=(7.5, 6.8), layout="constrained")
         ax = fig.subplots()
         nav.plot(ax, f"{grid.name} on the {net.retina.size}×{net.retina.size} retina: {result['status']}")
-        ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+        fig.legend(loc="outside lower center", ncols=3, fontsize=8)  # below the map: it hides none of it
         target = atomic_write(args.out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         print(f"wrote {target}")
     return 0

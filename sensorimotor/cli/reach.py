@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 
 from pda.checkpoint import save_to
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_file, output_folder, within
 from sensorimotor.io import atomic_write_all, dump_json
 from sensorimotor.joint_space import (
     DEFAULT_SAMPLES,
@@ -71,25 +71,9 @@ def shipped_scene() -> Scene:
     return Scene.from_dict(json.loads(text), source=SHIPPED_SCENE)
 
 
-def _count(text: str) -> int:
-    value = int(text)
-    if not 1 <= value <= 10_000:
-        raise argparse.ArgumentTypeError(f"must lie in [1, 10000], got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    value = int(text)
-    if not 0 <= value < 2**31:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 2**31), got {value}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> int:
     """``pda reach [--scene F] [--start θ…] [--goal θ…] [--random N] [--checkpoint F] [--arm A …] --out DIR``."""
-    p = Parser(
-        prog="pda reach", description=__doc__.replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = Parser(prog="pda reach", description=__doc__)
     p.add_argument("--scene", type=Path, help="scene JSON (metres, base frame; default: the shipped scene)")
     p.add_argument(
         "--start", type=float, nargs="+", metavar="θ", help=f"start joint angles, rad (default {DEFAULT_START})"
@@ -100,12 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plant", default="arm", help="arm (the Lagrangian arm, default), mujoco:FILE.xml, mujoco:arm or "
                    "gym:ENV_ID (a MuJoCo model with 3 joints)")  # fmt: skip
     p.add_argument("--joints", help="MuJoCo plants: the joints to keep, comma-separated (default: the actuated ones)")
-    p.add_argument("--random", type=_count, metavar="N", help="run N random solvable scenes instead")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the random scenes and of OMPL (default 0)")
+    p.add_argument("--random", type=within(1, 10_000), metavar="N", help="run N random solvable scenes instead")
+    p.add_argument(
+        "--seed", type=within(0, 2**31 - 1), default=0, help="seed of the random scenes and of OMPL (default 0)"
+    )
     p.add_argument("--checkpoint", type=Path, help="joint-space map (pda train --plant P); default: train one")
     p.add_argument("--arm", choices=ARMS, action="append", help="arm(s) to run (repeatable; default all three)")
-    p.add_argument("--out", type=Path, default=Path("pda-reach"), help="folder for pictures and reach.json")
-    p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument("--out", type=output_folder, default="pda-reach", help="folder for pictures and reach.json")
+    p.add_argument("--json", type=output_file, help="also write the results here")
     p.add_argument("--no-gif", action="store_true", help="skip the animation")
     p.add_argument("--no-progress", action="store_true", help="hide progress bars")
     for f in fields(ReachConfig):
@@ -115,9 +101,6 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.random is not None and (args.scene or args.start or args.goal):
         p.error("--random draws its own scenes, starts and goals: drop --scene, --start and --goal")
-    for option, path in (("--out", args.out), ("--json", args.json)):
-        if path is not None and path.exists() and (path.is_dir() != (option == "--out")):
-            p.error(f"{option} {path} is {'a file' if option == '--out' else 'a folder'}")
     try:
         overrides = {
             f.name: getattr(args, f.name) for f in fields(ReachConfig) if getattr(args, f.name, None) is not None

@@ -7,18 +7,18 @@ import sys
 import time
 from pathlib import Path
 
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.experiments import arm, bioreactor, fig4
 
 FIGURES = {
-    "fig4": "000 Fig. 4: SDS on the point plant with the PDA network",
-    "bioreactor": "002 Figs. 5–6: first-order SDS on the bioreactor with a wrong model",
-    "arm": "002 Figs. 7–8: SDS against computed torque on the 3-joint arm",
+    "fig4": "Fig. 4 of the 1997 paper: SDS on the point plant with the PDA network",
+    "bioreactor": "the chapter's Figs. 5–6: first-order SDS on the bioreactor with a wrong model",
+    "arm": "the chapter's Figs. 7–8: SDS against computed torque on the 3-joint arm",
 }
 
 
 def _common(p: Parser, figure: str) -> None:
-    p.add_argument("--out", type=Path, default=Path(f"pda-{figure}"), help=f"output folder (default: pda-{figure})")
+    p.add_argument("--out", type=output_folder, default=f"pda-{figure}", help=f"output folder (default: pda-{figure})")
     p.add_argument("--json", action="store_true", help="print the summaries as JSON instead of the table")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 

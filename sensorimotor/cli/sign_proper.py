@@ -13,9 +13,8 @@ import json
 import math
 import sys
 from dataclasses import fields, replace
-from pathlib import Path
 
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.plants import Additive, MujocoPlant, PointPlant, RadialRotation, Rotation
 from sensorimotor.plants.arm import NOMINAL, Arm, ArmParams
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
@@ -84,9 +83,20 @@ def build(plant: str, settings: dict[str, float]):
     return PointPlant(*pieces)
 
 
+def _keys_help() -> str:
+    lines = ["the keys of --true and --model, per plant family:"]
+    lines += [f"  {plant:12s} {', '.join(keys)}" for plant, keys in KEYS.items()]
+    lines += [
+        f"  {'mujoco:/gym:':12s} {', '.join(MUJOCO_KEYS)} (factors), payload.BODY (kg at BODY's centre of mass)",
+        "point: alpha rotates the controls by α rad; radial by α(q) = radial · (1 − ‖q‖)₊ rad; bx, by add a drift.",
+        "example: pda sign-proper arm --true M2=40",
+    ]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``pda sign-proper PLANT [--true K=V …] [--model K=V …] [--samples N] [--seed S] [--payload M …] [--out DIR]``."""
-    p = Parser(prog="pda sign-proper", description=__doc__)
+    p = Parser(prog="pda sign-proper", description=__doc__, epilog=_keys_help())
     p.add_argument("plant", type=_plant, help="the plant family: point, bioreactor, arm, mujoco:FILE.xml or gym:ENV_ID")
     p.add_argument(
         "--true", nargs="*", default=[], metavar="K=V", help="parameters of the true plant (default: nominal)"
@@ -94,9 +104,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", nargs="*", default=[], metavar="K=V", help="parameters of the model (default: nominal)")
     p.add_argument("--samples", type=int, default=10_000, help="sampled states (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sampled states (default 0)")
-    p.add_argument("--payload", type=float, nargs="+", metavar="M", help="arm only: sweep the end mass M₂ (000 App. C)")
-    p.add_argument("--out", type=Path, help="write sign_proper.json (and sign_proper_payload.png) here")
+    p.add_argument(
+        "--payload",
+        type=float,
+        nargs="+",
+        metavar="M",
+        help="arm only: sweep the end mass M₂ (the 1997 paper's Appendix C)",
+    )
+    p.add_argument("--out", type=output_folder, help="write sign_proper.json (and sign_proper_payload.png) here")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
     if args.samples < 1:
         p.error(f"--samples must be positive, got {args.samples}")
@@ -115,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             plant = build(args.plant, parse_settings(args.plant, args.true))
             model = build(args.plant, parse_settings(args.plant, args.model))
-            r = sign_properness(plant, model, args.samples, seed=args.seed)
+            r = sign_properness(plant, model, args.samples, seed=args.seed, progress=not args.no_progress)
             result = {"plant": repr(plant), "model": repr(model), **r.to_dict()}
             lines = [f"plant {plant!r} against model {model!r}", r.verdict(), f"largest eigenvalue {r.largest:.4g}"]
             figures = {}

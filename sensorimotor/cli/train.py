@@ -25,7 +25,7 @@ from pda.defaults import default_dtype
 from pda.retina import Retina
 from pda.self_organisation import DENSITIES, SIMILARITIES, SelfOrganisingLayer, sample_positions
 from sensorimotor.babbling import Babbling
-from sensorimotor.cli._parser import Parser
+from sensorimotor.cli._parser import Parser, output_file, output_folder, within
 from sensorimotor.io import dump_json
 from sensorimotor.joint_space import (
     DEFAULT_SAMPLES,
@@ -52,18 +52,7 @@ from sensorimotor.training import (
 JOINT_PLANTS = {"arm": NOMINAL, "arm-perturbed": PERTURBED}
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    value = int(text)
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 2**63), got {value}")
-    return value
+_POSITIVE = within(1, 2**62)
 
 
 def _plant(text: str) -> str:
@@ -93,13 +82,6 @@ def _joints(text: str) -> list[str]:
     return [j.strip() for j in text.split(",") if j.strip()]
 
 
-def _grid(text: str) -> int:
-    value = int(text)
-    if not 8 <= value <= 200:
-        raise argparse.ArgumentTypeError(f"must lie in [8, 200] (an interior beyond the 2-node border), got {value}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> int:
     """``pda train [--samples N] [--seed S] [--out FILE] [--plant P] [--grid R] [--json FILE] [--plot DIR]``."""
     p = Parser(prog="pda train", description=__doc__)
@@ -107,9 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         "--stage", choices=("commands", "geometry"), default="commands",
         help="commands (Hebbian, default) or geometry (self-organise the filters and connections)",
     )  # fmt: skip
-    p.add_argument("--samples", type=_positive_int, help="samples (default 200000 babbling, 320000 images)")
-    p.add_argument("--seed", type=_seed, default=None, help="seed of the babbling generator (default 0)")
-    p.add_argument("--out", type=Path, default=Path("pda-map.pt"), help="checkpoint to write (default pda-map.pt)")
+    p.add_argument("--samples", type=_POSITIVE, help="samples (default 200000 babbling, 320000 images)")
+    p.add_argument("--seed", type=within(0, 2**63 - 1), default=None, help="seed of the babbling generator (default 0)")
+    p.add_argument("--out", type=output_file, default="pda-map.pt", help="checkpoint to write (default pda-map.pt)")
     p.add_argument(
         "--plant",
         type=_plant,
@@ -119,11 +101,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--joints", type=_joints, help="MuJoCo plants: the joints to keep, comma-separated (default: the "
                    "actuated ones)")  # fmt: skip
-    p.add_argument("--grid", type=_grid, default=None, help="retina and grid size R (default 20)")
+    p.add_argument(
+        "--grid",
+        type=within(8, 200),
+        default=None,
+        help="retina and grid size R (default 20; at least 8: an interior beyond the 2-node border)",
+    )
     p.add_argument("--resume", type=Path, help="continue training this checkpoint (same plant and grid)")
     p.add_argument("--geometry", type=Path, help="train the commands on this learnt layer (pda train --stage geometry)")
-    p.add_argument("--batch", type=_positive_int, help="samples per step (default 2048 babbling, 256 images)")
-    p.add_argument("--neurons", type=_positive_int, help="geometry: discretising neurons K (default R²)")
+    p.add_argument("--batch", type=_POSITIVE, help="samples per step (default 2048 babbling, 256 images)")
+    p.add_argument("--neurons", type=_POSITIVE, help="geometry: discretising neurons K (default R²)")
     p.add_argument("--similarity", choices=SIMILARITIES, default="cosine", help="geometry: matching (default cosine)")
     p.add_argument("--density", choices=DENSITIES, default="uniform",
                    help="geometry: where objects appear (uniform, or right: 3x denser in the right half)")  # fmt: skip
@@ -136,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--period", type=float, help="joint maps: seconds each torque is held (default 0.01; MuJoCo: two "
                    "model timesteps)")  # fmt: skip
     p.add_argument("--ridge", type=float, default=0.03, help="arm: ridge of the least-squares fit (default 0.03)")
-    p.add_argument("--json", type=Path, help="write the quality report here")
-    p.add_argument("--plot", type=Path, help="write commands.png and learning_curve.png to this folder")
+    p.add_argument("--json", type=output_file, help="write the quality report here")
+    p.add_argument("--plot", type=output_folder, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
     changed = {"--neurons": args.neurons is not None, "--similarity": args.similarity != "cosine",
@@ -150,11 +137,6 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--geometry brings its own retina and layer: drop --resume and --grid")
     if args.resume is not None and args.seed is not None:
         p.error("--seed cannot be given with --resume: a resumed run continues its stored random stream")
-    for option, path, folder in (("--out", args.out, False), ("--json", args.json, False), ("--plot", args.plot, True)):
-        if path is not None and (path.is_dir() != folder) and path.exists():
-            p.error(
-                f"{option} {path} is {'a file' if folder else 'a folder'}; give {'a folder' if folder else 'a file'}"
-            )
     joint = is_joint_plant(args.plant)
     if args.joints is not None and not (joint and args.plant not in JOINT_PLANTS):
         p.error("--joints selects the joints of a MuJoCo plant (--plant mujoco:FILE.xml or gym:ENV_ID)")
@@ -303,7 +285,7 @@ def _geometry_picture(layer: SelfOrganisingLayer, report: dict):
              f"{100 * g['share_within_1_5']:.1f}% within 1.5 spacings, longest {g['longest']:.2f}; "
              f"topographic error {report['topographic_error']:.4f}")  # fmt: skip
     plot_geometry(ax, layer.graph(), layer.retina, title, layer.widths())
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=8)  # below the map: it hides none of it
 
     def write(tmp: str) -> None:
         fig.savefig(tmp, dpi=110, format="png")

@@ -1,4 +1,4 @@
-"""The 3-joint arm experiment of 002 §3.2 (SPEC §5.3, the chapter's Figs. 7 and 8).
+"""The 3-joint arm experiment of chapter §3.2 (the chapter's Figs. 7 and 8).
 
 Point-to-point motion from ``θ(0) = (0.0332, 0.0125, 1.0529)`` at rest to
 ``θ_d = (0.1044, 1.1156, 0.6828)``, stopped when ``‖(θ − θ_d, θ̇)‖ < 0.05``. Both controllers use
@@ -21,7 +21,7 @@ task, the stopping test and the state space are the same as the Lagrangian arm's
 ``"euler"`` is semi-implicit (the speed first, then the angle with the new speed; damping
 implicit), not the chapter's explicit Euler; with ``"rk4"`` both plants take the same steps.
 
-Reading the gains (SPEC §5.3): ``Λ_p = 2, Λ_a = 8`` (with ``a = s − θ̇`` and ``Λ_p = 8`` the arm
+Reading the gains: ``Λ_p = 2, Λ_a = 8`` (with ``a = s − θ̇`` and ``Λ_p = 8`` the arm
 oscillates for tens of seconds); ``Λ_f = 0.3``; ``λ = 30 /s``, which adds ``0.3 D`` per 10 ms step
 like the chapter's integrator but does not weaken at slow sampling. The chapter's per-step
 convention (``0.3 D`` per control step, whatever its length) is run too, as ``sds_per_step``.
@@ -212,7 +212,7 @@ def plot_arm(results: dict):
             ax, r = axes[i, j], results["runs"][name][sampling][arm]
             theta = np.array(r["theta"])
             for k in range(3):
-                ax.plot(r["t"], theta[:, k], color=colors[k], label=f"θ{k + 1}")
+                ax.plot(r["t"], theta[:, k], color=colors[k], label=f"θ{'₁₂₃'[k]}")
                 ax.axhline(theta_d[k], color=colors[k], ls="--", lw=0.8)
             if name == "sds":
                 other = results["runs"]["sds_per_step"][sampling][arm]
@@ -223,12 +223,12 @@ def plot_arm(results: dict):
                 f"{_LABELS[name]}, {arm}, T = {period * 1000:g} ms\n{r['status']}, error {r['final_angle_error']:.3f}"
             )
             if i == 1:
-                ax.set_xlabel("time, s")
+                ax.set_xlabel("time (s)")
             if j == 0:
-                ax.set_ylabel("joint angle, rad")
+                ax.set_ylabel("joint angle (rad)")
     axes[0, 0].legend(loc="center right")
     fig.suptitle(
-        "3-joint arm, 002 Figs. 7 (SDS, dotted: gain per step) and 8 (computed torque); dashed: θ_d; "
+        "3-joint arm, the chapter's Figs. 7 (SDS, dotted: gain per step) and 8 (computed torque); dashed: θ_d; "
         f"model masses × {p['model_scale']}" + ("; MuJoCo plant" if p.get("plant") == "mujoco" else "")
     )
     return fig
@@ -259,9 +259,9 @@ def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
         rs, zs = links(theta[keep])
         for i, (x, z) in enumerate(zip(rs, zs)):
             ax.plot(x, z, "o-", color=colormaps["viridis"](i / max(len(keep) - 1, 1)), lw=1.5, ms=3)
-        ax.plot(goal_r[0], goal_z[0], "k--", lw=1, label="θ_d")
-        ax.set(title=f"{_LABELS[name]}, {plant}", xlabel="horizontal reach, m", aspect="equal")
-    axes[0].set_ylabel("height, m")
+        ax.plot(goal_r[0], goal_z[0], "k--", lw=1, label="goal pose θ_d")
+        ax.set(title=f"{_LABELS[name]}, {plant}", xlabel="horizontal reach (m)", aspect="equal")
+    axes[0].set_ylabel("height (m)")
     axes[0].legend(loc="lower left")
     fig.suptitle(f"The arm every {every:g} s of its first 2.5 s (dark → light), {sampling} sampling")
     return fig
@@ -281,7 +281,7 @@ def plot_sweep(sweep: dict):
         if status != "reached goal":
             ax.annotate(status, (g, e), textcoords="offset points", xytext=(4, 4), fontsize=8, color="C3")
     ax.loglog(gain, error[-1] * gain[-1] / gain, "k:", label="∝ 1/λ")
-    ax.set(xlabel="λ (1/s)", ylabel="max ‖θ(t) − θ_ideal(t)‖", title="Arm: the error shrinks as the gain grows")
+    ax.set(xlabel="λ (1/s)", ylabel="max ‖θ(t) − θ_ideal(t)‖ (rad)", title="Arm: the error shrinks as the gain grows")
     ax.legend()
     return fig
 

@@ -1,4 +1,4 @@
-"""The bioreactor experiment of 002 §3.1 (SPEC §5.2, the chapter's Figs. 5 and 6).
+"""The bioreactor experiment of chapter §3.1 (the chapter's Figs. 5 and 6).
 
 The reactor starts at rest at ``(0.0737, 0.8760)``, is driven for 50 s towards the stable set point
 ``(0.1287, 0.8688)``, then for 50 s towards ``(0.1737, 0.7978)``, which lies beyond the Hopf point
@@ -10,7 +10,7 @@ The control is held for 0.3 s; the plant is integrated by Euler's method with ``
 A second, batched set of runs sweeps ``λ`` (with a 0.05 s hold, so that large gains stay within
 the sampled integrator's ``λT < 2``) and measures how far the wrong model's trajectory strays from
 the perfect model's, ``max_t ‖c(t) − c_perfect(t)‖``, and how well the speed field is tracked,
-RMS ``‖v(c) − ċ‖`` with ``ċ`` the sensed mean velocity over each control period (SPEC §2: the
+RMS ``‖v(c) − ċ‖`` with ``ċ`` the sensed mean velocity over each control period (the
 ultimate bound shrinks as ``O(1/λ)``).
 """
 
@@ -183,7 +183,7 @@ def plot_bioreactor(results: dict):
     """Figs. 5–6: error percentages (top) and controls against the ideal equilibrium controls (bottom)."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13, 6.5), layout="constrained")
+    fig = Figure(figsize=(14.5, 6.5), layout="constrained")
     axes = fig.subplots(2, 3, sharex=True)
     for j, name in enumerate(RUNS):
         r = results[name]
@@ -192,21 +192,22 @@ def plot_bioreactor(results: dict):
         ax.plot(t, e[:, 0], label="ε₁ (cell mass)")
         ax.plot(t, e[:, 1], label="ε₂ (substrate)")
         ax.axhline(0, color="k", lw=0.5)
-        ax.set(title=_LABELS[name], ylabel="error, %")
+        ax.set(title=_LABELS[name], ylabel="error (% of the set point)")
         ax = axes[1, j]
         u, ideal = np.array(r["u"]), np.array(r["ideal_controls"])
         ax.plot(t, u[:, 0], label="u (flow rate)")
         ax.plot(t, u[:, 1], label="v (feed)")
         ax.plot(t, ideal[:, 0], "k--", lw=1, label="u*, v* (ideal)")
         ax.plot(t, ideal[:, 1], "k--", lw=1)
-        ax.set(xlabel="time, s", ylabel="control")
+        ax.set(xlabel="time (s)", ylabel="control (1/s)")
     for ax in axes.flat:
         ax.axvline(results["parameters"]["phase"], color="grey", lw=0.8, ls=":")
-    axes[0, 0].legend(loc="lower right")
-    axes[1, 0].legend(loc="upper left")
+    for ax in axes[:, -1]:  # right of the last column: the legends hide no curve
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9)
     p = results["parameters"]
     fig.suptitle(
-        f"Bioreactor, 002 Figs. 5–6: γ̂ = {p['gamma_model']:.3f} (γ = {p['gamma']}), λ = {p['gain']}, hold {p['hold']} s"
+        f"Bioreactor, the chapter's Figs. 5–6: γ̂ = {p['gamma_model']:.3f} (γ = {p['gamma']}), λ = {p['gain']}, "
+        f"hold {p['hold']} s"
     )
     return fig
 
@@ -221,8 +222,8 @@ def plot_sweep(results: dict):
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, key, label in (
-        (axes[0], "max_deviation", "max ‖c(t) − c_perfect(t)‖"),
-        (axes[1], "rms_tracking_error", "RMS ‖v(c) − ċ‖"),
+        (axes[0], "max_deviation", "max ‖c(t) − c_perfect(t)‖ (dimensionless)"),
+        (axes[1], "rms_tracking_error", "RMS ‖v(c) − ċ‖ (1/s)"),
     ):
         y = np.array(s[key])
         ax.loglog(gain, y, "o-", label="SDS, approximate model")

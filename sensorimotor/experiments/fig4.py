@@ -1,4 +1,4 @@
-"""Fig. 4 of 000 (SPEC §5.1): SDS on the point plant with the ideal pre-wired 20×20 PDA network.
+"""Fig. 4 of the 1997 paper: SDS on the point plant with the ideal pre-wired 20×20 PDA network.
 
 Three perturbations of ``q̇ = u`` on ``[-1, 1]²``, each run once as a batch of plants:
 
@@ -103,13 +103,12 @@ def _model(config: Fig4Config):
     if config.checkpoint is None:
         net = PDAController.prewired()
     else:
-        from pda.checkpoint import load
+        from pda.checkpoint import load_trained
 
-        net = load(config.checkpoint)
-        if net.control.commands.shape[1] != 2 or net.geometry.graph.dim != 2:
+        net = load_trained(config.checkpoint)
+        if net.control.commands.shape[1] != 2:
             raise ValueError(
-                f"the checkpoint's network has {net.control.commands.shape[1]} controls on a "
-                f"{net.geometry.graph.dim}-D graph; the point plant needs 2 controls on a 2-D graph"
+                f"the checkpoint's network has {net.control.commands.shape[1]} controls; the point plant needs 2"
             )
     return PDAModel(net.double())
 
@@ -266,6 +265,7 @@ def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
         (ax_b, mul, f"(b) multiplicative: α = {math.degrees(pm['alpha']):.0f}°, λ = {pm['lambda']:g}"),
     ):
         _grid(ax)
+        ax.set(xlabel="x (retina grid units)", ylabel="y (retina grid units)")
         _trajectory(ax, panel["uncompensated"], "+", "without compensation", "tab:red")
         _trajectory(ax, panel["compensated"], "D", "with compensation", "tab:blue")
         ax.set_title(title, fontsize=10)
@@ -273,17 +273,18 @@ def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
 
     co = add["compensated"]
     t = co.t[:-1].numpy()
-    ax_f.plot(t, np.abs(heading(co)), "k--", lw=1, label="|angle to the horizontal| (deg)")
+    ax_f.plot(t, np.abs(heading(co)), "k--", lw=1, label="|angle to the horizontal| (left axis)")
     ax_f2 = ax_f.twinx()
-    ax_f2.plot(co.t.numpy(), co.w[:, 0].norm(dim=1).numpy(), "k-", lw=1.2, label="‖w‖")
-    ax_f2.axhline(float(np.linalg.norm(pa["b"])), color="tab:green", ls=":", label="‖b‖ (ideal: w → −b)")
-    ax_f.set(xlabel="time (s)", ylabel="angle (deg)", title="(a′) features of compensation in (a)")
-    ax_f2.set_ylabel("‖w‖")
+    ax_f2.plot(co.t.numpy(), co.w[:, 0].norm(dim=1).numpy(), "k-", lw=1.2, label="‖w‖ (right axis)")
+    ax_f2.axhline(float(np.linalg.norm(pa["b"])), color="tab:green", ls=":", label="‖b‖ (right axis; ideal: w → −b)")
+    ax_f.set(xlabel="time (s)", ylabel="|angle to the horizontal| (deg)", title="(a′) features of compensation in (a)")
+    ax_f2.set_ylabel("‖w‖ (state units/s)")
     ax_f2.set_ylim(0, 1.6 * float(np.linalg.norm(pa["b"])))
     lines = ax_f.get_legend_handles_labels(), ax_f2.get_legend_handles_labels()
     ax_f.legend(lines[0][0] + lines[1][0], lines[0][1] + lines[1][1], fontsize=8, loc="center right")
 
     _grid(ax_c)
+    ax_c.set(xlabel="x (retina grid units)", ylabel="y (retina grid units)")
     theta = np.linspace(0, 2 * np.pi, 200)
     ax_c.plot(10 + 10 * np.cos(theta), 10 + 10 * np.sin(theta), color="0.6", lw=0.8, ls="--")
     pc = results["inhomogeneous"]["params"]
@@ -292,7 +293,7 @@ def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
     _trajectory(ax_c, inh["unperturbed"], "D", "unperturbed", "tab:green")
     _trajectory(ax_c, inh["uncompensated"], "+", "without compensation", "tab:red")
     _trajectory(ax_c, inh["compensated"], "s", "with compensation", "tab:blue")
-    ax_c.plot(*g, "k*", ms=10)
+    ax_c.plot(*g, "k*", ms=10, label="goal")
     ax_c.set_title(f"(c) inhomogeneous α(q) = π/2 (1 − ‖q‖)₊, λ = {pc['lambda']:g}", fontsize=10)
     ax_c.legend(loc="lower right", fontsize=8)
     model = results["config"]["model"]
@@ -318,7 +319,7 @@ def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
     un = runs["inhomogeneous"]["uncompensated"]
     ax.plot((un.q[:, 0].numpy() - start) @ d, deviation(un, start, goal), "k:", lw=1, label="uncompensated")
     ax.axhline(0, color="0.5", lw=0.6)
-    ax.set(xlabel="distance along the straight path", ylabel="deviation (+: left of the path)",
+    ax.set(xlabel="distance along the straight path (state units)", ylabel="deviation (state units, +: left)",
            title="(c) the deviation changes sign as the perturbation fades")  # fmt: skip
     ax.legend(fontsize=8)
     lam = [e["lambda"] for e in results["inhomogeneous"]["lambda_sweep"]]
@@ -327,7 +328,7 @@ def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
     ax2.loglog(lam, over, "o-", label="over-compensation (right of the path)")
     ax2.loglog(lam, left, "s-", label="largest deviation (left of the path)")
     ax2.loglog(lam, left[0] * lam[0] / np.asarray(lam), "k--", lw=0.8, label="∝ 1/λ")
-    ax2.set(xlabel="λ", ylabel="distance (state units)", title="both shrink as λ grows")
+    ax2.set(xlabel="λ (1/s)", ylabel="distance (state units)", title="both shrink as λ grows")
     ax2.legend(fontsize=8)
     return fig
 

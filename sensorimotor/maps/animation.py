@@ -208,9 +208,11 @@ def plot_summary(run: ReplanningRun, path: str | Path, dpi: int = 110) -> Path:
     ax.plot(run.walker[:, 0], run.walker[:, 1], color="white", lw=1.6, label="walker trajectory")
     ax.plot(*run.walker[0], "o", color="white", mec="black", ms=8, label="walker start")
     ax.plot(*run.goal[-1], "*", color="magenta", mec="black", ms=16, label="goal (final)")
-    ax.set(xlim=(-0.5, grid.width - 0.5), ylim=(grid.height - 0.5, -0.5), xlabel="x (column)", ylabel="y (row)")
+    ax.set(xlim=(-0.5, grid.width - 0.5), ylim=(grid.height - 0.5, -0.5), xlabel="x (column, cells)",
+           ylabel="y (row, cells)")  # fmt: skip
     ax.set_title(f"{grid.name}: {run.status} after {run.steps} steps, path {run.path_length:.1f} cells")
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    # below the map, where it hides no cell; grey, so that the white trajectory shows
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncols=2, fontsize=8, facecolor="0.8")
 
     top, bottom = right.subplots(2, 1, sharex=True)
     steps = np.arange(1, run.steps + 1)
@@ -219,8 +221,10 @@ def plot_summary(run: ReplanningRun, path: str | Path, dpi: int = 110) -> Path:
             a.axvspan(t + 0.5, t + 1.5, color="0.85", lw=0)
     top.step(steps, run.sweeps, where="mid", color="tab:blue", label="update (first: cold; stuck sweeps included)")
     top.axhline(run.cold_sweeps, color="tab:red", ls="--", label=f"cold solve of the final problem ({run.cold_sweeps})")
-    top.set(ylabel="spreading sweeps", ylim=(0, None), title=f"tol {run.tol:g}, budget {run.budget} sweeps per call")
-    top.legend(fontsize=7, loc="upper right")
+    headroom = 1.6 * max(int(np.max(run.sweeps, initial=0)), run.cold_sweeps, 1)  # room for the legend above the steps
+    top.set(ylabel="spreading sweeps (count)", ylim=(0, headroom),
+            title=f"tol {run.tol:g}, budget {run.budget} sweeps per call")  # fmt: skip
+    top.legend(fontsize=8, loc="upper right")
     bottom.plot(steps, run.seconds * 1e3, color="tab:green", lw=1)
     bottom.set(
         xlabel="control step (grey: goal unreachable)",

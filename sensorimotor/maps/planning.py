@@ -3,8 +3,8 @@
 The planner is :class:`pda.DiffusionPlanner` on the map's 8-neighbour graph (no corner cutting,
 conductance ``1/ℓ``), solved exactly with one sparse factorisation reused for every scenario.
 A path is the steepest descent of the equilibrium map from start to goal along 8-neighbour moves:
-the papers' method, which cannot get stuck (SPEC §4). With ``leak = 0`` the map is the papers'
-unit source/sink map; with ``leak > 0`` it is the leaky goal field (SPEC §6), whose descent
+the papers' method, which cannot get stuck. With ``leak = 0`` the map is the papers'
+unit source/sink map; with ``leak > 0`` it is the leaky goal field, whose descent
 follows near-shortest paths.
 """
 
@@ -16,11 +16,22 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from pda import DiffusionPlanner, Plan, PlanStatus
+from pda import DiffusionPlanner, Plan, PlanStatus, memory
 from sensorimotor.maps.grid import GridMap, octile_length
 
 #: smallest |φ| at the start that the leaky map's descent trusts; below it the leak is reduced
 UNDERFLOW = 1e-250
+#: measured peak bytes per free cell: the graph with its factorisation, and each map of a batch
+BYTES_PER_CELL, BYTES_PER_CELL_AND_PLAN = 1_600, 80
+#: maps solved at once by :meth:`GridPlanner.plan`
+BATCH = 64
+
+
+def require_memory(cells: int, scenarios: int, what: str) -> None:
+    """Refuse, before any work, planning ``scenarios`` paths on a map of ``cells`` free cells that
+    the available memory cannot hold (:func:`pda.memory.require`)."""
+    nbytes = cells * (BYTES_PER_CELL + BYTES_PER_CELL_AND_PLAN * min(max(scenarios, 1), BATCH))
+    memory.require(nbytes, what, "use a smaller map")
 
 
 @dataclass
@@ -74,6 +85,7 @@ class GridPlanner:
 
     def __init__(self, grid: GridMap, leak: float = 1.0, dtype: torch.dtype = torch.float64):
         self.grid = grid
+        require_memory(int(grid.free.sum()), 1, f"planning on the {grid.width}×{grid.height} map {grid.name!r}")
         self.graph = grid.graph(dtype)
         self.leak = float(leak)
         self._planners: dict[float, DiffusionPlanner] = {}
@@ -98,7 +110,7 @@ class GridPlanner:
             occupancy[rows, torch.as_tensor(self.grid.nodes(cells, name))] = 1.0
         return self.planner(self.leak if leak is None else leak)(source, sink)
 
-    def plan(self, starts, goals, batch: int = 64, progress: bool = False) -> list[GridPath]:
+    def plan(self, starts, goals, batch: int = BATCH, progress: bool = False) -> list[GridPath]:
         """Plan every ``starts[i] → goals[i]`` (cells ``(x, y)``), ``batch`` maps per solve.
 
         A leaky map whose value at the start underflows (``|φ| < 1e-250``: a start very far from

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from torch import Tensor
 
-from pda.plotting import node_flow
+from pda.plotting import arrow_legend_entry, node_flow
 from sensorimotor.maps.grid import GridMap
 
 if TYPE_CHECKING:
@@ -32,7 +32,8 @@ def plot_grid_plan(
     """Draw plan ``row`` of ``plan`` (planned on ``grid.graph()``) with its descent ``path (N, 2)``.
 
     The activity map is the colour (decades of ``|φ|`` for a leaky map), white arrows the flow
-    direction at a subsample of cells, black the obstacles, a circle the start, a star the goal.
+    direction at a subsample of cells, black the obstacles, a circle the start, a star the goal;
+    the legend, which explains each of them, lies below the map.
     """
     import matplotlib as mpl
 
@@ -54,6 +55,8 @@ def plot_grid_plan(
     # image rows grow downwards while the graph's y (= row) grows too: arrows in data coordinates
     ax.quiver(cells[show, 0], cells[show, 1], unit[:, 0], unit[:, 1], color="white", alpha=0.8,
               angles="xy", scale_units="xy", scale=1.25 / stride, width=0.003, pivot="middle")  # fmt: skip
+    arrow_legend_entry(ax, "planned direction (flow)")
+    ax.plot([], [], ls="none", marker="s", ms=9, color="black", label="obstacle")
     if path is not None and len(path):
         ax.plot(path[:, 0], path[:, 1], color="orange", lw=2, label="descent path")
         ax.plot(*path[0], "o", color="red", ms=9, mec="white", label="start")
@@ -61,8 +64,8 @@ def plot_grid_plan(
     ax.plot(*goal, "*", color="gold", ms=15, mec="black", label="goal")
     ax.set_xlim(-0.5, grid.width - 0.5)
     ax.set_ylim(grid.height - 0.5, -0.5)
-    ax.set_xlabel("x (column)")
-    ax.set_ylabel("y (row)")
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    ax.set_xlabel("x (column, cells)")
+    ax.set_ylabel("y (row, cells)")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncols=3, fontsize=8)  # below: it hides no cells
     if title:
         ax.set_title(title)

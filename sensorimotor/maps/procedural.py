@@ -21,7 +21,7 @@ import inspect
 import numpy as np
 from scipy import ndimage
 
-from pda import checks
+from pda import checks, memory
 from sensorimotor.maps.grid import GridMap
 
 __all__ = ["MAPS", "blocks", "keep_largest_component", "make_map", "maze", "random_free_pair", "rooms"]
@@ -230,6 +230,8 @@ def make_map(kind: str, size: int = 32, seed: Seed = 0, **options) -> GridMap:
         ValueError: an unknown kind or option, or parameters the kind refuses.
     """
     checks.choice("map kind", kind, tuple(MAPS))
+    if isinstance(size, int):  # the kinds check the size itself
+        memory.require(16 * size * size, f"a {size}×{size} procedural map", "use a smaller size")  # measured peak
     allowed = [p for p in inspect.signature(MAPS[kind]).parameters if p not in ("width", "height", "seed")]
     for key in options:
         if key not in allowed:

@@ -1,6 +1,6 @@
 """On-line replanning on a grid map: a walker chases a moving goal past a moving obstacle.
 
-SPEC: "For on-line control the map is kept up to date as plant, goal or obstacles move; changes
+"For on-line control the map is kept up to date as plant, goal or obstacles move; changes
 are small between steps, so relaxation from the previous map is fast." A :class:`Scenario` puts
 on a :class:`~sensorimotor.maps.grid.GridMap` a walker (the plant, one cell), a goal patrolling
 back and forth along a track of cells and a square block sliding back and forth along a row or
@@ -9,7 +9,7 @@ column. :func:`run_replanning` runs the control loop; at every step
 1. the goal and the block move (the goal one cell every ``goal_every`` steps, the block one cell
    every ``block_every`` steps). The goal waits while its next cell lies under the block; the
    block is never placed over the walker or the goal: it waits that step and turns back;
-2. the leaky goal field ``(L + κ I) φ = −s_goal`` (SPEC §6) is updated by spreading
+2. the leaky goal field ``(L + κ I) φ = −s_goal`` is updated by spreading
    (Chebyshev-accelerated Jacobi sweeps, :class:`pda.DiffusionPlanner`) warm-started from the
    previous map (the first map is solved cold). The planner's graph holds every free cell of the
    static map, so node indices stay fixed; the block is passed as the blocked set;

@@ -1,6 +1,6 @@
 """Plants: dynamics ``q̇ = f(t, q, u, params)``, state-space bounds, and an exact inverse model.
 
-The point plant (000 §5), the bioreactor (002 §3.1), the 3-joint arm (002 §3.2), and any MuJoCo
+The point plant (1997 paper §5), the bioreactor (chapter §3.1), the 3-joint arm (chapter §3.2), and any MuJoCo
 model (:class:`MujocoPlant`, with the arm shipped as an MJCF file, :data:`ARM_XML`).
 """
 

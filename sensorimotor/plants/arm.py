@@ -1,4 +1,4 @@
-"""The 3-joint robot arm (SPEC §5.3; 002 §3.2, its Fig. 6; 000 Appendix C).
+"""The 3-joint robot arm (chapter §3.2, its Fig. 6; the 1997 paper's Appendix C).
 
 Joints: base rotation ``θ₁`` about the vertical axis, upper-arm elevation ``θ₂`` and forearm
 elevation ``θ₃``, both measured from the horizontal. A point mass ``M₁`` sits at the elbow, ``M₂``
@@ -16,7 +16,7 @@ so the inertia matrix is block diagonal, ``M₁₁ = J + M₁ r₁² + M₂ r₂
 
 with viscous friction opposing motion. The state is ``q = (θ, θ̇)``, so as a first-order plant
 ``q̇ = (θ̇, M⁻¹(u − V − k θ̇))``. The *simplified* inverse dynamics ``φ₀(θ, θ̈) = M(θ) θ̈ + G(θ)``
-(002 §3.2) needs only configuration space; ``V(θ, θ̇) − V(θ, 0) + k θ̇`` is then an additive
+(chapter §3.2) needs only configuration space; ``V(θ, θ̇) − V(θ, 0) + k θ̇`` is then an additive
 perturbation that SDS compensates.
 
 Example:
@@ -41,7 +41,7 @@ from sensorimotor.plants.base import Plant, constant
 
 @dataclass(frozen=True)
 class ArmParams:
-    """Physical constants of the arm (SPEC §5.3; 002 §3.2): numbers, or ``(B,)`` tensors, one per
+    """Physical constants of the arm (chapter §3.2): numbers, or ``(B,)`` tensors, one per
     plant of a batch (:meth:`stack`)."""
 
     J: float = 0.5  # base inertia, kg m²

@@ -1,9 +1,9 @@
-"""The plant interface shared by every plant (SPEC §1).
+"""The plant interface shared by every plant.
 
 A plant is a first-order system ``q̇ = f(t, q, u, params)`` on a box ``[low, high]`` of states.
 Following python-control, dynamics take ``(t, q, u, params)`` and are pure: a plant object only
 holds its default ``params``. Every plant also offers its exact inverse model
-``u = Φ*(q, q̇)`` (the main value of the inverse dynamics, SPEC §1), so SDS can be run with the
+``u = Φ*(q, q̇)`` (the main value of the inverse dynamics), so SDS can be run with the
 analytic model as well as with the PDA network.
 """
 
@@ -108,7 +108,7 @@ class Plant(ABC):
 
     def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None) -> Tensor:
         """One integration step of length ``dt`` with ``u (B, m)`` held (zero-order hold):
-        classical Runge–Kutta (``"rk4"``, or None) or forward Euler (``"euler"``, the chapter's 002 §3)."""
+        classical Runge–Kutta (``"rk4"``, or None) or forward Euler (``"euler"``, the chapter's chapter §3)."""
         f = self.dynamics
         k1 = f(t, q, u, params)
         if method == "euler":

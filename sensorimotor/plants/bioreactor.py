@@ -1,4 +1,4 @@
-"""The bioreactor (SPEC §5.2; 002 §3.1, its Figs. 4–6): a continuous-flow stirred-tank reactor.
+"""The bioreactor (chapter §3.1, its Figs. 4–6): a continuous-flow stirred-tank reactor.
 
 Cell mass ``c₁`` and substrate conversion ``c₂`` (dimensionless), controls ``u`` (flow rate) and
 ``v`` (the feed that raises the substrate concentration)::
@@ -9,7 +9,7 @@ Cell mass ``c₁`` and substrate conversion ``c₂`` (dimensionless), controls `
 With ``v = 0`` this is Ungar's benchmark. As a control-affine plant ``ċ = b(c) + A(c) (u, v)``
 with ``A(c) = [[−c₁, −c₁], [−c₂, S − c₂]]``, ``det A = −S c₁``: invertible wherever there are
 cells, so the inverse model is exact there. ``γ`` enters only ``b``: a model with a wrong ``γ̂`` is
-an *additive* perturbation of the inverse dynamics (002 §3.1), which SDS compensates.
+an *additive* perturbation of the inverse dynamics (chapter §3.1), which SDS compensates.
 
 Equilibria: with ``g(c₂) = (1 − c₂) e^{c₂/γ}``, a state with cells is at rest iff ``u + v = g(c₂)``
 and ``c₁ = (c₂ g − S v)(1 + β − c₂) / (g (1 + β))``. Along this branch (for fixed ``v``) the
@@ -38,7 +38,7 @@ from sensorimotor.plants.base import Plant, constant
 
 @dataclass(frozen=True)
 class BioreactorParams:
-    """The constants of 002 eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``;
+    """The constants of the chapter's eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``;
     numbers, or ``(B,)`` tensors, one per plant of a batch."""
 
     beta: float = 0.02
@@ -116,7 +116,7 @@ class Bioreactor(Plant):
 
     def branch(self, c2: Tensor, v: float = 0.0, params: BioreactorParams | None = None) -> tuple[Tensor, Tensor]:
         """The equilibria with cells at substrate conversions ``c2 (N,)`` for feed ``v``: states
-        ``(N, 2)`` and flow rates ``u (N,)`` (002 §3.1; see the module docstring); shared constants only."""
+        ``(N, 2)`` and flow rates ``u (N,)`` (chapter §3.1; see the module docstring); shared constants only."""
         p = self._scalar(params)
         g = (1 - c2) * torch.exp(c2 / p.gamma)
         c1 = (c2 * g - p.S * v) * (1 + p.beta - c2) / (g * (1 + p.beta))

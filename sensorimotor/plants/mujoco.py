@@ -15,7 +15,7 @@ sign-properness and joint-space babbling use it unchanged.
   fixed, ``biastype`` none or affine), ``Rᵀ (gain · u + bias) = qfrc_inverse``, exactly where the
   model is fully actuated, in the least-squares sense otherwise;
 * :meth:`~MujocoPlant.simplified_inverse` is the same at zero speed, ``φ₀(q, q̈) = M(q) q̈ + G(q)``
-  (002 §3.2): only the configuration matters;
+  (chapter §3.2): only the configuration matters;
 * :meth:`~MujocoPlant.control_matrix` is ``∂q̈/∂u = M⁻¹ Rᵀ diag(gain) (B, n, m)``.
 
 The state space is each joint's ``range`` (also when the model does not enforce it,

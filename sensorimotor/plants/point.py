@@ -1,4 +1,4 @@
-"""The 2-D point plant ``q̇ = u`` on ``[-1, 1]²`` and its perturbations (SPEC §5.1; 000 §5.3–5.5).
+"""The 2-D point plant ``q̇ = u`` on ``[-1, 1]²`` and its perturbations (1997 paper §5.3–5.5).
 
 Perturbations are composable pieces, applied to the control in the order given::
 
@@ -97,7 +97,7 @@ class Rotation(_PerPlant):
 class RadialRotation(_PerPlant):
     """``v ↦ F(α(q)) v`` with ``α(q) = peak · (1 − ‖q − centre‖ / radius)`` where positive, else 0.
 
-    The defaults are 000 eq. (21): strongest (``π/2``, semi-sign-proper) at the centre, zero
+    The defaults are the 1997 paper's eq. (21): strongest (``π/2``, semi-sign-proper) at the centre, zero
     outside the unit circle, not differentiable on it. ``peak`` may be ``(B,)``, one per plant
     (0: unperturbed).
     """

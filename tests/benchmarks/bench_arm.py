@@ -1,6 +1,6 @@
 """Batched SDS on the 3-joint arm against a plain per-arm loop, in the same process.
 
-Both run the chapter's controller (002 §3.2): the differencing SDS, ``λ = 30 /s``, ``Λ_f = 0.3``,
+Both run the chapter's controller (chapter §3.2): the differencing SDS, ``λ = 30 /s``, ``Λ_f = 0.3``,
 around the 10 %-light simplified inverse dynamics, on perturbed arms from random starts, Euler at
 10 ms, control every 10 ms, for 2 s. The library advances all ``B`` arms in one ``simulate`` call;
 the baseline is the same controller written as a plain numpy loop, one arm at a time (what one
@@ -31,7 +31,7 @@ PERIOD, DURATION = 0.01, 2.0
 
 
 def numpy_arm(p):
-    """``M(θ)``, ``V(θ, θ̇)`` and ``G(θ)`` of the arm with constants ``p``, in numpy (SPEC §5.3)."""
+    """``M(θ)``, ``V(θ, θ̇)`` and ``G(θ)`` of the arm with constants ``p``, in numpy ."""
 
     def inertia(th):
         c2, c3 = math.cos(th[1]), math.cos(th[2])
