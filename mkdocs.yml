@@ -15,6 +15,7 @@ nav:
   - Reaching among obstacles: reach.md
   - MuJoCo plants: mujoco.md
   - Reliability: reliability.md
+  - Developing: develop.md
   - API reference: api.md
 plugins:
   - search

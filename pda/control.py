@@ -45,6 +45,12 @@ class ControlLayer(nn.Module):
             running mean then replaces a command with the first sample that fires it).
 
     Buffers: ``commands (E, m)``, ``weight (E,)``.
+
+    Example:
+        >>> import torch
+        >>> layer = ControlLayer(torch.tensor([[1.0, 0.0], [0.0, 2.0]]))
+        >>> layer(torch.tensor([[0.5, 1.0]]))  # u = 0.5 c_0 + 1.0 c_1
+        tensor([[0.5000, 2.0000]])
     """
 
     commands: Tensor

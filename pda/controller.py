@@ -37,6 +37,15 @@ class PDAController(nn.Module):
         planner: the diffusion planner on ``geometry.graph``.
         interneurons: the interneuron layer on ``geometry.graph``.
         control: the control layer, one command per interneuron.
+
+    Example:
+        The pre-wired network of the point plant ``q̇ = u`` maps a direction to a command equal to
+        it in the interior, ``Φ(q, v) ≈ v``:
+
+        >>> import torch
+        >>> net = PDAController.prewired(10)
+        >>> net.direction_command(torch.tensor([[0.1, -0.2]]), torch.tensor([[1.0, 0.0]]))
+        tensor([[1.0000, 0.0000]])
     """
 
     def __init__(

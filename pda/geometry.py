@@ -36,6 +36,18 @@ class GeometryLayer(nn.Module):
     Args:
         filters: ``(K, P)`` non-negative filter weights, one row per neuron (dense or sparse COO).
         graph: the lateral connections between the ``K`` neurons (positions in state space).
+
+    Example:
+        The pre-wired layer has one filter per pixel: an obstacle on pixel (row 2, column 7) of a
+        10×10 retina blocks node 27.
+
+        >>> import torch
+        >>> from pda import Retina
+        >>> layer = GeometryLayer.prewired(Retina(10))
+        >>> image = torch.zeros(1, 10, 10)
+        >>> image[0, 2, 7] = 1.0
+        >>> layer.blocked(image).nonzero().tolist(), layer.num_nodes
+        ([[0, 27]], 100)
     """
 
     filters: Tensor

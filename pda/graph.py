@@ -30,6 +30,14 @@ class LateralGraph(nn.Module):
     Buffers (move with ``.to()``): ``positions (K, d)``, ``edges (E, 2)`` with
     ``E = 2U``, ``conductance (E,)``, and ``out_edges (K, D)``, the edges leaving each node
     (padded with the index ``E``; not saved in the state dict).
+
+    Example:
+        >>> import torch
+        >>> g = LateralGraph(torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), torch.tensor([[0, 1], [1, 2]]))
+        >>> g.num_nodes, g.num_edges, g.edges.tolist()  # each connection in both directions
+        (3, 4, [[0, 1], [1, 2], [1, 0], [2, 1]])
+        >>> LateralGraph.image_grid(3).num_edges  # 3×3, 8 neighbours: (12 axis + 8 diagonal pairs) · 2
+        40
     """
 
     positions: Tensor

@@ -34,6 +34,18 @@ class Interneurons(nn.Module):
     Buffers: ``readout_matrix (K, d, d)``, the per-node ``B_a`` (a pseudo-inverse where a node's
     connections do not span the space); ``directions (E, d)`` and ``inverse_lengths (E,)`` of the
     connections (derived from the graph, not saved).
+
+    Example:
+        On a chain of three nodes with the plant on the middle one, the direction ``(1, 0)`` fires
+        the interneuron of the connection 1 → 2 alone, and the readout gives the direction back.
+
+        >>> import torch
+        >>> from pda import LateralGraph
+        >>> chain = LateralGraph(torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), torch.tensor([[0, 1], [1, 2]]))
+        >>> cells = Interneurons(chain)
+        >>> firing = cells.from_direction(torch.tensor([[1.0, 0.0]]), gate=torch.tensor([[0.0, 1.0, 0.0]]))
+        >>> firing, cells.readout(firing)
+        (tensor([[0., 1., 0., 0.]]), tensor([[1., 0.]]))
     """
 
     readout_matrix: Tensor

@@ -213,6 +213,20 @@ class DiffusionPlanner(nn.Module):
         cache_size: how many blocked sets keep their factorisation.
         leak: ``κ >= 0``; above zero the planner solves the leaky map ``(L + κ) φ = −s_goal``
             (see the module docstring).
+
+    Example:
+        A chain of three nodes, the plant on the first and the goal on the last: the unit of flow
+        runs along both connections, so the map falls by one per connection and the descent
+        reaches the goal.
+
+        >>> import torch
+        >>> from pda import LateralGraph
+        >>> chain = LateralGraph(torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), torch.tensor([[0, 1], [1, 2]]))
+        >>> plan = DiffusionPlanner(chain)(torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([[0.0, 0.0, 1.0]]))
+        >>> plan.potential.tolist(), plan.flow.tolist(), plan.status_names()
+        ([[0.0, -1.0, -2.0]], [[1.0, 1.0, -1.0, -1.0]], ['ok'])
+        >>> plan.descend(torch.tensor([0])).tolist()
+        [[0, 1, 2]]
     """
 
     METHODS = ("direct", "spreading")

@@ -85,7 +85,6 @@ def test_an_unreachable_goal_is_a_status_not_an_error(tmp_path):
         (["--start", "40", "3", "--goal", "9", "0"], "outside the 32x32 map"),
         (["--scen", str(MOVINGAI / "LayeredMAPF/maze-32-32-2-random-1.scen")], "maze-32-32-2.map"),
         (["--start", "21", "14"], "give --start X Y and --goal X Y"),
-        (["--start", "21", "14", "--goal", "9", "0", "--via", "moon"], "invalid choice"),
         (["--start", "21", "14", "--goal", "9", "0", "--leak", "-1"], "--leak"),
     ],
 )
@@ -103,24 +102,29 @@ def test_a_malformed_map_names_the_line(tmp_path, capsys):
     assert "bad.map:6:" in capsys.readouterr().err
 
 
-def test_via_retina_steers_a_plant_and_draws_it(tmp_path, capsys):
+def test_navigate_steers_a_plant_and_draws_it(tmp_path, capsys):
     image = np.full((20, 20), 255, np.uint8)
     image[9:11, 3:17] = 0  # a wall between start and goal
     cv2.imwrite(str(tmp_path / "wall.png"), image)
     out = tmp_path / "r"
-    argv = ["plan", "--map", str(tmp_path / "wall.png"), "--start", "10", "2", "--goal", "10", "17", "--via", "retina"]
+    argv = ["navigate", "--map", str(tmp_path / "wall.png"), "--start", "10", "2", "--goal", "10", "17"]
     assert main([*argv, "--out", str(out), "--json", str(tmp_path / "r.json"), "--no-progress"]) == 0
-    row = json.loads((tmp_path / "r.json").read_text())["scenarios"][0]
-    assert row["status"] == "reached" and row["revisits"] == 0
+    row = json.loads((tmp_path / "r.json").read_text())["run"]
+    assert row["status"] == "reached goal" and row["revisits"] == 0  # the run's own status word
     assert row["length"] < 1.5 * row["optimal"]
-    assert cv2.imread(str(out / "plan.png")) is not None
+    assert cv2.imread(str(out / "navigate.png")) is not None
 
 
-def test_via_retina_leaves_the_default_dtype_as_it_found_it(tmp_path):
+def test_plan_points_via_retina_at_pda_navigate(capsys):
+    assert main(["plan", "--map", "maze", "--start", "1", "1", "--goal", "5", "1", "--via", "retina"]) == 2
+    assert "pda navigate" in capsys.readouterr().err
+
+
+def test_navigate_leaves_the_default_dtype_as_it_found_it(tmp_path):
     """Issue 13, bug 4: the run is in float64, the session's float32 default survives it, also an error."""
     image = np.full((20, 20), 255, np.uint8)
     cv2.imwrite(str(tmp_path / "open.png"), image)
-    argv = ["plan", "--map", str(tmp_path / "open.png"), "--start", "3", "3", "--goal", "15", "15", "--via", "retina",
+    argv = ["navigate", "--map", str(tmp_path / "open.png"), "--start", "3", "3", "--goal", "15", "15",
             "--no-progress"]  # fmt: skip
     with default_dtype(torch.float32):
         assert main(argv) == 0

@@ -141,7 +141,7 @@ def wall_map():
 
 
 def test_navigation_picture():
-    """As ``pda plan --via retina --out DIR`` draws it."""
+    """As ``pda navigate --out DIR`` draws it."""
     from sensorimotor.navigation import navigate
 
     nav = navigate(wall_map(), (10, 2), (10, 17))

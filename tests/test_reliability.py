@@ -157,9 +157,9 @@ def test_checkpoints_say_what_they_hold(geometry_only, tmp_path):
     [
         ["demo", "--size", "8", "--max-steps", "3"],
         ["reproduce", "fig4"],
-        ["plan", "--map", "maze", "--size", "16", "--via", "retina", "--start", "1", "1", "--goal", "5", "1"],
+        ["navigate", "--map", "maze", "--size", "16", "--start", "1", "1", "--goal", "5", "1"],
     ],
-    ids=["demo", "reproduce-fig4", "plan-via-retina"],
+    ids=["demo", "reproduce-fig4", "navigate"],
 )
 def test_a_geometry_only_checkpoint_is_refused_naming_the_next_step(command, geometry_only, tmp_path, capsys):
     out = tmp_path / "out"
@@ -253,7 +253,7 @@ def test_a_file_for_a_folder_and_a_folder_for_a_file_are_refused_before_any_work
     ("args", "what"),
     [
         (["plan", "--map", "rooms", "--size", "100000", "--start", "1", "1", "--goal", "5", "1"], "100000×100000 map"),
-        (["plan", "--map", "maze", "--via", "retina", "--retina", "500", "--start", "1", "1", "--goal", "5", "1"],
+        (["navigate", "--map", "maze", "--retina", "500", "--start", "1", "1", "--goal", "5", "1"],
          "500×500 retina's dense filters"),
         (["train", "--stage", "geometry", "--neurons", "100000"], "100,000 neurons"),
         (["demo", "--size", "2000"], "2000×2000 retina"),
@@ -325,7 +325,8 @@ def test_version(capsys):
 
 
 def test_help_texts_are_plain_and_name_the_papers(capsys):
-    texts = []
+    assert main(["--help"]) == 0
+    texts = [capsys.readouterr().out]
     for name in COMMANDS:
         assert main([name, "--help"]) == 0
         texts.append(capsys.readouterr().out)

@@ -7,11 +7,12 @@ from importlib.metadata import version
 
 from tqdm import tqdm
 
-from sensorimotor.cli import demo, goals, plan, reach, reproduce, sign_proper, train
+from sensorimotor.cli import demo, goals, navigate, plan, reach, reproduce, sign_proper, train
 
 COMMANDS = {
     "demo": demo,
     "plan": plan,
+    "navigate": navigate,
     "train": train,
     "reach": reach,
     "goals": goals,
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: pda <command> [options]   (pda <command> --help: its options; pda --version)\n\ncommands:")
         for name, module in COMMANDS.items():
-            print(f"  {name:12s} {module.__doc__.strip().splitlines()[0]}")
+            print(f"  {name:12s} {module.__doc__.strip().splitlines()[0].replace('``', '')}")
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:

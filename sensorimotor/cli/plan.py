@@ -1,4 +1,7 @@
-"""Plan paths on an obstacle map: one start and goal (a picture), or every scenario of a .scen file."""
+"""Plan paths on an obstacle map's own grid: one start and goal (a picture), or every scenario of a .scen file.
+
+``pda navigate`` steers a plant through the map with the PDA network instead.
+"""
 
 from __future__ import annotations
 
@@ -22,6 +25,14 @@ LARGE = 250_000
 def _phase(args, cells: int, text: str) -> None:
     if not args.no_progress and cells > LARGE:
         print(f"pda plan: {text}", file=sys.stderr, flush=True)
+
+
+def add_map_options(p: Parser) -> None:
+    """The options that name a map: ``--map`` and, for procedural maps and images, their settings."""
+    p.add_argument("--map", required=True, help="a Moving AI .map, an image (dark = obstacle) or rooms|maze|blocks")
+    p.add_argument("--size", type=int, default=64, help="size of a procedural map (default 64)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a procedural map (default 0)")
+    p.add_argument("--threshold", type=int, default=128, help="images: gray value >= this is free (default 128)")
 
 
 def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
@@ -52,33 +63,18 @@ def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -
 def main(argv: list[str] | None = None) -> int:
     """``pda plan --map FILE (--start X Y --goal X Y | --scen FILE [--limit N]) [--out DIR] [--json FILE]``."""
     p = Parser(prog="pda plan", description=__doc__)
-    p.add_argument("--map", required=True, help="a Moving AI .map, an image (dark = obstacle) or rooms|maze|blocks")
+    add_map_options(p)
     p.add_argument("--start", type=int, nargs=2, metavar=("X", "Y"), help="start cell (x = column, y = row)")
     p.add_argument("--goal", type=int, nargs=2, metavar=("X", "Y"), help="goal cell (x = column, y = row)")
     p.add_argument("--scen", type=Path, help="a Moving AI .scen file: plan every scenario on the map's grid")
     p.add_argument("--limit", type=int, help="only the first N scenarios")
     p.add_argument("--leak", type=float, default=1.0, help="κ of the leaky map (default 1; 0: the papers' unit map)")
-    p.add_argument("--size", type=int, default=64, help="size of a procedural map (default 64)")
-    p.add_argument("--seed", type=int, default=0, help="seed of a procedural map (default 0)")
-    p.add_argument("--threshold", type=int, default=128, help="images: gray value >= this is free (default 128)")
     p.add_argument("--out", type=output_folder, help="folder for plan.png (the plan, or the worst scenario)")
     p.add_argument("--json", type=output_file, help="write scenarios (start, goal, status, length, path) and a summary")
-    p.add_argument(
-        "--via", choices=("grid", "retina"), default="grid",
-        help="plan on the map's own grid (default), or steer a plant with the PDA network through the retina",
-    )  # fmt: skip
-    p.add_argument("--checkpoint", type=Path, help="--via retina: a trained network (pda train)")
-    p.add_argument("--clearance", type=int, default=1, help="--via retina: margin around obstacles in pixels (1)")
-    p.add_argument("--retina", type=int, default=20, help="--via retina: size R of the pre-wired network (20)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    if argv and any(a == "--via" or a.startswith("--via=") for a in argv):
+        p.error("--via retina is now its own command: pda navigate (the same map, start, goal and retina options)")
     args = p.parse_args(argv)
-    if args.via == "retina":
-        if args.scen is not None:
-            p.error("--scen plans on the map's own grid; --via retina steers one plant (give --start and --goal)")
-        if args.clearance < 0 or args.retina < 4:
-            p.error("--clearance must be >= 0 and --retina at least 4")
-    elif args.checkpoint is not None:
-        p.error("--checkpoint needs --via retina")
     if args.scen is None and (args.start is None or args.goal is None):
         p.error("give --start X Y and --goal X Y, or --scen FILE")
     if args.scen is not None and (args.start is not None or args.goal is not None):
@@ -87,8 +83,6 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--limit needs --scen and a positive number")
     if not 0 <= args.leak < float("inf") or args.size < 8:
         p.error("--leak must be a finite number >= 0 and --size at least 8")
-    if args.via == "retina" and args.start is not None and args.goal is not None:
-        return _via_retina(args)
     try:
         if _procedural(args):  # refuse what cannot fit before making the map
             require_memory(args.size**2, 1, f"planning on a {args.size}×{args.size} map")
@@ -139,51 +133,4 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {_picture(args.out, grid, planner, worst, title)}")
     if args.json is not None:
         print(f"wrote {args.json}")
-    return 0
-
-
-def _via_retina(args) -> int:
-    """``--via retina``: steer a point plant with the PDA network, print and draw the run."""
-    import torch
-    from matplotlib.figure import Figure
-
-    from pda.checkpoint import load_trained
-    from pda.controller import PDAController
-    from pda.defaults import default_dtype
-    from sensorimotor.navigation import navigate
-
-    try:
-        with default_dtype(torch.float64):  # the run in float64; the session's default is left as it was
-            grid = load(args.map, args.size, args.seed, args.threshold)
-            net = PDAController.prewired(args.retina) if args.checkpoint is None else load_trained(args.checkpoint)
-            t0 = time.perf_counter()
-            nav = navigate(grid, tuple(args.start), tuple(args.goal), net, leak=args.leak or 1.0,
-                           clearance=args.clearance, progress=not args.no_progress)  # fmt: skip
-            seconds = time.perf_counter() - t0
-    except (ValueError, OSError) as err:
-        print(f"pda plan: error: {err}", file=sys.stderr)
-        return 2
-    result = nav.summary()
-    shortest = float(grid.distances(nav.goal)[nav.start[1], nav.start[0]])
-    result["status"] = "reached" if result["status"] == "reached goal" else result["status"]
-    result["optimal"] = shortest if np.isfinite(shortest) else None
-    ratio = f", shortest grid path {shortest:.3f}" if np.isfinite(shortest) else ""
-    if result["status"] == "unreachable" and np.isfinite(shortest):
-        print(f"note: the map's doors close on the {net.retina.size}x{net.retina.size} retina with clearance "
-              f"{args.clearance}; try a larger --retina or --clearance 0")  # fmt: skip
-    print(
-        f"{result['status']}: trajectory {result['length']:.3f} cells in {result['seconds']:.2f} s of plant time, "
-        f"{result['nodes_visited']} retina nodes, {result['revisits']} revisited{ratio}; {seconds:.1f} s"
-    )
-    if args.json is not None:
-        summary = {"map": args.map, "via": "retina", "leak": args.leak or 1.0, "seconds": seconds}
-        write_json(args.json, {"scenarios": [result], "summary": summary})
-        print(f"wrote {args.json}")
-    if args.out is not None:
-        fig = Figure(figsize=(7.5, 6.8), layout="constrained")
-        ax = fig.subplots()
-        nav.plot(ax, f"{grid.name} on the {net.retina.size}×{net.retina.size} retina: {result['status']}")
-        fig.legend(loc="outside lower center", ncols=3, fontsize=8)  # below the map: it hides none of it
-        target = atomic_write(args.out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-        print(f"wrote {target}")
     return 0
