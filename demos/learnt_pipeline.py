@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> dict:
     wall = np.ones((20, 20), bool)
     wall[10, 5:15] = False
     fig, axes = plt.subplots(1, 3, figsize=(17, 5.8), layout="constrained")
-    plot_geometry(axes[0], layer.graph(), layer.retina, "the self-organised layer", layer.widths())
+    plot_geometry(axes[0], layer.graph(), layer.retina, "the self-organised layer", widths=layer.widths())
     summary = {}
     for (name, net), colour in zip(nets.items(), ("tab:blue", "tab:red")):
         run = fig4c(net)

@@ -46,7 +46,9 @@ def main(argv: list[str] | None = None) -> dict:
         [path] = planner.plan([starts[worst]], [goals[worst]])
         plan = planner.solve([starts[worst]], [goals[worst]])
         name = "unit map (the papers')" if leak == 0 else f"leaky map, κ = {leak:g}"
-        plot_grid_plan(ax, grid, plan, 0, path.path, f"{name}: length {path.length:.1f}, optimal {optimal[worst]:.1f}")
+        plot_grid_plan(
+            ax, grid, plan, 0, path=path.path, title=f"{name}: length {path.length:.1f}, optimal {optimal[worst]:.1f}"
+        )
     bins = np.linspace(1, max(r.max() for r in ratios.values()), 40)
     for leak, r in ratios.items():
         label = f"{'unit' if leak == 0 else 'leaky'} map: mean {r.mean():.3f}, worst {r.max():.2f}"

@@ -74,7 +74,9 @@ def picture(layers: dict, metrics: dict, retina: Retina):
     """Both layers and the centres per column band."""
     fig, axes = plt.subplots(1, 3, figsize=(17, 6.2), layout="constrained", width_ratios=[1, 1, 0.75])
     for ax, (density, layer) in zip(axes, layers.items()):
-        plot_geometry(ax, layer.graph(), retina, layer_title(DENSITIES[density], metrics[density]), layer.widths())
+        plot_geometry(
+            ax, layer.graph(), retina, layer_title(DENSITIES[density], metrics[density]), widths=layer.widths()
+        )
     axes[0].legend(loc="lower left", fontsize=7, framealpha=0.9)
     edges = np.linspace(retina.low, retina.high, BANDS + 1)
     width = (edges[1] - edges[0]) / 2.4
@@ -95,7 +97,7 @@ def single(layer: SelfOrganisingLayer, m: dict, retina: Retina):
     """The uniform layer alone."""
     fig, ax = plt.subplots(figsize=(6.5, 6.8), layout="constrained")
     title = f"self-organised layer, {layer.num_neurons} filters"
-    plot_geometry(ax, layer.graph(), retina, layer_title(title, m), layer.widths())
+    plot_geometry(ax, layer.graph(), retina, layer_title(title, m), widths=layer.widths())
     ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
     return fig
 

@@ -43,6 +43,7 @@ class LateralGraph(nn.Module):
     positions: Tensor
     edges: Tensor
     conductance: Tensor
+    out_edges: Tensor
 
     def __init__(self, positions: Tensor, pairs: Tensor, conductance: Tensor | None = None):
         super().__init__()

@@ -179,7 +179,7 @@ def descend(
         here = phi[rows[:, 0], node]
         drop = here[:, None] - phi.gather(1, heads)
         best = torch.where(valid, drop / length.clamp_min(torch.finfo(phi.dtype).tiny), -torch.inf).argmax(1, True)
-        limit = 1e-9 * here.abs() if relative else tol
+        limit = 1e-9 * here.abs() if tol is None else tol  # tol is None exactly when relative
         walking &= valid.gather(1, best)[:, 0] & (drop.gather(1, best)[:, 0] > limit)
         if not bool(walking.any()):
             break
@@ -280,7 +280,7 @@ class DiffusionPlanner(nn.Module):
     def factor(self, blocked: Tensor) -> _Factor:
         """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
         g = self.graph
-        key = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype)
+        key: tuple = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype)
         key += (g.positions.device, g.state())  # new conductances or edges (load_state_dict): a new key
         if key in self._cache:
             self._cache.move_to_end(key)
@@ -442,6 +442,7 @@ class DiffusionPlanner(nn.Module):
         done = torch.zeros(b, dtype=torch.long, device=rhs.device), torch.ones(b, dtype=torch.bool, device=rhs.device)
         if f.inverse is not None:
             return rhs @ f.inverse, *done  # A⁻¹ is symmetric
+        assert f.cholesky is not None  # a direct factor holds A⁻¹ or its Cholesky factor
         columns = rhs.detach().T.to(torch.float64).contiguous()  # (K, B)
         solved = torch.zeros_like(columns)
         f.cholesky.solve(columns, solved)
@@ -459,6 +460,8 @@ class DiffusionPlanner(nn.Module):
         one sparse product with the free conductances. Returns the (ungrounded) map ``(B, K)``,
         the sweeps per plan ``(B,)`` and whether each plan converged ``(B,)``.
         """
+        assert f.degree is not None and f.adjacency is not None  # a spreading factor holds both
+        adjacency = f.adjacency
         b = rhs.shape[0]
         s = rhs.T  # (K, B): the sparse product wants nodes first
         connected = f.degree.to(rhs.dtype)  # (K, 1) free conductance per node
@@ -467,7 +470,7 @@ class DiffusionPlanner(nn.Module):
         rho2 = float((connected / degree.clamp_min(torch.finfo(rhs.dtype).tiny)).max()) ** 2 if self.leak else 0.0
 
         def residual(phi: Tensor) -> Tensor:  # s + W φ − (D + κ) φ
-            return s + f.adjacency @ phi - degree * phi
+            return s + adjacency @ phi - degree * phi
 
         def error(phi: Tensor) -> Tensor:  # (B,) max |r|; with a leak, inf while activity has not reached a node
             r = residual(phi).abs()

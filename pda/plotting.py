@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from torch import Tensor
@@ -12,6 +12,7 @@ from pda.graph import LateralGraph
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 def arrow_legend_entry(ax: Axes, label: str = "planned direction (net flow at each node)") -> None:
@@ -31,6 +32,7 @@ def plot_plan(
     graph: LateralGraph,
     potential: Tensor,
     flow: Tensor,
+    *,
     blocked: Tensor | None = None,
     path: np.ndarray | None = None,
     trajectory: np.ndarray | None = None,
@@ -60,21 +62,21 @@ def plot_plan(
     """
     pos = graph.positions.detach().cpu().double().numpy()
     phi = potential.detach().cpu().double().numpy()
-    blocked = np.zeros(len(pos), bool) if blocked is None else blocked.detach().cpu().numpy()
-    solid = blocked if solid is None else solid.detach().cpu().numpy()
+    shut = np.zeros(len(pos), bool) if blocked is None else blocked.detach().cpu().numpy()
+    wall = shut if solid is None else solid.detach().cpu().numpy()
     spacing = float(graph.lengths().min())
-    free = ~blocked
+    free = ~shut
     low, high = np.percentile(phi[free], [2, 98])
-    size = (72 * spacing * ax.figure.get_figwidth() / 2.6) ** 2 / 2.0
+    size = (72 * spacing * cast("Figure", ax.figure).get_figwidth() / 2.6) ** 2 / 2.0  # drawn on a Figure
     art = ax.scatter(
         pos[free, 0], pos[free, 1], c=phi[free], s=size, marker="s", cmap="viridis", vmin=low, vmax=high, linewidths=0
     )
-    margin = blocked & ~solid
+    margin = shut & ~wall
     # the cells are drawn as large squares; their legend entries are small squares (stand-in lines)
     if margin.any():
         ax.scatter(pos[margin, 0], pos[margin, 1], c="0.45", s=size, marker="s", linewidths=0)
         ax.plot([], [], ls="none", marker="s", ms=9, color="0.45", label="clearance")
-    ax.scatter(pos[solid, 0], pos[solid, 1], c="black", s=size, marker="s", linewidths=0)
+    ax.scatter(pos[wall, 0], pos[wall, 1], c="black", s=size, marker="s", linewidths=0)
     ax.plot([], [], ls="none", marker="s", ms=9, color="black", label="obstacle")
     vec = node_flow(graph, flow).detach().cpu().double().numpy()
     norm = np.linalg.norm(vec, axis=1)
@@ -114,6 +116,7 @@ def plot_geometry(
     graph: LateralGraph,
     retina,
     title: str | None = None,
+    *,
     widths: Tensor | None = None,
     units: str = "state units",
 ):
@@ -127,7 +130,7 @@ def plot_geometry(
     segments = np.stack([pos[pairs[:, 0]], pos[pairs[:, 1]]], 1)
     from matplotlib.collections import LineCollection
 
-    ax.add_collection(LineCollection(segments, colors="tab:blue", linewidths=0.8, alpha=0.8, label="connections"))
+    ax.add_collection(LineCollection(list(segments), colors="tab:blue", linewidths=0.8, alpha=0.8, label="connections"))
     size = 12 if widths is None else 40 * (widths.detach().cpu().double().numpy() / retina.spacing) ** 2
     ax.scatter(pos[:, 0], pos[:, 1], s=size, color="tab:red", zorder=3, label="filter centres")
     ax.set(xlim=(retina.low, retina.high), ylim=(retina.low, retina.high), aspect="equal",

@@ -49,6 +49,14 @@ class Retina(nn.Module):
     """
 
     centres: Tensor
+    size: int
+    low: float
+    high: float
+    radius: float
+    dim: int
+    spacing: float
+    _axes: tuple[int, ...]
+    _flipped: tuple[bool, ...]
 
     def __init__(
         self,

@@ -217,5 +217,6 @@ class Navigation:
             colour = torch.where(reached, colour, colour[reached].min() if bool(reached.any()) else 0.0)
             label = f"log10 |φ| (leaky map, κ = {planner.leak:g})"
         path = None if self.nodes is None else plan.graph.positions[self.nodes].double().numpy()
-        plot_plan(ax, plan.graph, colour, plan.flow[0], plan.blocked[0], path, self.run.q[:, 0].double().numpy(),
-                  q0[0].tolist(), self.task.goal.tolist(), title, net.blocked(obstacles)[0], label)  # fmt: skip
+        plot_plan(ax, plan.graph, colour, plan.flow[0], blocked=plan.blocked[0], path=path,
+                  trajectory=self.run.q[:, 0].double().numpy(), start=q0[0].tolist(), goal=self.task.goal.tolist(),
+                  title=title, solid=net.blocked(obstacles)[0], label=label)  # fmt: skip

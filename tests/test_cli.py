@@ -51,14 +51,14 @@ def test_commands_leave_matplotlibs_backend_and_pyplot_alone(tmp_path):
 
     from sensorimotor.cli import main
 
-    before = matplotlib.get_backend()
+    before, open_before = matplotlib.get_backend(), plt.get_fignums()  # other tests' figures are theirs
     matplotlib.use("svg")
     try:
         assert (
             main(["sign-proper", "arm", "--payload", "1", "10", "--samples", "50", "--out", str(tmp_path / "sp")]) == 0
         )
         assert main(["reproduce", "bioreactor", "--out", str(tmp_path / "bio"), "--no-progress"]) == 0
-        assert matplotlib.get_backend() == "svg" and plt.get_fignums() == []
+        assert matplotlib.get_backend() == "svg" and plt.get_fignums() == open_before
         assert (tmp_path / "sp" / "sign_proper_payload.png").stat().st_size > 10_000
     finally:
         matplotlib.use(before)

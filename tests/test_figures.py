@@ -164,7 +164,9 @@ def test_grid_plan_picture(leak):
     [path] = planner.plan([(1, 1)], [(30, 30)])
     plan = planner.solve([path.start], [path.goal], path.leak)
     fig = Figure(figsize=(7.5 * max(grid.width / grid.height, 0.6), 7.0), layout="constrained")
-    plot_grid_plan(fig.subplots(), grid, plan, 0, path.path, f"{grid.name}: {path.status}, length {path.length:.1f}")
+    plot_grid_plan(
+        fig.subplots(), grid, plan, 0, path=path.path, title=f"{grid.name}: {path.status}, length {path.length:.1f}"
+    )
     assert_readable(fig, "grid plan", dpi=110)
 
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy import ndimage
 
-from pda import PDAController
+from pda import PDAController, default_dtype
 from sensorimotor.loop import simulate
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.maps.procedural import make_map
@@ -17,11 +17,13 @@ from sensorimotor.plants import PointPlant
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
+pytestmark = pytest.mark.usefixtures("float64")  # the oracles and the network are float64
+
 
 @pytest.fixture(scope="module")
 def net():
-    torch.set_default_dtype(torch.float64)
-    return PDAController.prewired(21)
+    with default_dtype(torch.float64):  # the module's own default is left as it was
+        return PDAController.prewired(21)
 
 
 def wall_task(clearance: int) -> tuple[torch.Tensor, Task]:

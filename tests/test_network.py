@@ -8,16 +8,15 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pda import ControlLayer, Interneurons, LateralGraph, PDAController
+from pda import ControlLayer, Interneurons, LateralGraph, PDAController, default_dtype
+
+pytestmark = pytest.mark.usefixtures("float64")  # the plain-loop oracles are float64
 
 
 @pytest.fixture(scope="module")
 def net():
-    torch.set_default_dtype(torch.float64)
-    try:
+    with default_dtype(torch.float64):
         return PDAController.prewired()
-    finally:
-        torch.set_default_dtype(torch.float32)
 
 
 def interior_points(n: int, seed: int, margin: float = 0.65) -> torch.Tensor:

@@ -55,7 +55,7 @@ def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -
     side = 7.5 * max(grid.width / grid.height, 0.6)
     fig = Figure(figsize=(side, 7.0), layout="constrained")
     ax = fig.subplots()
-    plot_grid_plan(ax, grid, plan, 0, path.path, title)
+    plot_grid_plan(ax, grid, plan, 0, path=path.path, title=title)
     target = atomic_write(out / "plan.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     return target
 

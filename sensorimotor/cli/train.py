@@ -284,7 +284,7 @@ def _geometry_picture(layer: SelfOrganisingLayer, report: dict):
     title = (f"self-organised layer: {report['neurons']} filters, {g['connections']} connections\n"
              f"{100 * g['share_within_1_5']:.1f}% within 1.5 spacings, longest {g['longest']:.2f}; "
              f"topographic error {report['topographic_error']:.4f}")  # fmt: skip
-    plot_geometry(ax, layer.graph(), layer.retina, title, layer.widths())
+    plot_geometry(ax, layer.graph(), layer.retina, title, widths=layer.widths())
     fig.legend(loc="outside lower center", ncols=3, fontsize=8)  # below the map: it hides none of it
 
     def write(tmp: str) -> None:

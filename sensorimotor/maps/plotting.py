@@ -27,7 +27,7 @@ def activity_image(grid: GridMap, potential: Tensor, leak: float) -> np.ndarray:
 
 
 def plot_grid_plan(
-    ax: Axes, grid: GridMap, plan: Plan, row: int, path: np.ndarray | None = None, title: str | None = None
+    ax: Axes, grid: GridMap, plan: Plan, row: int, *, path: np.ndarray | None = None, title: str | None = None
 ) -> None:
     """Draw plan ``row`` of ``plan`` (planned on ``grid.graph()``) with its descent ``path (N, 2)``.
 
