@@ -37,13 +37,14 @@ def add_map_options(p: Parser) -> None:
 
 def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
     """A map file (``.map`` or an image), or a built-in procedural map by name (``rooms``, ``maze``, ``blocks``)."""
-    if spec in MAPS and not Path(spec).exists():
+    if is_procedural(spec):
         return make_map(spec, size, seed)
     return read_map(spec, threshold=threshold)
 
 
-def _procedural(args) -> bool:
-    return args.map in MAPS and not Path(args.map).exists()
+def is_procedural(spec: str) -> bool:
+    """Whether ``--map spec`` names a built-in procedural map (a file of that name wins)."""
+    return spec in MAPS and not Path(spec).exists()
 
 
 def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -> Path:
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.leak < float("inf") or args.size < 8:
         p.error("--leak must be a finite number >= 0 and --size at least 8")
     try:
-        if _procedural(args):  # refuse what cannot fit before making the map
+        if is_procedural(args.map):  # refuse what cannot fit before making the map
             require_memory(args.size**2, 1, f"planning on a {args.size}×{args.size} map")
             _phase(args, args.size**2, f"making the {args.size}×{args.size} {args.map} map")
         grid = load(args.map, args.size, args.seed, args.threshold)
