@@ -12,8 +12,9 @@ from pda.geometry import GeometryLayer
 from pda.graph import LateralGraph
 from pda.interneurons import Interneurons
 from pda.least_squares import CommandFit
-from pda.planner import DiffusionPlanner, Plan, PlanStatus, descend, steepest_descent
+from pda.planner import DiffusionPlanner, Plan, descend, steepest_descent
 from pda.retina import Retina
+from pda.status import Status
 
 __all__ = [
     "CommandFit",
@@ -24,7 +25,7 @@ __all__ = [
     "LateralGraph",
     "PDAController",
     "Plan",
-    "PlanStatus",
+    "Status",
     "Retina",
     "default_dtype",
     "descend",

@@ -37,7 +37,6 @@ The map no longer depends on the plant, whose occupancy only decides reachabilit
 
 from __future__ import annotations
 
-import enum
 import functools
 import warnings
 from collections import OrderedDict
@@ -51,14 +50,7 @@ from torch import Tensor, nn
 
 from pda import checks
 from pda.graph import LateralGraph
-
-
-class PlanStatus(enum.IntEnum):
-    """Outcome of one plan."""
-
-    OK = 0  #: the map converged and the goal is reachable
-    UNREACHABLE = 1  #: no path through free nodes joins plant and goal
-    NOT_CONVERGED = 2  #: spreading stopped at ``max_sweeps`` above the tolerance
+from pda.status import Status
 
 
 @dataclass
@@ -71,7 +63,7 @@ class Plan:
         source: ``(B, K)`` the plant's inflow actually used (free nodes of its component, sums to 1).
         sink: ``(B, K)`` the goal's outflow actually used (sums to 1, or 0 when unreachable).
         blocked: ``(B, K)`` the blocked nodes.
-        status: ``(B,)`` :class:`PlanStatus` codes.
+        status: ``(B,)`` :class:`~pda.status.Status` codes: ``OK``, ``UNREACHABLE`` or ``NOT_CONVERGED``.
         iterations: ``(B,)`` spreading sweeps until convergence (0 for the direct solver).
         graph: the lateral graph planned on.
         weight: ``(B, E)`` or ``(1, E)`` conductance of every edge, zero where a node is blocked.
@@ -106,11 +98,11 @@ class Plan:
     @property
     def reachable(self) -> Tensor:
         """``(B,)`` bool: the goal can be reached."""
-        return self.status != PlanStatus.UNREACHABLE
+        return self.status != Status.UNREACHABLE.code
 
-    def status_names(self) -> list[str]:
-        """The status of every plan as a lower-case name."""
-        return [PlanStatus(int(s)).name.lower() for s in self.status]
+    def statuses(self) -> list[Status]:
+        """The status of every plan."""
+        return Status.decode(self.status)
 
     def descend(self, start: Tensor, max_steps: int | None = None) -> Tensor:
         """Steepest-descent paths of every map from node ``start (B,)``; see :func:`descend`."""
@@ -223,8 +215,8 @@ class DiffusionPlanner(nn.Module):
         >>> from pda import LateralGraph
         >>> chain = LateralGraph(torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), torch.tensor([[0, 1], [1, 2]]))
         >>> plan = DiffusionPlanner(chain)(torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([[0.0, 0.0, 1.0]]))
-        >>> plan.potential.tolist(), plan.flow.tolist(), plan.status_names()
-        ([[0.0, -1.0, -2.0]], [[1.0, 1.0, -1.0, -1.0]], ['ok'])
+        >>> plan.potential.tolist(), plan.flow.tolist(), plan.statuses() == ["ok"]
+        ([[0.0, -1.0, -2.0]], [[1.0, 1.0, -1.0, -1.0]], True)
         >>> plan.descend(torch.tensor([0])).tolist()
         [[0, 1, 2]]
     """
@@ -413,9 +405,9 @@ class DiffusionPlanner(nn.Module):
         if self.method == "spreading" and not self.leak:
             ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)
             potential = potential - potential.gather(1, ground_of)
-        status = torch.full((b,), int(PlanStatus.OK), dtype=torch.long, device=device)
-        status[~converged] = int(PlanStatus.NOT_CONVERGED)
-        status[~reachable] = int(PlanStatus.UNREACHABLE)
+        status = torch.full((b,), Status.OK.code, dtype=torch.long, device=device)
+        status[~converged] = Status.NOT_CONVERGED.code
+        status[~reachable] = Status.UNREACHABLE.code
         return Plan(potential, source, sink, blocked.expand(b, k), status, iterations, g, weight, self.leak)
 
     def _solve(

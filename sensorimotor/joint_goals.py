@@ -29,7 +29,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from pda import PDAController
+from pda import PDAController, Status
 from sensorimotor.loop import simulate
 from sensorimotor.models import AnalyticModel, InverseModel, JointMapModel
 from sensorimotor.plants import MujocoPlant
@@ -152,7 +152,7 @@ class GoalRuns:
         plant: the plant's name.
         config: the settings.
         starts, goals: ``(P, n)`` the problems.
-        status: controller → ``P`` statuses (the loop's vocabulary, ``"reached goal"`` on success).
+        status: controller → ``P`` statuses (:class:`pda.Status`, ``REACHED`` on success).
         time: controller → ``(P,)`` the time each run ended, s.
         peak: controller → ``(P,)`` the largest control magnitude of each run.
     """
@@ -161,13 +161,13 @@ class GoalRuns:
     config: GoalsConfig
     starts: np.ndarray
     goals: np.ndarray
-    status: dict[str, list[str]] = field(default_factory=dict)
+    status: dict[str, list[Status]] = field(default_factory=dict)
     time: dict[str, np.ndarray] = field(default_factory=dict)
     peak: dict[str, np.ndarray] = field(default_factory=dict)
 
     def reached(self, name: str) -> np.ndarray:
         """``(P,)`` True where controller ``name`` reached the goal."""
-        return np.array([s == "reached goal" for s in self.status[name]])
+        return np.array([s == Status.REACHED for s in self.status[name]])
 
     def rows(self) -> list[dict]:
         """One summary per controller: success rate, mean and median time to reach (successes only),
@@ -178,7 +178,7 @@ class GoalRuns:
             times = self.time[name][ok]
             others: dict[str, int] = {}
             for s in self.status[name]:
-                if s != "reached goal":
+                if s != Status.REACHED:
                     others[s] = others.get(s, 0) + 1
             out.append({
                 "controller": name,
@@ -252,7 +252,7 @@ def run_goals(
     sds = controllers(plant, config, net)
     result = GoalRuns(plant.name, config, starts.numpy(), goals.numpy())
     ends = {name: [] for name in sds}
-    statuses: dict[str, list[str]] = {name: [] for name in sds}
+    statuses: dict[str, list[Status]] = {name: [] for name in sds}
     peaks: dict[str, list[float]] = {name: [] for name in sds}
     bar = tqdm(total=config.problems * len(sds), desc="joint goals", unit="run", disable=not progress)
     for start, goal in zip(starts, goals):

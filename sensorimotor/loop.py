@@ -16,22 +16,24 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from pda import PlanStatus
+from pda import Status
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Schedule, Task
 
-STATUSES = (
-    "running",
-    "reached goal",
-    "left the state space",
-    "collision",
-    "out of time",
-    "unreachable",
-    "planner did not converge",
+_RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGED = (
+    s.code
+    for s in (
+        Status.RUNNING,
+        Status.REACHED,
+        Status.LEFT,
+        Status.COLLISION,
+        Status.OUT_OF_TIME,
+        Status.UNREACHABLE,
+        Status.NOT_CONVERGED,
+    )
 )
-_RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGED = range(len(STATUSES))
 
 
 @dataclass
@@ -46,8 +48,9 @@ class Run:
         q: ``(S, B, n)`` true plant states at the samples.
         u: ``(S, B, m)`` controls applied from each sample on.
         w: ``(S, B, m)`` compensation signal at each sample.
-        plan_status: ``(S, B)`` planner status (:class:`pda.PlanStatus`) at each sample.
-        status: ``B`` termination statuses (see ``STATUSES``).
+        plan_status: ``(S, B)`` planner status (:attr:`pda.Status.code`) at each sample.
+        status: ``B`` termination statuses: ``REACHED``, ``LEFT``, ``COLLISION``, ``OUT_OF_TIME``,
+            ``UNREACHABLE`` or ``NOT_CONVERGED``.
         length: ``(B,)`` valid samples per plant: plant ``b`` ended at sample ``length[b] − 1``
             (later samples repeat it).
         end: ``(B,)`` the time each plant ended, the time of its last sample.
@@ -60,7 +63,7 @@ class Run:
     u: Tensor
     w: Tensor
     plan_status: Tensor
-    status: list[str]
+    status: list[Status]
     length: Tensor
     end: Tensor
     low: Tensor
@@ -103,14 +106,12 @@ class Run:
         """JSON-ready ``{"t", "q", "u", "w", "plan_status", "status"}`` of a single-plant run."""
         if self.batch != 1:
             raise ValueError(f"to_dict needs a single-plant run; this one has {self.batch}: use run[b]")
-        names = PlanStatus.__members__
-        lookup = {int(v): k.lower().replace("_", " ") for k, v in names.items()}
         return {
             "t": self.t.tolist(),
             "q": self.q[:, 0].tolist(),
             "u": self.u[:, 0].tolist(),
             "w": self.w[:, 0].tolist(),
-            "plan_status": [lookup[int(s)] for s in self.plan_status[:, 0]],
+            "plan_status": Status.decode(self.plan_status[:, 0]),
             "status": self.status[0],
         }
 
@@ -205,7 +206,7 @@ def simulate(
     end = torch.full_like(q[:, 0], math.nan)
     controller.reset()
     u = w = q.new_zeros(q.shape[0], plant.control_dim)
-    plan_status = torch.full_like(status, int(PlanStatus.OK))
+    plan_status = torch.full_like(status, Status.OK.code)
     reading = q  # the last accepted reading of each plant
     rows: list[tuple[Tensor, ...]] = []
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
@@ -219,8 +220,8 @@ def simulate(
             accept = running & ~active.collides(sensed, low, high)
             reading = torch.where(accept[:, None], sensed, reading)
             out = controller(reading, period, active)
-            status[running & (out.status == PlanStatus.UNREACHABLE)] = _UNREACHABLE
-            status[running & (out.status == PlanStatus.NOT_CONVERGED)] = _NOT_CONVERGED
+            status[running & (out.status == Status.UNREACHABLE.code)] = _UNREACHABLE
+            status[running & (out.status == Status.NOT_CONVERGED.code)] = _NOT_CONVERGED
             if k == steps:
                 status[status == _RUNNING] = _OUT_OF_TIME
             w = torch.where(running[:, None], out.w, w)  # updated at a plant's last sample too
@@ -253,7 +254,7 @@ def simulate(
         u=u_s,
         w=w_s,
         plan_status=p_s,
-        status=[STATUSES[int(s)] for s in status],
+        status=Status.decode(status),
         length=length,
         end=end,
         low=low,

@@ -18,7 +18,7 @@ from typing import Protocol
 import torch
 from torch import Tensor
 
-from pda import PDAController, PlanStatus
+from pda import PDAController, Status
 from sensorimotor.plants import Plant
 from sensorimotor.tasks import Task
 
@@ -28,7 +28,7 @@ class InverseModel(Protocol):
 
     def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
         """``Φ(q, v(q))``: controls ``(B, m)`` for the task's speed field at ``q (B, n)``, and the
-        planner status ``(B,)`` (:class:`pda.PlanStatus`)."""
+        planner status ``(B,)`` (:class:`pda.Status`)."""
         ...
 
     def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
@@ -41,7 +41,7 @@ class InverseModel(Protocol):
 
 
 def _ok(q: Tensor) -> Tensor:
-    return torch.full((q.shape[0],), int(PlanStatus.OK), dtype=torch.long, device=q.device)
+    return torch.full((q.shape[0],), Status.OK.code, dtype=torch.long, device=q.device)
 
 
 class AnalyticModel:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pda import DiffusionPlanner, PDAController, PlanStatus, checks
+from pda import DiffusionPlanner, PDAController, Status, checks
 from sensorimotor.loop import Run, simulate
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.models import PDAModel
@@ -121,7 +121,7 @@ class PathFollowingModel(PDAModel):
         offset = target - q
         v = task.speed * offset / offset.norm(dim=1, keepdim=True).clamp_min(torch.finfo(q.dtype).tiny)
         u = self.net.direction_command(q, v).to(q.dtype)
-        unreachable = plan.status == PlanStatus.UNREACHABLE
+        unreachable = plan.status == Status.UNREACHABLE.code
         return torch.where(unreachable[:, None], 0.0, u), plan.status
 
 

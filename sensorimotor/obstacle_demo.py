@@ -76,7 +76,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     plan = net.plan(start, goal, obstacles, clearance=config.clearance)
     plan_seconds = time.perf_counter() - t0
-    status = plan.status_names()[0]
+    status = plan.statuses()[0]
     nodes = steepest_descent(graph, plan.potential[0], int(plan.source[0].argmax()), plan.blocked[0])
     path = graph.positions[nodes].double().numpy()
     path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())

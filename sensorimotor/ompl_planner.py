@@ -34,9 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-REACHED = "reached goal"
-UNREACHABLE = "unreachable"
-IN_COLLISION = "in collision"
+from pda import Status
 
 _OMPL: tuple[Any, Any, Any] | None = None
 
@@ -61,8 +59,8 @@ class JointPath:
     """A joint-space path from :func:`rrt_connect`.
 
     Attributes:
-        status: ``"reached goal"`` when a collision-free path joins start and goal; ``"unreachable"`` when no
-            exact solution was found within the time limit; ``"in collision"`` in the (not expected) case that
+        status: ``REACHED`` when a collision-free path joins start and goal; ``UNREACHABLE`` when no
+            exact solution was found within the time limit; ``COLLISION`` in the (not expected) case that
             OMPL's path fails the numpy re-check of its segments at the checking resolution.
         states: ``(N, n)`` waypoints from start to goal (simplified unless asked not to); ``(1, n)`` ``[start]``
             when unreachable.
@@ -70,7 +68,7 @@ class JointPath:
         length: Euclidean joint-space length of ``states`` in rad (0 when unreachable).
     """
 
-    status: str
+    status: Status
     states: np.ndarray
     seconds: float
     length: float
@@ -179,7 +177,7 @@ def rrt_connect(
     short of the goal, are "unreachable"). The path is then simplified (``simplifySolution``: shortcutting,
     vertex reduction and collapsing, run to OMPL's fixed maximum) and **re-checked in numpy**: every segment is
     densified at ``resolution × extent`` (:func:`densify`) and all points are passed to ``valid`` in one batch.
-    A path failing that check is returned with status ``"in collision"`` (OMPL checks the same points, so this
+    A path failing that check is returned with status ``COLLISION`` (OMPL checks the same points, so this
     is not expected); a path not running from ``start`` to ``goal`` (to 1e-9) counts as unreachable.
 
     The query is deterministic for a fixed ``seed`` (OMPL's global seed generator is re-seeded before any
@@ -268,15 +266,17 @@ def rrt_connect(
     ss.setPlanner(planner)
     ss.solve(float(time_limit))
     if not ss.haveExactSolutionPath():
-        return JointPath(UNREACHABLE, start[None].copy(), time.perf_counter() - t0, 0.0)
+        return JointPath(Status.UNREACHABLE, start[None].copy(), time.perf_counter() - t0, 0.0)
     if simplify:
         ss.simplifySolution()
     states = np.array([st[0:n] for st in ss.getSolutionPath().getStates()], dtype=np.float64).reshape(-1, n)
     seconds = time.perf_counter() - t0
     if not (np.allclose(states[0], start, rtol=0, atol=1e-9) and np.allclose(states[-1], goal, rtol=0, atol=1e-9)):
-        return JointPath(UNREACHABLE, start[None].copy(), seconds, 0.0)  # a guard: exact solutions end at the goal
+        return JointPath(
+            Status.UNREACHABLE, start[None].copy(), seconds, 0.0
+        )  # a guard: exact solutions end at the goal
 
     step = resolution * float(np.linalg.norm(high - low))
     dense = densify(states, step)
     ok = _check_valid_output(valid(dense), len(dense)).all()
-    return JointPath(REACHED if ok else IN_COLLISION, states, seconds, path_length(states))
+    return JointPath(Status.REACHED if ok else Status.COLLISION, states, seconds, path_length(states))

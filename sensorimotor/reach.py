@@ -47,7 +47,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from pda import DiffusionPlanner, PDAController, PlanStatus, descend
+from pda import DiffusionPlanner, PDAController, Status, descend
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, JointMapModel
 from sensorimotor.ompl_planner import JointPath, path_length, rrt_connect
@@ -369,7 +369,7 @@ class ReachRun:
     Attributes:
         controller: ``"pda_sds"`` or ``"ompl_computed_torque"``.
         arm: ``"nominal"``, ``"perturbed"`` or ``"grasp"``.
-        status: the run's status (:data:`sensorimotor.loop.STATUSES`, or ``"unreachable"`` when no
+        status: the run's status (a :class:`pda.Status`; ``UNREACHABLE`` when no
             plan was found).
         t: ``(S,)`` control instants, s.
         theta: ``(S, 3)`` joint angles at them, rad.
@@ -383,7 +383,7 @@ class ReachRun:
 
     controller: str
     arm: str
-    status: str
+    status: Status
     t: np.ndarray
     theta: np.ndarray
     min_clearance: float
@@ -493,7 +493,7 @@ def _runs(
 def _unreachable(controller: str, arms: list[str], start: Tensor, planning: float, space: JointSpace) -> list[ReachRun]:
     theta = start.numpy()
     clearance = float(space.clearance(start).min())
-    return [ReachRun(controller, arm, "unreachable", np.zeros(1), theta, clearance, 0.0, planning) for arm in arms]
+    return [ReachRun(controller, arm, Status.UNREACHABLE, np.zeros(1), theta, clearance, 0.0, planning) for arm in arms]
 
 
 def reach(
@@ -534,7 +534,7 @@ def reach(
     lattice_path = graph.positions[descent[descent >= 0]].double().numpy()
     base = {"goal": goal_t[0], "tolerance": config.tolerance, "acceleration_gain": config.acceleration_gain,
             "collision": space.collision_test}  # fmt: skip
-    if bool(first.status[0] == PlanStatus.UNREACHABLE):
+    if bool(first.status[0] == Status.UNREACHABLE.code):
         runs += _unreachable("pda_sds", arms, start_t, planning, space)
     else:
         sds = SDS(JointMapModel(net), gain=config.gain, differencing=config.differencing)
@@ -545,7 +545,7 @@ def reach(
             jobs.append((plant, names, Task.reach(field=here, **base), here))
         runs += _run("pda_sds", jobs, sds=sds, start=start_t, space=space, planning=planning, progress=progress)
     ompl = ompl or space.rrt_connect(start_t, goal_t)
-    if ompl.status != "reached goal":
+    if ompl.status != Status.REACHED:
         runs += _unreachable("ompl_computed_torque", arms, start_t, ompl.seconds, space)
     else:
         ct = computed_torque(AnalyticModel(robot.nominal))
@@ -590,7 +590,7 @@ def random_problems(
             continue
         start, goal = pair
         ompl = space.rrt_connect(start, goal)
-        if ompl.status != "reached goal":
+        if ompl.status != Status.REACHED:
             continue
         made += 1
         bar.update()
@@ -638,7 +638,7 @@ class ReachSummary:
                 runs = [(r, x) for r in reaches for x in r.runs if x.controller == controller and x.arm == arm]
                 if not runs:
                     continue
-                good = [(r, x) for r, x in runs if x.status == "reached goal"]
+                good = [(r, x) for r, x in runs if x.status == Status.REACHED]
                 ratios = [x.joint_path_length / r.optimal_joint_length for r, x in good
                           if math.isfinite(r.optimal_joint_length)]  # fmt: skip
                 rows.append({
@@ -646,7 +646,7 @@ class ReachSummary:
                     "arm": arm,
                     "runs": len(runs),
                     "reached": len(good) / len(runs),
-                    "collisions": sum(x.status == "collision" for _, x in runs),
+                    "collisions": sum(x.status == Status.COLLISION for _, x in runs),
                     "path_ratio_mean": float(np.mean(ratios)) if ratios else None,
                     "path_ratio_max": float(np.max(ratios)) if ratios else None,
                     "seconds_mean": float(np.mean([x.t[-1] for _, x in good])) if good else None,

@@ -12,6 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from pda import Status
 from sensorimotor.reach import CONTROLLERS, LABELS, JointSpace, Reach, ReachRun, ReachSummary
 from sensorimotor.scene import Box, Capsule, Scene, Sphere
 
@@ -114,7 +115,7 @@ def plot_joint_space(reach: Reach, space: JointSpace) -> Figure:
         label=f"blocked nodes ({len(blocked)} of {graph.num_nodes})",
     )
     ax.plot(*reach.lattice_path.T, "k.-", lw=1, ms=4, label="leaky map's descent on the lattice")
-    if reach.ompl is not None and reach.ompl.status == "reached goal":
+    if reach.ompl is not None and reach.ompl.status == Status.REACHED:
         ax.plot(*reach.ompl.states.T, "s--", color="tab:orange", lw=1, ms=4, label="OMPL path (simplified)")
     for run in reach.runs:
         ax.plot(*run.theta.T, STYLES[run.arm], color=COLOURS[run.controller], lw=1.6,

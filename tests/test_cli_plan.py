@@ -28,7 +28,7 @@ def test_one_plan_writes_a_picture_and_a_checkable_json(tmp_path, capsys):
     assert image is not None and image.shape[0] > 300
     data = json.loads(report.read_text())
     [row] = data["scenarios"]
-    assert row["status"] == "reached" and row["start"] == [21, 14] and row["goal"] == [9, 0]
+    assert row["status"] == "reached goal" and row["start"] == [21, 14] and row["goal"] == [9, 0]
     check_path(read_map(ROOM), row["path"])
     assert row["length"] == pytest.approx(octile_length(np.array(row["path"])))
     assert row["length"] == pytest.approx(row["optimal"], rel=0.15)  # Dijkstra's optimum
@@ -66,7 +66,7 @@ def test_procedural_maps_and_images_plan_too(tmp_path):
     assert main(["plan", "--map", str(tmp_path / "wall.png"), "--start", "2", "2", "--goal", "27", "2",
                  "--json", str(tmp_path / "w.json")]) == 0  # fmt: skip
     row = json.loads((tmp_path / "w.json").read_text())["scenarios"][0]
-    assert row["status"] == "reached" and max(y for _, y in row["path"]) >= 15  # under the wall
+    assert row["status"] == "reached goal" and max(y for _, y in row["path"]) >= 15  # under the wall
 
 
 def test_an_unreachable_goal_is_a_status_not_an_error(tmp_path):

@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pda import DiffusionPlanner, LateralGraph, PlanStatus
+from pda import DiffusionPlanner, LateralGraph, Status
 from sensorimotor.maps.files import read_map, read_scen
 from sensorimotor.maps.grid import GridMap, check_path, octile_length
 from sensorimotor.maps.planning import GridPlanner, summarise
@@ -38,7 +38,7 @@ def test_leaky_map_solves_the_screened_poisson_problem(seed, method):
     lap = graph.laplacian(torch.tensor(blocked)) + leak * sp.identity(k)
     rhs = -one_hot(k, b)[0].numpy()
     if graph.components(torch.tensor(blocked))[a] != graph.components(torch.tensor(blocked))[b]:
-        assert plan.status.item() == PlanStatus.UNREACHABLE and plan.potential.abs().max() == 0
+        assert plan.status.item() == Status.UNREACHABLE.code and plan.potential.abs().max() == 0
         return
     expected = spla.spsolve(lap.tocsc(), rhs)
     np.testing.assert_allclose(plan.potential[0].numpy(), expected, rtol=1e-9, atol=1e-12)
@@ -56,7 +56,7 @@ def test_every_node_of_a_leaky_map_but_the_goal_has_a_strictly_lower_neighbour(s
         return
     a, b = (int(x) for x in rng.choice(free, 2, replace=False))
     plan = DiffusionPlanner(graph, leak=leak)(one_hot(144, a), one_hot(144, b), blocked)
-    if plan.status.item() == PlanStatus.UNREACHABLE:  # the plant's component has no goal: no map at all
+    if plan.status.item() == Status.UNREACHABLE.code:  # the plant's component has no goal: no map at all
         assert plan.potential.abs().max() == 0
         return
     phi = plan.potential[0].numpy()
@@ -155,7 +155,7 @@ def test_on_random_procedural_maps_the_path_reaches_the_goal_legally(kind, size,
     pairs = [random_free_pair(grid, rng) for _ in range(4)]
     paths = GridPlanner(grid, leak=leak).plan([s for s, _ in pairs], [g for _, g in pairs])
     for p, (s, g) in zip(paths, pairs):
-        assert p.status == "reached" and tuple(p.path[0]) == s and tuple(p.path[-1]) == g
+        assert p.status == "reached goal" and tuple(p.path[0]) == s and tuple(p.path[-1]) == g
         check_path(grid, p.path)
         assert p.length >= grid.distances(g)[s[1], s[0]] - 1e-9
 
@@ -179,6 +179,6 @@ def test_a_leaky_map_that_would_underflow_is_solved_with_a_smaller_leak():
     plan = GridPlanner(grid, leak=1.0).solve([start], [goal])
     assert plan.potential[0, grid.index[0, 0]].abs() < 1e-250
     [p] = GridPlanner(grid, leak=1.0).plan([start], [goal])
-    assert p.status == "reached" and p.leak < 1.0
+    assert p.status == "reached goal" and p.leak < 1.0
     check_path(grid, p.path)
     assert p.length == pytest.approx(grid.distances(goal)[0, 0])

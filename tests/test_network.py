@@ -111,7 +111,7 @@ def test_plan_command_heads_for_the_goal_in_free_space(net):
     goal = q + 0.3 * unit_vectors(64, 2)
     u, plan = net.plan_command(q, goal, speed=0.7)
     cos = (u * (goal - q)).sum(1) / (u.norm(dim=1) * (goal - q).norm(dim=1))
-    assert plan.status_names() == ["ok"] * 64
+    assert plan.statuses() == ["ok"] * 64
     assert cos.min() > 0.9 and cos.mean() > 0.98
     np.testing.assert_allclose(u.norm(dim=1).numpy(), 0.7, rtol=0.05)
 
@@ -140,7 +140,7 @@ def test_unreachable_plan_gives_zero_command(net):
     wall = torch.zeros(1, 20, 20)
     wall[0, :, 10] = 1.0
     u, plan = net.plan_command(torch.tensor([[-0.5, 0.0]]), torch.tensor([[0.5, 0.0]]), 1.0, wall)
-    assert plan.status_names() == ["unreachable"] and u.abs().max() == 0
+    assert plan.statuses() == ["unreachable"] and u.abs().max() == 0
 
 
 @pytest.mark.parametrize(

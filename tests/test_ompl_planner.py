@@ -136,7 +136,7 @@ def test_recheck_reports_a_path_ompl_let_through():
         return strict(q) if len(q) > 2 else np.ones(len(q), bool)
 
     path = rrt_connect(lax, START2, GOAL2, LOW2, HIGH2, seed=0)
-    assert path.status == "in collision"
+    assert path.status == "collision"
     np.testing.assert_array_equal(path.states, [START2, GOAL2])  # the straight line, through the wall
 
 

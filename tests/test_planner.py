@@ -7,7 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pda import DiffusionPlanner, LateralGraph, PlanStatus, steepest_descent
+from pda import DiffusionPlanner, LateralGraph, Status, steepest_descent
 from tests.conftest import random_obstacle_grid
 
 pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
@@ -67,9 +67,9 @@ def test_direct_solver_matches_scipy_on_random_graphs(seed, backend):
     )
     expected = scipy_reference(graph, blocked, source, sink)
     if expected is None:
-        assert plan.status.item() == PlanStatus.UNREACHABLE
+        assert plan.status.item() == Status.UNREACHABLE.code
         return
-    assert plan.status.item() == PlanStatus.OK
+    assert plan.status.item() == Status.OK.code
     np.testing.assert_allclose(plan.potential[0].numpy(), expected, atol=1e-10)
     # edge flows are conductance × potential drop, zero wherever a blocked node is involved
     src, dst = graph.edges.numpy().T
@@ -96,7 +96,7 @@ def test_flow_conservation_and_maximum_principle(seed, density):
     if problem is None:
         return
     graph, blocked, a, b, plan = problem
-    if plan.status.item() == PlanStatus.UNREACHABLE:
+    if plan.status.item() == Status.UNREACHABLE.code:
         assert plan.potential.abs().max() == 0 and plan.flow.abs().max() == 0
         return
     flow = plan.flow[0].numpy()
@@ -128,7 +128,7 @@ def test_steepest_descent_reaches_the_goal_or_reports_unreachable(seed, density)
     graph, blocked, a, b, plan = problem
     labels = graph.components(blocked)
     if labels[a] != labels[b]:
-        assert plan.status.item() == PlanStatus.UNREACHABLE
+        assert plan.status.item() == Status.UNREACHABLE.code
         return
     path = steepest_descent(graph, plan.potential[0], a, blocked)
     assert path[0] == a and path[-1] == b
@@ -161,7 +161,7 @@ def test_warm_start_needs_fewer_sweeps_after_a_small_move():
     before = planner(one_hot(400, 21 * 10 + 3), one_hot(400, 20 * 10 + 16), blocked)
     cold = planner(one_hot(400, 21 * 10 + 4), one_hot(400, 20 * 10 + 16), blocked)
     warm = planner(one_hot(400, 21 * 10 + 4), one_hot(400, 20 * 10 + 16), blocked, initial=before.potential)
-    assert warm.status.item() == cold.status.item() == PlanStatus.OK
+    assert warm.status.item() == cold.status.item() == Status.OK.code
     assert warm.iterations.item() < cold.iterations.item()
     np.testing.assert_allclose(warm.potential.numpy(), cold.potential.numpy(), atol=1e-6)
 
@@ -169,7 +169,7 @@ def test_warm_start_needs_fewer_sweeps_after_a_small_move():
 def test_spreading_reports_non_convergence():
     graph = LateralGraph.image_grid(20)
     plan = DiffusionPlanner(graph, method="spreading", tol=1e-12, max_sweeps=16)(one_hot(400, 0), one_hot(400, 399))
-    assert plan.status_names() == ["not_converged"] and plan.iterations.item() == 16
+    assert plan.statuses() == ["did not converge"] and plan.iterations.item() == 16
 
 
 def test_factorisation_is_cached_per_blocked_set_and_serves_a_batch():
@@ -199,7 +199,7 @@ def test_unreachable_goal_is_a_status_not_nan():
     blocked[torch.arange(10) * 10 + 5] = True  # a full wall
     for method in ("direct", "spreading"):
         plan = DiffusionPlanner(graph, method=method)(one_hot(100, 0), one_hot(100, 9), blocked)
-        assert plan.status_names() == ["unreachable"]
+        assert plan.statuses() == ["unreachable"]
         assert torch.isfinite(plan.potential).all() and plan.flow.abs().max() == 0
 
 

@@ -136,7 +136,7 @@ def test_a_far_walker_on_a_map_cut_short_by_the_budget_sweeps_on_until_it_has_a_
     source, sink = torch.zeros(1, 200), torch.zeros(1, 200)
     source[0, 0], sink[0, 199] = 1.0, 1.0
     cut = planner(source, sink)
-    assert cut.status_names() == ["not_converged"]
+    assert cut.statuses() == ["did not converge"]
     assert cut.potential[0, 0] == 0 and len(cut.descend(torch.tensor([0]))[0]) == 1  # a spurious extremum
     assert run.retries[0] > 0 and run.action == ["moved"] * 3 and run.waits == 0
     assert run.sweeps[0] >= 199  # the activity had to travel the corridor: the extra sweeps are counted

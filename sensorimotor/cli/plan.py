@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pda import Status
 from sensorimotor.cli._parser import Parser, output_file, output_folder
 from sensorimotor.io import atomic_write, write_json
 from sensorimotor.maps.files import read_map, read_scen
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             f"worst {summary['worst_length_ratio']:.4f}, {summary['plans_per_second']:.0f} plans/s ({seconds:.2f} s)"
         )
     if args.out is not None:
-        ratios = [p.length / o if o > 0 and p.status == "reached" else -1 for p, o in zip(paths, optimal)]
+        ratios = [p.length / o if o > 0 and p.status == Status.REACHED else -1 for p, o in zip(paths, optimal)]
         worst = paths[int(np.argmax(ratios))]
         kind = "plan" if len(paths) == 1 else "worst scenario"
         title = f"{grid.name}: {kind}, {worst.status}, length {worst.length:.1f}"

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from pda import DiffusionPlanner, Plan, PlanStatus, memory
+from pda import DiffusionPlanner, Plan, Status, memory
 from sensorimotor.maps.grid import GridMap, octile_length
 
 #: smallest |φ| at the start that the leaky map's descent trusts; below it the leak is reduced
@@ -40,7 +40,7 @@ class GridPath:
 
     Attributes:
         start, goal: cells ``(x, y)``.
-        status: ``"reached"``, ``"unreachable"`` (no free path joins them) or ``"stuck"`` (the
+        status: ``REACHED``, ``UNREACHABLE`` (no free path joins them) or ``STUCK`` (the
             descent ended elsewhere: never seen for a converged map, reported if it happens).
         path: ``(N, 2)`` cells ``(x, y)`` from start (to goal when reached), 8-adjacent.
         length: octile length of ``path``.
@@ -49,7 +49,7 @@ class GridPath:
 
     start: tuple[int, int]
     goal: tuple[int, int]
-    status: str
+    status: Status
     path: np.ndarray
     length: float
     leak: float
@@ -79,8 +79,8 @@ class GridPlanner:
         >>> from sensorimotor.maps.grid import GridMap
         >>> free = np.ones((5, 7), bool); free[:4, 3] = False  # a wall open at the bottom
         >>> [p] = GridPlanner(GridMap(free)).plan([(0, 0)], [(6, 0)])
-        >>> p.status, round(p.length, 3)
-        ('reached', 11.657)
+        >>> str(p.status), round(p.length, 3)
+        ('reached goal', 11.657)
     """
 
     def __init__(self, grid: GridMap, leak: float = 1.0, dtype: torch.dtype = torch.float64):
@@ -140,10 +140,10 @@ class GridPlanner:
                 continue
             nodes = walk[walk >= 0].numpy()
             cells = self.grid.cells(nodes)
-            if status == PlanStatus.UNREACHABLE:
-                state = "unreachable"
+            if status == Status.UNREACHABLE.code:
+                state = Status.UNREACHABLE
             else:
-                state = "reached" if nodes[-1] == int(goal_nodes[i]) else "stuck"
+                state = Status.REACHED if nodes[-1] == int(goal_nodes[i]) else Status.STUCK
             start, goal = tuple(int(v) for v in starts[i]), tuple(int(v) for v in goals[i])
             paths.append(GridPath(start, goal, state, cells, octile_length(cells), leak))
         return paths
@@ -154,12 +154,12 @@ def summarise(paths: list[GridPath], optimal: list[float], seconds: float) -> di
 
     A scenario with ``optimal == 0`` (start on the goal) counts as ratio 1.
     """
-    reached = [p for p in paths if p.status == "reached"]
-    ratios = [p.length / o if o > 0 else 1.0 for p, o in zip(paths, optimal) if p.status == "reached"]
+    reached = [p for p in paths if p.status == Status.REACHED]
+    ratios = [p.length / o if o > 0 else 1.0 for p, o in zip(paths, optimal) if p.status == Status.REACHED]
     return {
         "scenarios": len(paths),
         "reached": len(reached),
-        "unreachable": sum(p.status == "unreachable" for p in paths),
+        "unreachable": sum(p.status == Status.UNREACHABLE for p in paths),
         "success_rate": len(reached) / len(paths) if paths else 0.0,
         "mean_length_ratio": float(np.mean(ratios)) if ratios else None,
         "worst_length_ratio": float(np.max(ratios)) if ratios else None,
