@@ -16,10 +16,12 @@ __version__ = "0.1.0"
 
 #: name → the module that defines it
 _EXPORTS = {
-    **dict.fromkeys(("SDS", "SDSOutput", "computed_torque"), "sensorimotor.sds"),
-    **dict.fromkeys(("Task", "Schedule"), "sensorimotor.tasks"),
+    **dict.fromkeys(("SDS", "SDSOutput", "SDSState", "computed_torque"), "sensorimotor.sds"),
+    **dict.fromkeys(("Task", "Track", "Reach", "Schedule"), "sensorimotor.tasks"),
     **dict.fromkeys(("Run", "simulate"), "sensorimotor.loop"),
-    **dict.fromkeys(("AnalyticModel", "InverseModel", "JointMapModel", "PDAModel"), "sensorimotor.models"),
+    **dict.fromkeys(
+        ("AnalyticModel", "InverseModel", "JointMapModel", "LearningModel", "PDAModel"), "sensorimotor.models"
+    ),
     **dict.fromkeys(
         ("Plant", "PointPlant", "Bioreactor", "Arm", "ArmParams", "MujocoPlant", "Scheduled", "LinearCoordinates"),
         "sensorimotor.plants",

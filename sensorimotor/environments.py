@@ -90,6 +90,7 @@ class PlantEnv(gymnasium.Env):
         return self.state[0].numpy().copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start a new episode near the start state (noise from the environment's seeded generator)."""
         super().reset(seed=seed)
         noise = np.zeros_like(self.start)
         noise[: self.noisy] = self.np_random.uniform(-self.start_noise, self.start_noise, self.noisy)
@@ -98,6 +99,7 @@ class PlantEnv(gymnasium.Env):
         return self._observation(), {}
 
     def step(self, action):
+        """Hold ``action`` (physical units) for one control period; returns Gymnasium's five-tuple."""
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
@@ -151,6 +153,7 @@ class BioreactorEnv(PlantEnv):
         self.setpoint = np.array(setpoint)
 
     def reward(self, q: np.ndarray) -> float:
+        """Minus the summed relative deviation from the set point."""
         return -float(np.abs((q - self.setpoint) / self.setpoint).sum())
 
 
@@ -180,9 +183,11 @@ class ArmEnv(PlantEnv):
         self.goal, self.tolerance = np.array([*theta_d, 0.0, 0.0, 0.0]), tolerance
 
     def reward(self, q: np.ndarray) -> float:
+        """Minus the distance to the goal state ``(θ_d, 0)``."""
         return -float(np.linalg.norm(q - self.goal))
 
     def done(self, q: np.ndarray) -> bool:
+        """Whether the state is within the tolerance of the goal state."""
         return float(np.linalg.norm(q - self.goal)) < self.tolerance
 
 

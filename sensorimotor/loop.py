@@ -19,8 +19,8 @@ from tqdm import tqdm
 from pda import Status
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
-from sensorimotor.sds import SDS
-from sensorimotor.tasks import Schedule, Task
+from sensorimotor.sds import SDS, SDSState
+from sensorimotor.tasks import Reach, Schedule, Task
 
 _RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGED = (
     s.code
@@ -56,6 +56,8 @@ class Run:
         end: ``(B,)`` the time each plant ended, the time of its last sample.
         low: ``(n,)`` lower corner of the plant's state space.
         high: ``(n,)`` upper corner of the plant's state space.
+        controller_state: the controller's state after the run's last step, for the whole batch
+            (None for one plant cut out of a batch of several by ``run[b]``).
     """
 
     t: Tensor
@@ -68,9 +70,11 @@ class Run:
     end: Tensor
     low: Tensor
     high: Tensor
+    controller_state: SDSState | None = None
 
     @property
     def batch(self) -> int:
+        """``B``, the number of plants."""
         return self.q.shape[1]
 
     def __getitem__(self, b: int) -> Run:
@@ -88,6 +92,7 @@ class Run:
             self.end[b : b + 1].clone(),
             self.low,
             self.high,
+            self.controller_state if self.batch == 1 else None,
         )
 
     def times(self) -> Tensor:
@@ -161,6 +166,12 @@ def simulate(
     """Run ``B`` plants from ``q0 (B, n)`` under ``controller`` for ``ceil(duration / period)`` periods.
 
     Args:
+        plant: the plant (its true dynamics, perturbations included).
+        controller: the SDS controller; its state starts afresh (:meth:`SDS.start`) and is threaded
+            through the run.
+        task: the task, or a schedule of tasks.
+        q0: ``(B, n)`` initial states, inside the state space and outside obstacles.
+        duration: the run's length in seconds.
         period: the control period ``T`` (zero-order hold).
         substeps: plant integration steps per control period.
         integrator: ``"rk4"`` (Runge–Kutta) or ``"euler"`` (the chapter's, chapter §3); None: the
@@ -168,7 +179,9 @@ def simulate(
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
             drawn from a generator seeded with ``seed``. A reading outside the state space is
             clipped to it; a reading inside an obstacle is rejected and the last one kept.
+        seed: the seed of the sensor-noise generator.
         progress: show a progress bar.
+        desc: the progress bar's label.
 
     With a :class:`~sensorimotor.tasks.Schedule` the task in force at each control instant is
     used. A plant ends when it reaches the goal (its path passes within ``task.tolerance``), leaves the
@@ -193,7 +206,7 @@ def simulate(
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4', 'euler' or None (the plant's own)")
     low, high = plant.low.to(q), plant.high.to(q)
     for _, phase in task.phases:
-        if phase.goal is not None:
+        if isinstance(phase, Reach):
             plant.check_state("goal", phase.goal_state(q)[None])
     inside = task.at(0.0).collides(q, low, high)
     if bool(inside.any()):
@@ -204,7 +217,7 @@ def simulate(
     status = torch.full((q.shape[0],), _RUNNING, dtype=torch.long, device=q.device)
     length = torch.zeros_like(status)
     end = torch.full_like(q[:, 0], math.nan)
-    controller.reset()
+    state = controller.start(q.shape[0])
     u = w = q.new_zeros(q.shape[0], plant.control_dim)
     plan_status = torch.full_like(status, Status.OK.code)
     reading = q  # the last accepted reading of each plant
@@ -219,7 +232,8 @@ def simulate(
             sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
             accept = running & ~active.collides(sensed, low, high)
             reading = torch.where(accept[:, None], sensed, reading)
-            out = controller(reading, period, active)
+            out = controller(reading, period, active, state)
+            state = out.state
             status[running & (out.status == Status.UNREACHABLE.code)] = _UNREACHABLE
             status[running & (out.status == Status.NOT_CONVERGED.code)] = _NOT_CONVERGED
             if k == steps:
@@ -259,4 +273,5 @@ def simulate(
         end=end,
         low=low,
         high=high,
+        controller_state=state,
     )

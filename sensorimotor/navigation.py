@@ -14,7 +14,7 @@ oscillate or deadlock while the map stands still.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -23,10 +23,10 @@ from torch import Tensor
 from pda import DiffusionPlanner, PDAController, Status, checks
 from sensorimotor.loop import Run, simulate
 from sensorimotor.maps.grid import GridMap
-from sensorimotor.models import PDAModel
+from sensorimotor.models import PDAModel, PlanMemory
 from sensorimotor.plants import PointPlant
 from sensorimotor.sds import SDS
-from sensorimotor.tasks import Task
+from sensorimotor.tasks import Reach, Task
 
 
 class MapFrame:
@@ -70,6 +70,19 @@ class MapFrame:
         return np.stack([(p[:, 0] + 1) / h - 0.5 - self.offset[0], (1 - p[:, 1]) / h - 0.5 - self.offset[1]], 1)
 
 
+@dataclass(frozen=True)
+class FollowMemory(PlanMemory):
+    """What the path follower carries between control steps: the plan memory, and
+
+    Attributes:
+        node: ``(B,)`` the node each plant is at on its committed path (None before the first step).
+        visits: the tracked node at every control step so far, ``(B,)`` each.
+    """
+
+    node: Tensor | None = None
+    visits: tuple[Tensor, ...] = ()
+
+
 class PathFollowingModel(PDAModel):
     """The PDA network steering along the committed descent path of the leaky goal field.
 
@@ -86,24 +99,24 @@ class PathFollowingModel(PDAModel):
         self.planner = DiffusionPlanner(net.geometry.graph, method, leak=leak)
         self._spacing = float(net.geometry.graph.lengths().min())  # a plant farther from its node is lost
 
-    def reset(self) -> None:
-        super().reset()
-        self._node: Tensor | None = None  # (B,) the node each plant is at (on its committed path)
-        self.visits: list[Tensor] = []  # the tracked node per control step, (B,) each
+    def start(self, batch: int) -> FollowMemory:
+        """No map, no node yet: the plant starts at the node nearest to it."""
+        return FollowMemory()
 
-    def planned(self, q: Tensor, task: Task) -> tuple[Tensor, Tensor]:
-        if task.goal is None:
-            return super().planned(q, task)
+    def planned(self, q: Tensor, task: Task, memory: PlanMemory) -> tuple[Tensor, Tensor, FollowMemory]:
+        """The network's command towards the next node of the committed path, ``(B, m)``."""
+        if not isinstance(memory, FollowMemory):
+            raise TypeError(f"the path follower needs the FollowMemory its start() makes, got {type(memory).__name__}")
+        if not isinstance(task, Reach):
+            u, status, _ = super().planned(q, task, memory)
+            return u, status, memory
         goal = task.goal.to(q).expand_as(q)
         obstacles = None if task.obstacles is None else task.obstacles.to(q.device)
-        initial = self._potential if self._potential is not None and len(self._potential) == len(q) else None
-        plan = self.net.plan(q, goal, obstacles, initial, task.clearance, planner=self.planner)
-        self._potential = plan.potential
-        self.plans, self.sweeps = self.plans + len(q), self.sweeps + int(plan.iterations.sum())
+        plan = self.net.plan(q, goal, obstacles, memory.potential, task.clearance, planner=self.planner)
         positions = plan.graph.positions.to(q.dtype)
         distance = torch.cdist(q, positions).masked_fill(plan.blocked, torch.inf)  # (B, K)
         nearest = distance.argmin(1)
-        node = nearest if self._node is None or len(self._node) != len(q) else self._node
+        node = nearest if memory.node is None else memory.node
         far = distance.gather(1, node[:, None])[:, 0] > 1.5 * self._spacing
         node = torch.where(plan.blocked.gather(1, node[:, None])[:, 0] | far, nearest, node)
         walk = plan.descend(node, max_steps=2)  # (B, ≤ 3): the node, the next and the one after
@@ -114,15 +127,14 @@ class PathFollowingModel(PDAModel):
             node, ahead = torch.where(closer, ahead, node), torch.where(closer, beyond, ahead)
         elif walk.shape[1] > 1:
             node = torch.where(closer, ahead, node)
-        self._node = node
-        self.visits.append(node.clone())
         at_goal = ahead == node  # the walk ends here: head for the goal itself
         target = torch.where(at_goal[:, None], goal, positions[ahead])
         offset = target - q
         v = task.speed * offset / offset.norm(dim=1, keepdim=True).clamp_min(torch.finfo(q.dtype).tiny)
         u = self.net.direction_command(q, v).to(q.dtype)
         unreachable = plan.status == Status.UNREACHABLE.code
-        return torch.where(unreachable[:, None], 0.0, u), plan.status
+        memory = replace(memory.after(plan.potential, plan.iterations), node=node, visits=(*memory.visits, node))
+        return torch.where(unreachable[:, None], 0.0, u), plan.status, memory
 
 
 def navigate(
@@ -145,11 +157,19 @@ def navigate(
     through the retina and steered by :class:`PathFollowingModel` (feedforward, λ = 0).
 
     Args:
+        grid: the map.
+        start: the start cell ``(x, y)``.
+        goal: the goal cell ``(x, y)``.
         net: the network (default: the pre-wired 20×20 one).
+        leak: ``κ`` of the leaky goal field the path follower descends.
         clearance: safety margin in retina pixels around obstacles (1 keeps the continuous plant
             off the corners that the 8-neighbour retina graph cuts).
         steering: ``"path"`` (:class:`PathFollowingModel`) or ``"flow"``: the papers' command,
             the interneurons firing with the unit map's flow at the plant (:class:`PDAModel`).
+        speed: the plant's speed along the path, state units per second.
+        duration: the time limit in seconds.
+        period: the control period in seconds.
+        progress: show a progress bar.
 
     Returns:
         A :class:`Navigation`.
@@ -160,8 +180,8 @@ def navigate(
     q0, target = frame.to_state(cells).unbind(0)
     tolerance = net.retina.spacing / 2
     task = Task.reach(target, speed, tolerance, obstacles=frame.obstacles(), clearance=clearance)
-    model = PathFollowingModel(net, leak) if checks.choice("steering", steering, ("path", "flow")) == "path" else None
-    model = model or PDAModel(net)
+    path = checks.choice("steering", steering, ("path", "flow")) == "path"
+    model = PathFollowingModel(net, leak) if path else PDAModel(net)
     run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0[None], duration=duration, period=period, substeps=1,
                    progress=progress, desc="navigating")  # fmt: skip
     return Navigation(run[0], model, frame, task, cells[0], cells[1])
@@ -169,12 +189,13 @@ def navigate(
 
 @dataclass
 class Navigation:
-    """A closed-loop run on a grid map: the run, the model (its tracked ``visits``), frame and task."""
+    """A closed-loop run on a grid map: the run (its controller state holds the follower's ``visits``),
+    the model, frame and task."""
 
     run: Run
     model: PDAModel
     frame: MapFrame
-    task: Task
+    task: Reach
     start: tuple[int, int]
     goal: tuple[int, int]
 
@@ -182,9 +203,10 @@ class Navigation:
     def nodes(self) -> Tensor | None:
         """``(n,)`` the retina-graph nodes the plant committed to, in order (repeats removed);
         None when steered by the flow."""
-        if not isinstance(self.model, PathFollowingModel) or not self.model.visits:
+        state = self.run.controller_state
+        if state is None or not isinstance(state.memory, FollowMemory) or not state.memory.visits:
             return None
-        nodes = torch.stack(self.model.visits)[:, 0]
+        nodes = torch.stack(state.memory.visits)[:, 0]
         return nodes[torch.cat([torch.ones(1, dtype=torch.bool, device=nodes.device), nodes[1:] != nodes[:-1]])]
 
     def summary(self) -> dict:
@@ -207,8 +229,9 @@ class Navigation:
         from pda.plotting import plot_plan
 
         net, obstacles = self.model.net, self.task.obstacles
+        assert obstacles is not None  # navigate() always passes the map
         q0 = self.run.q[0, :1]
-        planner = getattr(self.model, "planner", net.planner)
+        planner = self.model.planner if isinstance(self.model, PathFollowingModel) else net.planner
         plan = net.plan(q0, self.task.goal.to(q0)[None], obstacles, clearance=self.task.clearance, planner=planner)
         colour, label = plan.potential[0], "activity φ (unit map, plant → goal)"
         if planner.leak:  # decades; nodes the goal's activity never reaches take the lowest value seen

@@ -17,7 +17,7 @@ import torch
 
 from pda import DiffusionPlanner, PDAController, steepest_descent
 from sensorimotor.loop import simulate
-from sensorimotor.models import PDAModel
+from sensorimotor.models import PDAModel, PlanMemory
 from sensorimotor.plants import PointPlant
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
@@ -91,6 +91,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
         substeps=1, progress=progress, desc="steering",
     )[0]  # fmt: skip
     steer_seconds = time.perf_counter() - t0
+    memory = run.controller_state.memory if run.controller_state is not None else PlanMemory()
     trajectory = run.q[:, 0].double().numpy()
     outcome = run.status[0]
 
@@ -127,7 +128,7 @@ def run_demo(config: DemoConfig, out: Path, progress: bool = True) -> dict:
             "steps": len(trajectory) - 1,
             "final_distance": float(np.linalg.norm(trajectory[-1] - np.array(config.goal))),
             "trajectory_length": float(np.linalg.norm(np.diff(trajectory, axis=0), axis=1).sum()),
-            "mean_sweeps_per_step": model.sweeps / max(model.plans, 1),
+            "mean_sweeps_per_step": memory.sweeps / max(memory.plans, 1),
             "seconds": steer_seconds,
         },
     }

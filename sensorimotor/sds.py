@@ -32,6 +32,12 @@ For constant fields and an exact model this gives Proposition 2's limits for ``0
 The differencing feedforward uses the latest difference, ``u_k = Λ_f D_k + w_k`` (0 in the first
 period, before anything was sensed).
 
+The controller holds no run-time state: ``w``, the previous sample and the model's own memory (a
+warm-start map, a follower's node) are an explicit :class:`SDSState`, passed in and returned::
+
+    state = controller.start(batch)
+    out = controller(q, period, task, state)   # out.u, out.w, out.state
+
 Two conventions for the gain: a continuous-time ``λ`` (1/s) adds ``λ T D`` per control
 period, so the controller does not change with the sampling rate; ``per_step=True`` adds ``λ D``
 per control step, as the chapter's integrator did, so faster sampling means a stronger controller.
@@ -40,23 +46,52 @@ per control step, as the chapter's integrator did, so faster sampling means a st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor
 
-from sensorimotor.models import InverseModel
+from sensorimotor.models import InverseModel, LearningModel
 from sensorimotor.tasks import Task
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What SDS keeps of the last control instant: the sensed ``q (B, n)``, the planned
+    ``Φ(q, v(q)) (B, m)`` there, and the control ``u (B, m)`` applied from it."""
+
+    q: Tensor
+    planned: Tensor
+    applied: Tensor
+
+
+@dataclass(frozen=True)
+class SDSState:
+    """The run-time state of an SDS controller over a batch of ``batch`` plants.
+
+    Attributes:
+        batch: the number of plants this state was made for; another batch is refused.
+        w: ``(B, m)`` compensation signal (None before the first control step).
+        previous: the last control instant (None before the first).
+        memory: the model's own run-time state, as its ``start``/``planned`` return it.
+    """
+
+    batch: int
+    w: Tensor | None = None
+    previous: Sample | None = None
+    memory: Any = None
 
 
 @dataclass
 class SDSOutput:
     """One control step: control ``u (B, m)``, compensation ``w (B, m)``, feedforward ``(B, m)``,
-    planner status ``(B,)``."""
+    planner status ``(B,)`` (:attr:`pda.Status.code`) and the state to pass to the next step."""
 
     u: Tensor
     w: Tensor
     feedforward: Tensor
     status: Tensor
+    state: SDSState
 
 
 class SDS:
@@ -69,7 +104,7 @@ class SDS:
         leak: ``σ ≥ 0``, the leak of the integrator.
         bound: ``w_max``; ``w`` is projected onto the ball of this radius (None: unbounded).
         learning_rate: ``η`` of on-line Hebbian learning (None: the model does not learn); the
-            model must have a ``learn(before, after, command, rate)`` method.
+            model must be a :class:`sensorimotor.models.LearningModel`.
         differencing: ``Λ_f`` of the differencing feedforward ``u_f = Λ_f D`` (None: ``u_f = Φ(q, v)``).
         per_step: the gain is per control step (dimensionless) rather than per second.
     """
@@ -78,6 +113,7 @@ class SDS:
         self,
         model: InverseModel,
         gain: float | Tensor = 1.0,
+        *,
         leak: float = 0.0,
         bound: float | None = None,
         learning_rate: float | None = None,
@@ -91,7 +127,7 @@ class SDS:
             raise ValueError(f"the leak σ must be non-negative, got {leak}")
         if bound is not None and not bound > 0:
             raise ValueError(f"the bound on w must be positive or None, got {bound}")
-        if learning_rate is not None and not (0 < learning_rate < float("inf") and hasattr(model, "learn")):
+        if learning_rate is not None and not (0 < learning_rate < float("inf") and isinstance(model, LearningModel)):
             raise ValueError(
                 f"learning_rate must be positive and finite with a model that learns; got {learning_rate} "
                 f"for {type(model).__name__}"
@@ -102,51 +138,60 @@ class SDS:
         self.differencing, self.per_step = differencing, per_step
         self.learning_rate = learning_rate
         self.feedback = bool((gain > 0).any()) or differencing is not None  # False: Φ(q, q̇) not needed
-        self.reset()
 
-    def reset(self) -> None:
-        """Start afresh: ``w = 0`` and no previous sample."""
-        self.w: Tensor | None = None
-        self._previous: tuple[Tensor, Tensor, Tensor] | None = None  # q_{k-1}, Φ(q_{k-1}, v(q_{k-1})), u_{k-1}
-        self.model.reset()
+    def start(self, batch: int) -> SDSState:
+        """The state at the start of a run of ``batch`` plants: ``w = 0``, no previous sample."""
+        if self.gain.ndim == 1 and len(self.gain) != batch:
+            raise ValueError(f"{len(self.gain)} gains were given for a batch of {batch} plants")
+        return SDSState(batch, memory=self.model.start(batch))
 
-    def __call__(self, q: Tensor, period: float, task: Task) -> SDSOutput:
-        """The control for sensed states ``q (B, n)``, held for ``period`` seconds."""
+    def __call__(self, q: Tensor, period: float, task: Task, state: SDSState | None = None) -> SDSOutput:
+        """The control for sensed states ``q (B, n)``, held for ``period`` seconds.
+
+        Args:
+            q: ``(B, n)`` sensed states.
+            period: the control period ``T`` in seconds.
+            task: the task in force.
+            state: the state returned by the last step (None: :meth:`start` a run of ``B`` plants).
+        """
+        state = self.start(len(q)) if state is None else state
+        if state.batch != len(q):
+            raise ValueError(
+                f"this SDS state was made for {state.batch} plants; got a batch of shape {tuple(q.shape)}: "
+                "start(batch) a new state for another batch"
+            )
+        step = self._step(period)
+        previous = state.previous
+        if self.learning_rate is not None and previous is not None:
+            assert isinstance(self.model, LearningModel)  # checked in __init__
+            self.model.learn(previous.q, q, previous.applied, self.learning_rate)  # the total control, its movement
+        planned_here, status, memory = self.model.planned(q, task, state.memory)
+        w = torch.zeros_like(planned_here) if state.w is None else state.w
+        difference = torch.zeros_like(planned_here)  # D is 0 before the first period was sensed
+        if self.feedback and previous is not None:
+            # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
+            difference = previous.planned - self.model.experienced(previous.q, q, period)
+            gain = self.gain.to(q).reshape(-1, 1)
+            w = w + step * gain * difference - period * self.leak * w
+            if self.bound is not None:
+                norm = w.norm(dim=1, keepdim=True)
+                w = w * (self.bound / norm.clamp_min(self.bound))
+        feedforward = planned_here if self.differencing is None else self.differencing * difference
+        u = feedforward + w
+        return SDSOutput(u, w, feedforward, status, SDSState(state.batch, w, Sample(q, planned_here, u), memory))
+
+    def _step(self, period: float) -> float:
+        """What the integrator multiplies ``λ D`` by: 1 per step or ``period``; refuses unstable gains."""
         if not period > 0:
             raise ValueError(f"the control period must be positive, got {period}")
-        if self.gain.ndim == 1 and len(self.gain) != len(q):
-            raise ValueError(f"{len(self.gain)} gains were given for a batch of {len(q)} plants")
-        step = 1.0 if self.per_step else period  # the integrator adds gain · step · D
+        step = 1.0 if self.per_step else period
         if float(self.gain.max()) * step >= 2:
             unit = "λ" if self.per_step else f"λ·T = {float(self.gain.max()):g} · {period:g}"
             raise ValueError(
                 f"{unit} >= 2: the sampled integrator is unstable (it needs 0 <= λT < 2, or λ < 2 per step); "
                 "lower the gain or the control period"
             )
-        if self._previous is not None and self._previous[0].shape != q.shape:
-            raise ValueError(
-                f"this SDS is running {self._previous[0].shape[0]} plants with its integrator state w; got a batch "
-                f"of shape {tuple(q.shape)}: call reset() to start afresh with another batch"
-            )
-        if self.learning_rate is not None and self._previous is not None:
-            before, _, applied = self._previous
-            self.model.learn(before, q, applied, self.learning_rate)  # the total control with its movement
-        planned_here, status = self.model.planned(q, task)
-        if self.w is None:
-            self.w = torch.zeros_like(planned_here)
-        difference = torch.zeros_like(planned_here)  # D is 0 before the first period was sensed
-        if self.feedback and self._previous is not None:
-            before, planned, _ = self._previous
-            # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
-            difference = planned - self.model.experienced(before, q, period)
-            gain = self.gain.to(q).reshape(-1, 1)
-            self.w = self.w + step * gain * difference - period * self.leak * self.w
-            if self.bound is not None:
-                norm = self.w.norm(dim=1, keepdim=True)
-                self.w = self.w * (self.bound / norm.clamp_min(self.bound))
-        feedforward = planned_here if self.differencing is None else self.differencing * difference
-        self._previous = (q, planned_here, feedforward + self.w)
-        return SDSOutput(feedforward + self.w, self.w, feedforward, status)
+        return step
 
 
 def computed_torque(model: InverseModel) -> SDS:

@@ -1,8 +1,9 @@
 """Control tasks: a speed field to track, or a goal to reach.
 
-A :class:`Task` gives the speed field ``v(q)`` that the analytic inverse model follows. With a
-goal, the PDA network plans its own field instead (the planner's descent); the task's
-explicit field is then one of
+A :class:`Task` gives the speed field ``v(q)`` that the analytic inverse model follows. It is one of
+two kinds: a :class:`Track` task (``Task.track``), a constant field, or a :class:`Reach` task
+(``Task.reach``, ``Task.hold``) with a goal. With a goal, the PDA network plans its own field
+instead (the planner's descent); the task's explicit field is then one of
 
 * the straight line to the goal at constant ``speed``, ``v(q) = speed · (goal − q)/‖goal − q‖``
   (1997 paper §5.5);
@@ -32,59 +33,25 @@ from torch import Tensor
 from pda import checks
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Task:
-    """What the plant should do.
+    """What the plant should do: a :class:`Track` or a :class:`Reach` task (made by
+    :meth:`track`, :meth:`reach` or :meth:`hold`), with what both kinds share.
 
     Attributes:
-        velocity_field: ``(n,)`` constant speed field, or None for a goal task.
-        goal: ``(n,)`` goal position, or None for a speed-field task.
-        speed: the speed of the straight field towards the goal.
-        tolerance: the goal counts as reached within this distance of the goal state (None: never;
-            a set point to hold).
         obstacles: ``(1, H, W)`` occupancy image over the state space (1 = obstacle), or None.
         clearance: safety margin around obstacles, in retina pixels, for the planner.
-        gain: ``Λ`` of the proportional field ``Λ (goal − q)`` (None: the straight field).
-        acceleration_gain: ``Λ_a`` of a second-order task (None: first order).
-        field: the configuration-space speed field ``s(θ) (B, n)`` of a second-order task, for
-            configurations ``θ (B, n)``, instead of ``gain · (goal − θ)``.
         collision: ``(B,)`` True for states ``q (B, state_dim)`` in collision, or None (then the
             obstacle image, if any, decides).
     """
 
-    velocity_field: Tensor | None = None
-    goal: Tensor | None = None
-    speed: float = 1.0
-    tolerance: float | None = 0.05
     obstacles: Tensor | None = None
     clearance: int = 0
-    gain: float | None = None
-    acceleration_gain: float | None = None
-    field: Callable[[Tensor], Tensor] | None = None
     collision: Callable[[Tensor], Tensor] | None = None
 
     def __post_init__(self):
-        if (self.velocity_field is None) == (self.goal is None):
-            raise ValueError("a task has either a constant velocity field or a goal, not both or neither")
-        for name in ("velocity_field", "goal"):
-            value = getattr(self, name)
-            if value is not None:
-                value = torch.as_tensor(value, dtype=torch.float64)  # kept exact; cast to the states' dtype in use
-                checks.as_batch(name, value.reshape(1, -1))
-                object.__setattr__(self, name, value.reshape(-1))
-        if not (0 < self.speed < math.inf and (self.tolerance is None or 0 < self.tolerance < math.inf)):
-            raise ValueError(
-                f"speed and tolerance must be positive and finite (tolerance may be None), "
-                f"got {self.speed} and {self.tolerance}"
-            )
-        for name in ("gain", "acceleration_gain"):
-            value = getattr(self, name)
-            if value is not None and not (self.goal is not None and 0 < value < math.inf):
-                raise ValueError(f"{name} must be positive and finite, and needs a goal; got {value}")
-        if self.acceleration_gain is not None and self.gain is None and self.field is None:
-            raise ValueError("a second-order task (acceleration_gain) needs the position gain `gain` or a `field`")
-        if self.field is not None and self.acceleration_gain is None:
-            raise ValueError("a configuration-space field drives a second-order task: give acceleration_gain too")
+        if type(self) is Task:
+            raise TypeError("a Task is either a Track (Task.track: a constant velocity field) or a Reach (Task.reach)")
         if self.collision is not None and self.obstacles is not None:
             raise ValueError("give an obstacle image or a collision test, not both")
         if self.obstacles is not None:
@@ -97,27 +64,26 @@ class Task:
         if self.clearance < 0:
             raise ValueError(f"clearance must be a non-negative number of pixels, got {self.clearance}")
 
-    @classmethod
-    def track(cls, velocity: Tensor | list[float]) -> Task:
+    @staticmethod
+    def track(velocity: Tensor | list[float], **kwargs) -> Track:
         """Track the constant speed field ``v(q) = velocity`` (1997 paper §5.3–5.4)."""
-        return cls(velocity_field=torch.as_tensor(velocity, dtype=torch.float64))
+        return Track(velocity_field=torch.as_tensor(velocity, dtype=torch.float64), **kwargs)
 
-    @classmethod
-    def reach(cls, goal: Tensor | list[float], speed: float = 1.0, tolerance: float | None = 0.05, **kwargs) -> Task:
+    @staticmethod
+    def reach(goal: Tensor | list[float], speed: float = 1.0, tolerance: float | None = 0.05, **kwargs) -> Reach:
         """Move to ``goal`` at ``speed`` (1997 paper §5.5), optionally around ``obstacles``; ``gain`` and
         ``acceleration_gain`` choose the proportional or the second-order field instead."""
-        goal = torch.as_tensor(goal, dtype=torch.float64)
-        return cls(goal=goal, speed=speed, tolerance=tolerance, **kwargs)
+        return Reach(goal=torch.as_tensor(goal, dtype=torch.float64), speed=speed, tolerance=tolerance, **kwargs)
 
-    @classmethod
-    def hold(cls, setpoint: Tensor | list[float], gain: float) -> Task:
+    @staticmethod
+    def hold(setpoint: Tensor | list[float], gain: float) -> Reach:
         """Drive to and hold ``setpoint`` along ``v(q) = gain · (setpoint − q)``; never ends."""
-        return cls.reach(setpoint, tolerance=None, gain=gain)
+        return Task.reach(setpoint, tolerance=None, gain=gain)
 
     @property
     def order(self) -> int:
         """1, or 2 for a second-order task."""
-        return 1 if self.acceleration_gain is None else 2
+        return 1
 
     def at(self, t: float) -> Task:
         """The task in force at time ``t``: this one (a :class:`Schedule` switches)."""
@@ -128,56 +94,18 @@ class Task:
         """``((0, self),)``: a task is a schedule of one phase."""
         return ((0.0, self),)
 
-    def goal_state(self, q: Tensor) -> Tensor:
-        """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task."""
-        goal = self.goal.to(q)
-        if self.order == 2:
-            goal = torch.cat([goal, torch.zeros_like(goal)])
-        if goal.shape[0] != q.shape[1]:
-            raise ValueError(f"the task's goal state has {goal.shape[0]} components, the states have {q.shape[1]}")
-        return goal
-
     def velocity(self, q: Tensor) -> Tensor:
-        """The explicit speed field ``v(q) (B, n)`` at ``q (B, n)`` (zero on the goal)."""
-        if self.goal is None:
-            if self.velocity_field.shape[0] != q.shape[1]:
-                raise ValueError(
-                    f"the task's velocity field has {self.velocity_field.shape[0]} components, "
-                    f"the states have {q.shape[1]}"
-                )
-            return self.velocity_field.to(q).expand_as(q)
-        goal = self.goal_state(q)
-        if self.order == 2:
-            n = self.goal.shape[0]
-            # s(θ) = Λ (θ_d − θ), or the planned field
-            s = self.gain * (goal[:n] - q[:, :n]) if self.field is None else self.field(q[:, :n])
-            return torch.cat([s, self.acceleration_gain * (s - q[:, n:])], dim=1)  # a = Λ_a (s − θ̇)
-        d = goal - q
-        if self.gain is not None:
-            return self.gain * d
-        return self.speed * d / d.norm(dim=1, keepdim=True).clamp_min(torch.finfo(q.dtype).tiny)
+        """The explicit speed field ``v(q) (B, n)`` at ``q (B, n)``."""
+        raise NotImplementedError
 
     def reached(self, q: Tensor) -> Tensor:
-        """``(B,)`` True where ``q (B, n)`` is within ``tolerance`` of the goal state (never for a
-        field task or a set point)."""
-        if self.goal is None or self.tolerance is None:
-            return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        return (q - self.goal_state(q)).norm(dim=1) <= self.tolerance
+        """``(B,)`` True where ``q (B, n)`` has reached the goal: never, but for a :class:`Reach` task."""
+        return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
 
     def arrival(self, before: Tensor, after: Tensor) -> Tensor:
-        """``(B,)`` fraction ``s ∈ [0, 1]`` of the straight segment ``before → after (B, n)`` at which
-        it first comes within ``tolerance`` of the goal, ``inf`` where it does not (so a fast plant
-        cannot jump over the goal between samples)."""
-        never = torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
-        if self.goal is None or self.tolerance is None:
-            return never
-        # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
-        d, step = before - self.goal_state(before), after - before
-        a, b, c = (step * step).sum(1), 2 * (d * step).sum(1), (d * d).sum(1) - self.tolerance**2
-        disc = b * b - 4 * a * c
-        root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
-        s = torch.where(c <= 0, 0.0, root)
-        return torch.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
+        """``(B,)`` fraction of the segment ``before → after (B, n)`` at which it reaches the goal:
+        ``inf`` (never), but for a :class:`Reach` task."""
+        return torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
 
     def collides(self, q: Tensor, low: Tensor, high: Tensor) -> Tensor:
         """``(B,)`` True where ``q (B, n)`` is in collision: the task's ``collision`` test, or
@@ -193,6 +121,127 @@ class Task:
         col = (frac[:, 0] * w).long().clamp(0, w - 1)
         row = ((1 - frac[:, 1]) * h).long().clamp(0, h - 1)  # row 0 is the top, as on the retina
         return image[row, col] >= 0.5
+
+
+def _vector(name: str, value) -> Tensor:
+    """``(n,)`` float64 copy of a finite vector (kept exact; cast to the states' dtype in use)."""
+    value = torch.as_tensor(value, dtype=torch.float64)
+    checks.as_batch(name, value.reshape(1, -1))
+    return value.reshape(-1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Track(Task):
+    """Track a constant speed field (1997 paper §5.3–5.4); never ends.
+
+    Attributes:
+        velocity_field: ``(n,)`` the speed field ``v(q)``, the same everywhere.
+    """
+
+    velocity_field: Tensor
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "velocity_field", _vector("velocity_field", self.velocity_field))
+
+    def velocity(self, q: Tensor) -> Tensor:
+        """The constant field, ``(B, n)``."""
+        if self.velocity_field.shape[0] != q.shape[1]:
+            raise ValueError(
+                f"the task's velocity field has {self.velocity_field.shape[0]} components, the states have {q.shape[1]}"
+            )
+        return self.velocity_field.to(q).expand_as(q)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reach(Task):
+    """Reach (or hold) a goal.
+
+    Attributes:
+        goal: ``(n,)`` goal position (a configuration ``θ_d`` for a second-order task).
+        speed: the speed of the straight field towards the goal.
+        tolerance: the goal counts as reached within this distance of the goal state (None: never;
+            a set point to hold).
+        gain: ``Λ`` of the proportional field ``Λ (goal − q)`` (None: the straight field).
+        acceleration_gain: ``Λ_a`` of a second-order task (None: first order).
+        field: the configuration-space speed field ``s(θ) (B, n)`` of a second-order task, for
+            configurations ``θ (B, n)``, instead of ``gain · (goal − θ)``.
+    """
+
+    goal: Tensor
+    speed: float = 1.0
+    tolerance: float | None = 0.05
+    gain: float | None = None
+    acceleration_gain: float | None = None
+    field: Callable[[Tensor], Tensor] | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "goal", _vector("goal", self.goal))
+        if not (0 < self.speed < math.inf and (self.tolerance is None or 0 < self.tolerance < math.inf)):
+            raise ValueError(
+                f"speed and tolerance must be positive and finite (tolerance may be None), "
+                f"got {self.speed} and {self.tolerance}"
+            )
+        for name, value in (("gain", self.gain), ("acceleration_gain", self.acceleration_gain)):
+            if value is not None and not 0 < value < math.inf:
+                raise ValueError(f"{name} must be positive and finite; got {value}")
+        if self.acceleration_gain is not None and self.gain is None and self.field is None:
+            raise ValueError("a second-order task (acceleration_gain) needs the position gain `gain` or a `field`")
+        if self.field is not None and self.acceleration_gain is None:
+            raise ValueError("a configuration-space field drives a second-order task: give acceleration_gain too")
+
+    @property
+    def order(self) -> int:
+        """1, or 2 for a second-order task."""
+        return 1 if self.acceleration_gain is None else 2
+
+    def goal_state(self, q: Tensor) -> Tensor:
+        """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task."""
+        goal = self.goal.to(q)
+        if self.order == 2:
+            goal = torch.cat([goal, torch.zeros_like(goal)])
+        if goal.shape[0] != q.shape[1]:
+            raise ValueError(f"the task's goal state has {goal.shape[0]} components, the states have {q.shape[1]}")
+        return goal
+
+    def velocity(self, q: Tensor) -> Tensor:
+        """The explicit speed field ``v(q) (B, n)`` at ``q (B, n)`` (zero on the goal)."""
+        goal = self.goal_state(q)
+        if self.acceleration_gain is not None:
+            n = self.goal.shape[0]
+            # s(θ) = Λ (θ_d − θ), or the planned field
+            if self.field is not None:
+                s = self.field(q[:, :n])
+            else:
+                assert self.gain is not None  # __post_init__: a second-order task has a gain or a field
+                s = self.gain * (goal[:n] - q[:, :n])
+            return torch.cat([s, self.acceleration_gain * (s - q[:, n:])], dim=1)  # a = Λ_a (s − θ̇)
+        d = goal - q
+        if self.gain is not None:
+            return self.gain * d
+        return self.speed * d / d.norm(dim=1, keepdim=True).clamp_min(torch.finfo(q.dtype).tiny)
+
+    def reached(self, q: Tensor) -> Tensor:
+        """``(B,)`` True where ``q (B, n)`` is within ``tolerance`` of the goal state (never for a set point)."""
+        if self.tolerance is None:
+            return super().reached(q)
+        return (q - self.goal_state(q)).norm(dim=1) <= self.tolerance
+
+    def arrival(self, before: Tensor, after: Tensor) -> Tensor:
+        """``(B,)`` fraction ``s ∈ [0, 1]`` of the straight segment ``before → after (B, n)`` at which
+        it first comes within ``tolerance`` of the goal, ``inf`` where it does not (so a fast plant
+        cannot jump over the goal between samples)."""
+        never = super().arrival(before, after)
+        if self.tolerance is None:
+            return never
+        # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
+        d, step = before - self.goal_state(before), after - before
+        a, b, c = (step * step).sum(1), 2 * (d * step).sum(1), (d * d).sum(1) - self.tolerance**2
+        disc = b * b - 4 * a * c
+        root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
+        s = torch.where(c <= 0, 0.0, root)
+        return torch.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
 
 
 @dataclass(frozen=True)

@@ -52,9 +52,11 @@ def test_sds_drives_the_arm_environment_to_the_goal():
     obs, _ = env.reset(seed=0)
     controller = SDS(AnalyticModel(Arm(NOMINAL.scaled(0.9)), simplified=True), gain=30.0, differencing=0.3)
     task = Task.reach([0.1044, 1.1156, 0.6828], gain=2.0, acceleration_gain=8.0)
+    state = controller.start(1)
     for _ in range(1000):
-        u = controller(torch.from_numpy(obs)[None], 0.01, task).u[0].numpy()
-        obs, reward, terminated, truncated, info = env.step(u)
+        out = controller(torch.from_numpy(obs)[None], 0.01, task, state)
+        state = out.state
+        obs, reward, terminated, truncated, info = env.step(out.u[0].numpy())
         if terminated or truncated:
             break
     assert terminated and not info["left_state_space"] and env.unwrapped.steps * 0.01 < 3.0

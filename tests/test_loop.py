@@ -140,7 +140,7 @@ def test_bad_loop_settings_are_refused():
         simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.tensor([[1.5, 0.0]]), duration=1.0)
     with pytest.raises(ValueError, match="duration > 0"):
         simulate(PointPlant(), analytic(), Task.track([1.0, 0.0]), torch.zeros(1, 2), duration=0.0)
-    with pytest.raises(ValueError, match="either a constant velocity field or a goal"):
+    with pytest.raises(TypeError, match="either a Track .* or a Reach"):
         Task()
     with pytest.raises(ValueError, match="one \\(H, W\\) image"):
         Task.reach([0.0, 0.0], obstacles=torch.zeros(2, 4, 4))

@@ -45,7 +45,7 @@ def test_the_committed_path_passes_a_symmetric_wall_without_revisiting_a_node(ne
     model = PathFollowingModel(net)
     run = simulate(PointPlant(), SDS(model, gain=0.0), task, q0, duration=8.0, period=0.02, substeps=1)
     assert run.status[0] == "reached goal"
-    nodes = torch.stack(model.visits)[:, 0]
+    nodes = torch.stack(run.controller_state.memory.visits)[:, 0]
     nodes = nodes[torch.cat([torch.tensor([True]), nodes[1:] != nodes[:-1]])].tolist()
     assert len(nodes) == len(set(nodes))
     # around the wall's end and back: about 2·√(0.7² + 0.6²) = 1.84, far below an oscillating run

@@ -57,9 +57,10 @@ def settle(plant, gain, steps=400, period=0.01, **options):
     model = AnalyticModel(PointPlant())
     controller = SDS(model, gain, **options)
     task, q = Task.track(V), torch.tensor([[-0.95, -0.2]])
+    state = controller.start(1)
     for _ in range(steps):  # the exact model holds anywhere: the plant may leave the box here
-        out = controller(q, period, task)
-        q = plant.step(0.0, q, out.u, period)
+        out = controller(q, period, task, state)
+        q, state = plant.step(0.0, q, out.u, period), out.state
     return out.w[0].numpy()
 
 
@@ -83,9 +84,10 @@ def test_zero_gain_is_the_feedforward_controller():
     net = PDAController.prewired()
     controller = SDS(PDAModel(net), 0.0)
     task = Task.track(V)
-    q = torch.tensor([[0.13, -0.27]])
+    q, state = torch.tensor([[0.13, -0.27]]), None
     for _ in range(3):
-        out = controller(q, 0.02, task)
+        out = controller(q, 0.02, task, state)
+        state = out.state
         assert torch.equal(out.u, net.direction_command(q, torch.tensor([V])))  # Φ(q, v(q)) at the sensed q
         q = q + 0.02 * (out.u + torch.tensor(B))
     assert not controller.feedback and bool((out.w == 0).all())
@@ -108,16 +110,27 @@ def test_bad_settings_are_refused():
 
 
 def test_a_batch_the_integrator_was_not_made_for_is_refused():
-    """Issue 13, bug 3: SDS silently reset w when the batch size changed; now it says so."""
-    from sensorimotor.plants import PointPlant
-    from sensorimotor.tasks import Task
-
+    """Issue 13, bug 3: SDS silently reset w when the batch size changed; now its state says so."""
     sds = SDS(AnalyticModel(PointPlant()), gain=1.0)
     task = Task.track([1.0, 0.0])
-    sds(torch.zeros(3, 2), 0.1, task)
-    sds(torch.full((3, 2), 0.1), 0.1, task)
-    assert bool((sds.w != 0).any())
-    with pytest.raises(ValueError, match="running 3 plants with its integrator state w; .* call reset"):
-        sds(torch.zeros(2, 2), 0.1, task)
-    sds.reset()
-    assert sds(torch.zeros(2, 2), 0.1, task).u.shape == (2, 2)
+    first = sds(torch.zeros(3, 2), 0.1, task, sds.start(3))
+    second = sds(torch.full((3, 2), 0.1), 0.1, task, first.state)
+    assert bool((second.w != 0).any())
+    with pytest.raises(ValueError, match="made for 3 plants; got a batch of shape \\(2, 2\\): start\\(batch\\)"):
+        sds(torch.zeros(2, 2), 0.1, task, second.state)
+    assert sds(torch.zeros(2, 2), 0.1, task, sds.start(2)).u.shape == (2, 2)
+
+
+def test_the_state_is_explicit_and_the_controller_keeps_none():
+    """The same state gives the same step twice; the returned state is a new value, the old one unchanged."""
+    sds = SDS(AnalyticModel(PointPlant(Additive(B))), gain=3.0)
+    task, q = Task.track(V), torch.tensor([[0.1, 0.2], [-0.3, 0.4]])
+    state = sds(q, 0.05, task, sds.start(2)).state
+    moved = q + 0.05 * torch.tensor([[0.4, 0.2], [0.1, -0.3]])
+    a, b = sds(moved, 0.05, task, state), sds(moved, 0.05, task, state)
+    assert torch.equal(a.u, b.u) and torch.equal(a.w, b.w) and state.previous is not None
+    assert torch.equal(state.w, torch.zeros(2, 2)) and not torch.equal(a.state.w, state.w)
+    # w₁ = T λ (v − (q₁ − q₀)/T) for the exact model Φ(q, v) = v
+    expected = 0.05 * 3.0 * (torch.tensor([V]) - (moved - q) / 0.05)
+    torch.testing.assert_close(a.w, expected)
+    assert not hasattr(sds, "w") and vars(sds).keys() == vars(SDS(sds.model, gain=3.0)).keys()
