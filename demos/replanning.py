@@ -6,7 +6,7 @@ goal field as ``log10(−φ)``, static obstacles black, the moving block red, wa
 ``replanning.png`` (the whole run and the sweeps and time of every update) and ``replanning.json``
 (scenario, settings, summary, every step), and prints the summary. Every step the goal and the block
 move, the map is updated by warm-started spreading and the walker takes one step down it
-(:mod:`sensorimotor.maps.replanning`).
+(:mod:`sensorimotor.maps.scenario`, :mod:`sensorimotor.maps.replanning`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from pathlib import Path
 from sensorimotor.io import write_json
 from sensorimotor.maps.animation import plot_summary, render_animation
 from sensorimotor.maps.procedural import MAPS, make_map
-from sensorimotor.maps.replanning import make_scenario, run_replanning
+from sensorimotor.maps.replanning import run_replanning
+from sensorimotor.maps.scenario import make_scenario
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -14,12 +14,14 @@ from pda.interneurons import Interneurons
 from pda.least_squares import CommandFit
 from pda.planner import DiffusionPlanner, Plan, descend, steepest_descent
 from pda.retina import Retina
+from pda.solvers import Factorisation
 from pda.status import Status
 
 __all__ = [
     "CommandFit",
     "ControlLayer",
     "DiffusionPlanner",
+    "Factorisation",
     "GeometryLayer",
     "Interneurons",
     "LateralGraph",

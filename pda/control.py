@@ -144,4 +144,5 @@ class ControlLayer(nn.Module):
         return firing
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         return f"interneurons={self.commands.shape[0]}, controls={self.commands.shape[1]}"

@@ -196,8 +196,11 @@ class PDAController(nn.Module):
         """Blocked nodes ``(B, K)`` from obstacle occupancy images ``(B, H, W)`` (``H, W >= R``).
 
         Args:
+            obstacles: ``(B, H, W)`` occupancy images (1 = obstacle), resampled to the retina.
             clearance: grow the obstacles by this many retina pixels first (a safety margin that
                 keeps planned paths away from walls and corners).
+            threshold: a node is blocked when obstacles cover at least this share of its receptive
+                field, in ``(0, 1]``.
         """
         if isinstance(clearance, bool) or not isinstance(clearance, numbers.Integral) or clearance < 0:
             raise ValueError(f"clearance must be a whole number of pixels >= 0, got {clearance!r}")
@@ -220,6 +223,8 @@ class PDAController(nn.Module):
         """Plan from plant positions ``(B, n)`` to goal positions ``(B, n)`` around obstacles.
 
         Args:
+            plant: ``(B, n)`` the plant positions.
+            goal: ``(B, n)`` the goal positions.
             obstacles: ``(B, H, W)`` or ``(1, H, W)`` occupancy images (1 = obstacle).
             blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes instead of images (e.g. the nodes of a
                 configuration space where a robot collides).

@@ -174,5 +174,6 @@ class GeometryLayer(nn.Module):
         return self.coverage(images) >= threshold
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         kind = ", sparse" if self.filters.is_sparse else ""
         return f"neurons={self.num_nodes}, pixels={self.filters.shape[1]}{kind}"

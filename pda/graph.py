@@ -118,6 +118,9 @@ class LateralGraph(nn.Module):
 
         Args:
             shape: cells per axis, each ``>= 2``.
+            low: the lower bound of the box on every axis.
+            high: its upper bound.
+            diagonal: connect the diagonal neighbours too.
             free: optional boolean array of ``shape``; only free cells become nodes
                 (the nodes are then the free cells in row-major order).
             corner_cutting: if False, a diagonal connection requires every cell of the unit
@@ -307,4 +310,5 @@ class LateralGraph(nn.Module):
         return [order[bounds[n] : bounds[n + 1]] for n in range(self.num_nodes)]
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         return f"nodes={self.num_nodes}, connections={self.num_edges // 2}, dim={self.dim}"

@@ -123,4 +123,5 @@ class Interneurons(nn.Module):
         return (firing[:, None, :] @ g.at_edges(basis, edges))[:, 0]
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         return f"interneurons={self.num_interneurons}"

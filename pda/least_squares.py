@@ -164,5 +164,6 @@ class CommandFit(nn.Module):
         return self.mass[self.graph.source]
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         k, d, m = self.cross.shape
         return f"nodes={k}, directions={d}, controls={m}"

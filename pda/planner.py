@@ -19,6 +19,9 @@ Two solvers give the same map:
 * ``"spreading"``: the papers' iterative activity spreading, damped Jacobi sweeps
   ``φ ← φ + ω D⁻¹ (s − L φ)``, warm-started from a previous map for on-line replanning.
 
+What one blocked set fixes is a :class:`~pda.solvers.Factorisation` (:meth:`DiffusionPlanner.factor`),
+holding one solver of :mod:`pda.solvers`; a caller may hold it and plan with it again.
+
 The plant's component is the one holding its most strongly occupied free node. A goal with no
 occupancy in that component is **unreachable**: a status, with ``φ = 0`` and no flow.
 
@@ -38,18 +41,17 @@ The map no longer depends on the plant, whose occupancy only decides reachabilit
 from __future__ import annotations
 
 import functools
-import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 import torch
-from cholespy import CholeskySolverD, MatrixType
 from torch import Tensor, nn
 
 from pda import checks
 from pda.graph import LateralGraph
+from pda.solvers import CsrLayout, DenseInverse, Factorisation, Solution, SparseCholesky, Spreading
 from pda.status import Status
 
 
@@ -106,21 +108,7 @@ class Plan:
 
     def descend(self, start: Tensor, max_steps: int | None = None) -> Tensor:
         """Steepest-descent paths of every map from node ``start (B,)``; see :func:`descend`."""
-        return descend(self.graph, self.potential, start, self.blocked, self.leak > 0, max_steps)
-
-
-@dataclass
-class _Factor:
-    """What one blocked set fixes: components, ground nodes and the factorised grounded system."""
-
-    labels: Tensor  # (K,) component label per node
-    ground_of: Tensor  # (K,) ground node of each node's component
-    connected: bool  # the free nodes form a single component
-    weight: Tensor  # (E,) conductance of every edge, zero where a node is blocked
-    inverse: Tensor | None  # (K, K) dense A⁻¹, or None
-    cholesky: CholeskySolverD | None  # sparse Cholesky factor of A (float64), or None
-    adjacency: Tensor | None  # (K, K) sparse CSR conductances of the free edges, for spreading
-    degree: Tensor | None  # (K, 1) total free conductance of every node, for spreading
+        return descend(self.graph, self.potential, start, self.blocked, self.leak > 0, max_steps=max_steps)
 
 
 def descend(
@@ -129,6 +117,7 @@ def descend(
     start: Tensor,
     blocked: Tensor | None = None,
     relative: bool = False,
+    *,
     max_steps: int | None = None,
 ) -> Tensor:
     """Follow the steepest descent of each map ``φ`` along free edges, all maps at once.
@@ -140,9 +129,11 @@ def descend(
     ``1e-9 |φ_a|``. Values fall strictly along a walk, so it ends within ``K`` steps.
 
     Args:
+        graph: the lateral graph of the maps (``K`` nodes).
         potential: ``(B, K)`` activity maps.
         start: ``(B,)`` start node of each walk.
         blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes (default none).
+        relative: stop on drops below ``1e-9 |φ_a|`` instead of ``1e-9`` of the range (leaky maps).
         max_steps: stop every walk after this many steps (default ``K``: the whole descent).
 
     Returns:
@@ -251,8 +242,8 @@ class DiffusionPlanner(nn.Module):
         if not 0 <= leak < float("inf"):
             raise ValueError(f"leak must be a finite number >= 0, got {leak}")
         self.leak = float(leak)
-        self._cache: OrderedDict[tuple, _Factor] = OrderedDict()
-        self._pattern: tuple[tuple, tuple[Tensor, Tensor, Tensor]] | None = None  # graph state, CSR layout
+        self._cache: OrderedDict[tuple, Factorisation] = OrderedDict()
+        self._pattern: tuple[tuple, CsrLayout] | None = None  # graph state, CSR layout
 
     def settings(self) -> dict:
         """The constructor's settings (``SETTINGS``): ``DiffusionPlanner(graph, **p.settings())`` is ``p`` again."""
@@ -268,70 +259,97 @@ class DiffusionPlanner(nn.Module):
         """Whether the direct solver uses the dense inverse."""
         return self.backend == "dense" or (self.backend == "auto" and self.graph.num_nodes <= self.dense_limit)
 
-    # ------------------------------------------------------------------ factorisation
-    def factor(self, blocked: Tensor) -> _Factor:
-        """Components and (for ``"direct"``) the factorised grounded system for ``blocked (K,)``."""
+    def _key(self, blocked: Tensor) -> tuple:
+        """The cache key of ``blocked (K,)``: blocked set, solver settings, dtype, device and graph state."""
         g = self.graph
-        key: tuple = (blocked.cpu().numpy().tobytes(), self.method, self.dense, self.leak, g.positions.dtype)
-        key += (g.positions.device, g.state())  # new conductances or edges (load_state_dict): a new key
+        if self.method == "spreading":
+            solver: tuple = ("spreading", self.relaxation, self.tol, self.max_sweeps)
+        else:
+            solver = ("dense" if self.dense else "sparse",)
+        key = (blocked.cpu().numpy().tobytes(), solver, self.leak, g.positions.dtype, g.positions.device)
+        return key + (g.state(),)  # new conductances or edges (load_state_dict): a new key
+
+    # ------------------------------------------------------------------ factorisation
+    def factor(self, blocked: Tensor) -> Factorisation:
+        """The prepared solver of the blocked set ``blocked (K,)``, cached while graph and settings stay.
+
+        Args:
+            blocked: ``(K,)`` bool blocked nodes.
+
+        Returns:
+            The :class:`~pda.solvers.Factorisation` (components, free conductances and the dense
+            inverse, sparse Cholesky factor or spreading operator); ``planner(source, sink,
+            factorisation=f)`` plans with it.
+        """
+        key = self._key(blocked)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        inverse = cholesky = adjacency = degree = None
-        device = g.positions.device
-        weight = g.conductance * g.free_edges(blocked.to(device))
-        if self.method == "spreading":
-            adjacency, labels = self._adjacency(weight)
-            first = np.unique(labels, return_index=True)[1]
-            degree = g.divergence(weight[None]).T
-        else:
-            a, labels, first = g.grounded_laplacian(blocked, self.leak)
-            if self.dense:
-                a_dense = torch.tensor(a.toarray(), dtype=torch.float64, device=g.positions.device)
-                inverse = torch.cholesky_inverse(torch.linalg.cholesky(a_dense)).to(g.positions.dtype)
-            else:
-                coo = a.tocoo()
-                ij = [torch.as_tensor(v.astype(np.int64), device=g.positions.device) for v in (coo.row, coo.col)]
-                values = torch.as_tensor(coo.data, dtype=torch.float64, device=g.positions.device)
-                cholesky = CholeskySolverD(g.num_nodes, *ij, values, MatrixType.COO)
-        entry = _Factor(
-            labels=torch.as_tensor(labels, device=device),
-            ground_of=torch.as_tensor(first[labels], device=device),
-            connected=len(np.unique(labels[~blocked.cpu().numpy()])) <= 1,
-            weight=weight,
-            inverse=inverse,
-            cholesky=cholesky,
-            adjacency=adjacency,
-            degree=degree,
-        )
+        entry = self._prepare(blocked.to(self.graph.positions.device, copy=True), key)
         self._cache[key] = entry
         if len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
         return entry
 
-    def _adjacency(self, weight: Tensor) -> tuple[Tensor, np.ndarray]:
-        """The ``(K, K)`` CSR matrix of edge conductances ``weight (E,)`` and its component labels.
+    def _prepare(self, blocked: Tensor, key: tuple) -> Factorisation:
+        """Build the factorisation of ``blocked (K,)`` (on the graph's device) under ``key``."""
+        g = self.graph
+        weight = g.conductance * g.free_edges(blocked)
+        labels, ground_of, solver = self._spreading(weight) if self.method == "spreading" else self._direct(blocked)
+        return Factorisation(
+            key=key,
+            blocked=blocked,
+            weight=weight,
+            labels=torch.as_tensor(labels, device=blocked.device),
+            ground_of=ground_of,
+            connected=len(np.unique(labels[~blocked.cpu().numpy()])) <= 1,
+            solver=solver,
+        )
 
-        The CSR layout of the graph is built once; each blocked set only fills in its values.
-        """
-        g, k = self.graph, self.graph.num_nodes
-        if self._pattern is None or self._pattern[0] != g.state():
-            order = torch.argsort(g.source * k + g.target)
-            crow = torch.zeros(k + 1, dtype=torch.long, device=weight.device)
-            crow[1:] = torch.cumsum(torch.bincount(g.source, minlength=k), 0)
-            self._pattern = g.state(), (order, crow, g.target[order])
-        order, crow, col = self._pattern[1]
-        values = weight[order]
-        with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
-            warnings.simplefilter("ignore", UserWarning)
-            adjacency = torch.sparse_csr_tensor(crow, col, values, (k, k))
-        live = sp.csr_matrix(((values > 0).cpu().numpy(), col.cpu().numpy(), crow.cpu().numpy()), shape=(k, k))
-        live.eliminate_zeros()
-        return adjacency, sp.csgraph.connected_components(live, directed=False)[1]
+    def _direct(self, blocked: Tensor) -> tuple[np.ndarray, Tensor, DenseInverse | SparseCholesky]:
+        """Component labels ``(K,)``, ground nodes ``(K,)`` and the factorised grounded system of ``blocked``."""
+        g = self.graph
+        a, labels, ground = g.grounded_laplacian(blocked, self.leak)
+        solver = (DenseInverse if self.dense else SparseCholesky).factorise(a, g.positions)
+        return labels, torch.as_tensor(ground[labels], device=blocked.device), solver
+
+    def _spreading(self, weight: Tensor) -> tuple[np.ndarray, Tensor, Spreading]:
+        """Component labels ``(K,)``, ground nodes ``(K,)`` and the sweep operator of the free ``weight (E,)``."""
+        adjacency, labels = self._layout().adjacency(weight)
+        ground_of = torch.as_tensor(np.unique(labels, return_index=True)[1][labels], device=weight.device)
+        degree = self.graph.divergence(weight[None]).T  # (K, 1)
+        tol = self._tolerance(self.graph.positions.dtype)
+        spreading = Spreading(
+            adjacency=adjacency,
+            degree=degree,
+            ground_of=ground_of,
+            leak=self.leak,
+            relaxation=self.relaxation,
+            tol=tol,
+            max_sweeps=self.max_sweeps,
+        )
+        return labels, ground_of, spreading
+
+    def _layout(self) -> CsrLayout:
+        """The CSR layout of the graph's edges, built once per graph state (each blocked set fills in values)."""
+        state = self.graph.state()
+        if self._pattern is None or self._pattern[0] != state:
+            self._pattern = state, CsrLayout.of(self.graph)
+        return self._pattern[1]
+
+    def _tolerance(self, dtype: torch.dtype) -> float:
+        """Spreading's tolerance: ``tol``, or by default ``max(1e-9, 1000 eps)`` of ``dtype``."""
+        return self.tol if self.tol is not None else max(1e-9, 1000 * float(torch.finfo(dtype).eps))
 
     # ------------------------------------------------------------------------ solving
     def forward(
-        self, source: Tensor, sink: Tensor, blocked: Tensor | None = None, initial: Tensor | None = None
+        self,
+        source: Tensor,
+        sink: Tensor,
+        blocked: Tensor | None = None,
+        initial: Tensor | None = None,
+        *,
+        factorisation: Factorisation | None = None,
     ) -> Plan:
         """Plan from plant occupancy to goal occupancy.
 
@@ -340,25 +358,66 @@ class DiffusionPlanner(nn.Module):
             sink: ``(B, K)`` non-negative goal occupancy (normalised to unit outflow).
             blocked: ``(B, K)`` or ``(K,)`` bool blocked nodes (default none).
             initial: ``(B, K)`` warm start for ``"spreading"`` (e.g. the previous map).
+            factorisation: a factorisation from :meth:`factor` to plan with (its blocked set for
+                every plan), instead of ``blocked``.
 
         Raises:
             ValueError: wrong shapes, NaN or negative occupancies, a plant or goal whose
-                occupancy falls only on blocked nodes.
+                occupancy falls only on blocked nodes, both ``blocked`` and ``factorisation``, or
+                a factorisation this planner would not make now (other settings or graph state).
         """
         g = self.graph
-        k, dtype, device = g.num_nodes, g.positions.dtype, g.positions.device
+        occupancy = self._occupancy(source, sink)
+        batch = self._batch(blocked, occupancy.source.shape[0], factorisation)
+        source, sink, reachable = occupancy.restricted(batch).normalised()
+        rhs = -sink if self.leak else source - sink
+        rhs = rhs * reachable[:, None] if not bool(reachable.all()) else rhs
+        if initial is not None:
+            initial = checks.as_batch("initial", initial, g.num_nodes).to(rhs.dtype).expand_as(rhs)
+        solution = batch.solve(rhs, initial)
+        status = _status(solution, reachable)
+        weight = batch.per_plan(torch.stack([f.weight for f in batch.factors]))  # (B, E) or (1, E)
+        return Plan(solution.potential, source, sink, batch.blocked, status, solution.iterations, g, weight, self.leak)
+
+    def _occupancy(self, source: Tensor, sink: Tensor) -> _Occupancy:
+        """Plant and goal occupancies ``(B, K)`` checked and in the graph's dtype, with their totals."""
+        g = self.graph
+        k, dtype = g.num_nodes, g.positions.dtype
         source, sink = checks.shaped("source", source, k).to(dtype), checks.shaped("sink", sink, k).to(dtype)
-        b = source.shape[0]
-        if sink.shape[0] != b:
-            raise ValueError(f"source and sink batch sizes differ ({b} and {sink.shape[0]})")
-        totals = source.sum(1), sink.sum(1)  # one pass each: finiteness, emptiness and normalisation
-        for name, occ, total in (("source", source, totals[0]), ("sink", sink, totals[1])):
+        if sink.shape[0] != source.shape[0]:
+            raise ValueError(f"source and sink batch sizes differ ({source.shape[0]} and {sink.shape[0]})")
+        occupancy = _Occupancy(source, sink, source.sum(1), sink.sum(1))  # one pass each: checks and normalisation
+        for name, occ, total in (("source", source, occupancy.plant), ("sink", sink, occupancy.goal)):
             if not bool(torch.isfinite(total).all()):  # NaN and ±inf survive a sum
                 raise ValueError(f"{name} contains NaN or infinite values")
             if float(occ.amin()) < 0:
                 raise ValueError("occupancies must be non-negative")
+        return occupancy
+
+    def _batch(self, blocked: Tensor | None, b: int, factorisation: Factorisation | None) -> _Batch:
+        """The factorisations of ``b`` plans: one per distinct blocked set, or the caller's."""
+        g = self.graph
+        k, device = g.num_nodes, g.positions.device
+        first = torch.zeros(b, dtype=torch.long, device=device)
+        if factorisation is not None:
+            if blocked is not None:
+                raise ValueError("give blocked or factorisation, not both")
+            if factorisation.key != self._key(factorisation.blocked):
+                raise ValueError("the factorisation is stale: other planner settings or graph; call factor() again")
+            return _Batch([factorisation], factorisation.blocked[None], first, factorisation.blocked.expand(b, k))
+        blocked = self._blocked(blocked, b)
+        if blocked.ndim == 1:  # one blocked set for the whole batch: one factorisation
+            masks, which = blocked[None], first
+        else:
+            masks, which = torch.unique(blocked, dim=0, return_inverse=True)
+        return _Batch([self.factor(m) for m in masks], masks, which, blocked.expand(b, k))
+
+    def _blocked(self, blocked: Tensor | None, b: int) -> Tensor:
+        """``blocked`` checked, on the graph's device: ``(K,)`` when one set serves all ``b`` plans, else ``(B, K)``."""
+        g = self.graph
+        k, device = g.num_nodes, g.positions.device
         if blocked is None:
-            blocked = torch.zeros(k, dtype=torch.bool, device=device)
+            return torch.zeros(k, dtype=torch.bool, device=device)
         if blocked.dtype != torch.bool or blocked.shape not in ((k,), (b, k)):
             raise ValueError(
                 f"blocked must be a bool tensor of shape ({k},) or ({b}, {k}), "
@@ -367,133 +426,95 @@ class DiffusionPlanner(nn.Module):
         blocked = blocked.to(device)
         if blocked.ndim == 2 and bool((blocked == blocked[0]).all()):
             blocked = blocked[0]
-        if blocked.ndim == 1:  # one blocked set for the whole batch: one factorisation
-            masks, which = blocked[None], torch.zeros(b, dtype=torch.long, device=device)
-        else:
-            masks, which = torch.unique(blocked, dim=0, return_inverse=True)
-        factors = [self.factor(m) for m in masks]
+        return blocked
 
-        def per_plan(rows: Tensor) -> Tensor:  # one row per blocked set → (B, ·), or (1, ·) if shared
-            return rows[which] if len(factors) > 1 else rows
+    def extra_repr(self) -> str:
+        """The method and, for ``"direct"``, the backend in use."""
+        backend = ("dense" if self.dense else "sparse") if self.method == "direct" else "-"
+        return f"method={self.method}, backend={backend}"
 
-        free = ~per_plan(masks)  # (B, K) or (1, K)
-        if not bool(free.all()):
-            source, sink = source * free, sink * free
-            totals = source.sum(1), sink.sum(1)
-        for name, total in (("plant", totals[0]), ("goal", totals[1])):
+
+class _Occupancy(NamedTuple):
+    """Plant and goal occupancies ``(B, K)`` and their totals ``(B,)``."""
+
+    source: Tensor
+    sink: Tensor
+    plant: Tensor
+    goal: Tensor
+
+    def masked(self, keep: Tensor) -> _Occupancy:
+        """The occupancies on the nodes ``keep`` (``(B, K)`` or ``(1, K)`` bool) only."""
+        source, sink = self.source * keep, self.sink * keep
+        return _Occupancy(source, sink, source.sum(1), sink.sum(1))
+
+    def restricted(self, batch: _Batch) -> _Occupancy:
+        """The occupancies on the free nodes of the plant's component (holding its most occupied free node).
+
+        Raises:
+            ValueError: a plant or goal occupies only blocked nodes.
+        """
+        free = ~batch.per_plan(batch.masks)  # (B, K) or (1, K)
+        occupancy = self if bool(free.all()) else self.masked(free)
+        for name, total in (("plant", occupancy.plant), ("goal", occupancy.goal)):
             empty = total <= 0
             if bool(empty.any()):
                 raise ValueError(
                     f"plan {int(empty.nonzero()[0])}: the {name} occupies only blocked nodes "
                     "(it lies inside an obstacle)"
                 )
-        if len(factors) > 1 or not factors[0].connected:  # keep the plant's component only
-            labels = per_plan(torch.stack([f.labels for f in factors]))
-            same = labels == labels.expand(b, k).gather(1, source.argmax(1, keepdim=True))
-            source, sink = source * same, sink * same
-            totals = source.sum(1), sink.sum(1)
-        reachable = totals[1] > 0
-        source = source * (1 / totals[0])[:, None]  # a product with the reciprocal is faster than a quotient
-        sink = sink * (1 / totals[1].clamp_min(torch.finfo(dtype).tiny))[:, None]
-        rhs = -sink if self.leak else source - sink
-        rhs = rhs * reachable[:, None] if not bool(reachable.all()) else rhs
-        weight = per_plan(torch.stack([f.weight for f in factors]))  # (B, E) or (1, E)
+        if len(batch.factors) == 1 and batch.factors[0].connected:
+            return occupancy
+        labels = batch.per_plan(torch.stack([f.labels for f in batch.factors])).expand_as(occupancy.source)
+        return occupancy.masked(labels == labels.gather(1, occupancy.source.argmax(1, keepdim=True)))
 
-        if initial is not None:
-            initial = checks.as_batch("initial", initial, k).to(dtype).expand(b, k)
-        potential, iterations, converged = self._solve(rhs, factors, which, initial)
-        if self.method == "spreading" and not self.leak:
-            ground_of = per_plan(torch.stack([f.ground_of for f in factors])).expand(b, k)
-            potential = potential - potential.gather(1, ground_of)
-        status = torch.full((b,), Status.OK.code, dtype=torch.long, device=device)
-        status[~converged] = Status.NOT_CONVERGED.code
-        status[~reachable] = Status.UNREACHABLE.code
-        return Plan(potential, source, sink, blocked.expand(b, k), status, iterations, g, weight, self.leak)
+    def normalised(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Unit plant inflow and unit goal outflow ``(B, K)`` (zero when the goal is off the plant's
+        component), and whether each goal is reachable ``(B,)``."""
+        reachable = self.goal > 0
+        source = self.source * (1 / self.plant)[:, None]  # a product with the reciprocal is faster than a quotient
+        sink = self.sink * (1 / self.goal.clamp_min(torch.finfo(self.sink.dtype).tiny))[:, None]
+        return source, sink, reachable
 
-    def _solve(
-        self, rhs: Tensor, factors: list[_Factor], which: Tensor, initial: Tensor | None
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """Solve ``(L + κ) φ = s`` with each blocked set's cached factor: ``φ (B, K)``, sweeps and
-        convergence per plan ``(B,)``."""
-        solve = self._exact if self.method == "direct" else self._spread
-        if len(factors) == 1:
-            return solve(rhs, factors[0], initial)
+
+@dataclass
+class _Batch:
+    """The factorisations serving a batch of ``B`` plans: one per distinct blocked set.
+
+    Attributes:
+        factors: the factorisations.
+        masks: ``(M, K)`` their blocked sets.
+        which: ``(B,)`` the factorisation of every plan.
+        blocked: ``(B, K)`` every plan's blocked nodes.
+    """
+
+    factors: list[Factorisation]
+    masks: Tensor
+    which: Tensor
+    blocked: Tensor
+
+    def per_plan(self, rows: Tensor) -> Tensor:
+        """``rows (M, ·)``, one per factorisation, as ``(B, ·)``, or ``(1, ·)`` when one serves all."""
+        return rows[self.which] if len(self.factors) > 1 else rows
+
+    def solve(self, rhs: Tensor, initial: Tensor | None) -> Solution:
+        """Solve every plan's ``(L + κ) φ = s`` (``rhs (B, K)``) with its own factorisation."""
+        if len(self.factors) == 1:
+            return self.factors[0].solve(rhs, initial)
+        b, device = rhs.shape[0], rhs.device
         potential = torch.empty_like(rhs)
-        iterations = torch.zeros(rhs.shape[0], dtype=torch.long, device=rhs.device)
-        converged = torch.ones(rhs.shape[0], dtype=torch.bool, device=rhs.device)
-        for m, f in enumerate(factors):
-            rows = (which == m).nonzero().squeeze(1)
-            potential[rows], iterations[rows], converged[rows] = solve(
-                rhs[rows], f, None if initial is None else initial[rows]
+        iterations = torch.zeros(b, dtype=torch.long, device=device)
+        converged = torch.ones(b, dtype=torch.bool, device=device)
+        for m, f in enumerate(self.factors):
+            rows = (self.which == m).nonzero().squeeze(1)
+            potential[rows], iterations[rows], converged[rows] = f.solve(
+                rhs[rows], None if initial is None else initial[rows]
             )
-        return potential, iterations, converged
+        return Solution(potential, iterations, converged)
 
-    @staticmethod
-    def _exact(rhs: Tensor, f: _Factor, initial: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
-        b = rhs.shape[0]
-        done = torch.zeros(b, dtype=torch.long, device=rhs.device), torch.ones(b, dtype=torch.bool, device=rhs.device)
-        if f.inverse is not None:
-            return rhs @ f.inverse, *done  # A⁻¹ is symmetric
-        assert f.cholesky is not None  # a direct factor holds A⁻¹ or its Cholesky factor
-        columns = rhs.detach().T.to(torch.float64).contiguous()  # (K, B)
-        solved = torch.zeros_like(columns)
-        f.cholesky.solve(columns, solved)
-        return solved.T.to(rhs.dtype), *done
 
-    def _tolerance(self, dtype: torch.dtype) -> float:
-        return self.tol if self.tol is not None else max(1e-9, 1000 * float(torch.finfo(dtype).eps))
-
-    def _spread(self, rhs: Tensor, f: _Factor, initial: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
-        """Spreading sweeps from ``initial`` (or zero), convergence checked first and every 8 sweeps.
-
-        Without a leak, damped Jacobi ``φ ← φ + ω D⁻¹ (s − L φ)``. With a leak the Jacobi
-        operator ``(D + κ)⁻¹ W`` has spectral radius at most ``ρ = max deg / (deg + κ) < 1``, and
-        the sweeps are Chebyshev-accelerated with that bound (about √ of the sweeps). One sweep is
-        one sparse product with the free conductances. Returns the (ungrounded) map ``(B, K)``,
-        the sweeps per plan ``(B,)`` and whether each plan converged ``(B,)``.
-        """
-        assert f.degree is not None and f.adjacency is not None  # a spreading factor holds both
-        adjacency = f.adjacency
-        b = rhs.shape[0]
-        s = rhs.T  # (K, B): the sparse product wants nodes first
-        connected = f.degree.to(rhs.dtype)  # (K, 1) free conductance per node
-        degree = connected + self.leak
-        inverse = 1 / degree.clamp_min(torch.finfo(rhs.dtype).tiny) * (degree > 0)
-        rho2 = float((connected / degree.clamp_min(torch.finfo(rhs.dtype).tiny)).max()) ** 2 if self.leak else 0.0
-
-        def residual(phi: Tensor) -> Tensor:  # s + W φ − (D + κ) φ
-            return s + adjacency @ phi - degree * phi
-
-        def error(phi: Tensor) -> Tensor:  # (B,) max |r|; with a leak, inf while activity has not reached a node
-            r = residual(phi).abs()
-            if self.leak:  # φ = 0 beside activity (values deep in the underflow range are left alone)
-                r = torch.where((phi == 0) & (r > torch.finfo(phi.dtype).tiny * 1e12), torch.inf, r)
-            return r.amax(0)
-
-        phi = torch.zeros_like(s) if initial is None else initial.T * (connected > 0)  # blocked nodes hold nothing
-        previous, omega = phi, 1.0
-        tol = self._tolerance(rhs.dtype)
-        iterations = torch.zeros(b, dtype=torch.long, device=rhs.device)
-        done = torch.zeros(b, dtype=torch.bool, device=rhs.device)
-        sweeps = 0
-        while True:
-            now = (error(phi) <= tol) & ~done
-            iterations[now] = sweeps
-            done |= now
-            if sweeps >= self.max_sweeps or bool(done.all()):
-                break
-            for _ in range(8):
-                if self.leak:
-                    # φ⁺ = φ⁻ + ω (φ + (D + κ)⁻¹ r − φ⁻),  ω ← 1 / (1 − ρ² ω / 4)      (Chebyshev semi-iteration)
-                    omega = 1.0 if sweeps == 0 else 1 / (1 - rho2 / 2) if sweeps == 1 else 1 / (1 - rho2 * omega / 4)
-                    phi, previous = previous + omega * (phi + inverse * residual(phi) - previous), phi
-                else:
-                    # φ ← φ + ω D⁻¹ (s − L φ)       (1997 paper §5.1: activity spreads along free connections)
-                    phi = phi + self.relaxation * inverse * residual(phi)
-                sweeps += 1
-        iterations[~done] = sweeps
-        return phi.T, iterations, done
-
-    def extra_repr(self) -> str:
-        backend = ("dense" if self.dense else "sparse") if self.method == "direct" else "-"
-        return f"method={self.method}, backend={backend}"
+def _status(solution: Solution, reachable: Tensor) -> Tensor:
+    """``(B,)`` status codes: ``OK``, ``NOT_CONVERGED`` or (first of all) ``UNREACHABLE``."""
+    status = torch.full_like(solution.iterations, Status.OK.code)
+    status[~solution.converged] = Status.NOT_CONVERGED.code
+    status[~reachable] = Status.UNREACHABLE.code
+    return status

@@ -46,6 +46,8 @@ def plot_plan(
     """Draw one plan of a 2-D graph on a matplotlib axis.
 
     Args:
+        ax: the axis to draw on.
+        graph: the 2-D graph the plan was made on.
         potential: ``(K,)`` activity map (colour, clipped to its 2nd–98th percentile).
         flow: ``(E,)`` edge flows (arrows: direction of the net outflow at each node).
         blocked: ``(K,)`` bool nodes the planner treated as blocked (grey).
@@ -54,6 +56,7 @@ def plot_plan(
         trajectory: ``(n, 2)`` positions of a plant trajectory (red line).
         start: the plant's position, marked with a circle.
         goal: the goal's position, marked with a star.
+        title: the axis title.
         label: the colour bar's label (e.g. when ``potential`` is ``log10 |φ|`` of a leaky map).
         units: the unit of the node positions, for the axis labels.
 

@@ -166,4 +166,5 @@ class Retina(nn.Module):
         return F.adaptive_avg_pool2d(images[:, None], self.size)[:, 0]
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         return f"size={self.size}, box=[{self.low:g}, {self.high:g}]^{self.dim}, radius={self.radius:g}"

@@ -210,9 +210,11 @@ class SelfOrganisingLayer(nn.Module):
         """Learn from ``samples`` retinal images of point objects at random positions.
 
         Args:
+            samples: how many images, in all.
             batch: images per step.
             generator: the source of every random position (default seeded with 0).
             density: where objects appear: ``"uniform"`` or ``"right"`` (3× denser in the right half).
+            progress: show a progress bar.
             callback: called as ``callback(step, progress)`` after every step.
         """
         if samples < 1 or batch < 1:
@@ -328,4 +330,5 @@ class SelfOrganisingLayer(nn.Module):
         }
 
     def extra_repr(self) -> str:
+        """The sizes shown in the module's ``repr``."""
         return f"neurons={self.num_neurons}, similarity={self.similarity_name}, connections={len(self.connections())}"

@@ -65,14 +65,14 @@ def babble(
                 f"({how.duration} s) or the control range ({how.control})"
             )
         n = min(batch, samples - done)
-        q = walkers[:n].clone() if how.walk else positions(n)
+        q = walkers[:n].clone() if walkers is not None else positions(n)
         u = how.control * (2 * torch.rand(n, plant.control_dim, generator=generator, dtype=dtype) - 1)
         moved = q
         for s in range(how.substeps):
             moved = plant.step(s * dt, moved, u, dt)
         inside = plant.contains(moved)
         drawn += n
-        if how.walk:  # walkers that would leave start afresh somewhere else
+        if walkers is not None:  # walkers that would leave start afresh somewhere else
             walkers[:n] = torch.where(inside[:, None], moved, positions(n))
         if not bool(inside.all()):
             q, u, moved = q[inside], u[inside], moved[inside]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from pda.atomic import atomic_write, atomic_write_all
@@ -29,8 +31,8 @@ def write_outputs(out: str | Path, figures: dict, data: dict, dpi: int = 110) ->
     for value in data.values():
         json.dumps(value, allow_nan=False)
     out = Path(out)
-    files = [
-        (out / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi, format="png")) for name, fig in figures.items()
+    files: list[tuple[str | Path, Callable[[str], None]]] = [
+        (out / name, partial(fig.savefig, dpi=dpi, format="png")) for name, fig in figures.items()
     ]
-    files += [(out / name, lambda tmp, value=value: dump_json(tmp, value)) for name, value in data.items()]
+    files += [(out / name, partial(dump_json, data=value)) for name, value in data.items()]
     return atomic_write_all(files)

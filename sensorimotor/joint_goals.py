@@ -251,7 +251,7 @@ def run_goals(
     starts, goals = goal_pairs(plant, config)
     sds = controllers(plant, config, net)
     result = GoalRuns(plant.name, config, starts.numpy(), goals.numpy())
-    ends = {name: [] for name in sds}
+    ends: dict[str, list[float]] = {name: [] for name in sds}
     statuses: dict[str, list[Status]] = {name: [] for name in sds}
     peaks: dict[str, list[float]] = {name: [] for name in sds}
     bar = tqdm(total=config.problems * len(sds), desc="joint goals", unit="run", disable=not progress)

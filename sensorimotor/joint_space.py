@@ -184,7 +184,14 @@ def train_joint_map(
     """Babble ``samples`` torque pairs and fit the commands of ``net`` (its control layer is replaced).
 
     Args:
+        net: the joint-space network (:func:`joint_network`) whose commands are fitted.
+        plant: the mechanical plant that babbles.
+        samples: how many torque pairs, in all.
+        generator: the only source of randomness.
+        batch: torque pairs per babbling step.
+        how: the babbling settings (default :class:`JointBabbling`).
         ridge: of the least-squares fit (:meth:`pda.least_squares.CommandFit.commands`).
+        progress: show a progress bar.
         curve_points: how many times (spread evenly in log samples) the learning curve is taken.
 
     Returns the training statistics; the learning curve holds the mean interior cosine to
@@ -287,7 +294,7 @@ def plot_joint_training(net: PDAController, plant: Plant, report: dict) -> Figur
         title = f"mean angle to M(θ) ê per node at θ₁ = {float(g.positions[middle * size**2, 0]):.2f} rad"
     else:
         image, title = per_node.reshape((size,) * dim + (1,) * (2 - dim)).numpy(), "mean angle to M(θ) ê per node"
-    names = getattr(plant, "joint_names", ("base", "upper-arm elevation", "forearm elevation"))
+    names = plant.joint_names if plant.joint_names is not None else ("base", "upper-arm elevation", "forearm elevation")
     x, y = (1, 2) if dim == 3 else (0, 1)
     im = ax.imshow(image.T, origin="lower", extent=(r.low, r.high, r.low, r.high), cmap="magma_r", vmin=0,
                    aspect="auto")  # fmt: skip

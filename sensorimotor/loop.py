@@ -193,7 +193,6 @@ def simulate(
         ValueError: bad settings, ``q0`` outside the state space or inside an obstacle, a goal
             outside the state space.
     """
-    q = plant.check_state("initial state q0", q0).clone()
     if not (
         math.isfinite(duration) and duration > 0 and math.isfinite(period) and period > 0
         and isinstance(substeps, int) and substeps >= 1 and math.isfinite(sensor_noise) and sensor_noise >= 0
@@ -204,14 +203,8 @@ def simulate(
         )
     if integrator not in (None, "rk4", "euler"):
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4', 'euler' or None (the plant's own)")
+    q = _initial_state(plant, task, q0)
     low, high = plant.low.to(q), plant.high.to(q)
-    for _, phase in task.phases:
-        if isinstance(phase, Reach):
-            plant.check_state("goal", phase.goal_state(q)[None])
-    inside = task.at(0.0).collides(q, low, high)
-    if bool(inside.any()):
-        row = int(inside.nonzero()[0])
-        raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
     generator = torch.Generator(device=q.device).manual_seed(seed)
     steps, dt = math.ceil(duration / period - 1e-9), period / substeps
     status = torch.full((q.shape[0],), _RUNNING, dtype=torch.long, device=q.device)
@@ -251,16 +244,7 @@ def simulate(
         if not bool(running.any()):
             break
         for s in range(substeps):
-            moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt, method=integrator), q)
-            arrival = active.arrival(q, moved)
-            reached = running & (arrival <= 1)
-            q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
-            left = running & ~reached & ~plant.contains(q)
-            hit = running & ~reached & ~left & active.collides(q, low, high)
-            status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
-            end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
-            end = torch.where(left | hit, t + (s + 1) * dt, end)
-            running = running & ~(reached | left | hit)
+            q, running, end = _substep(plant, active, q, u, running, status, end, t=t, s=s, dt=dt, method=integrator)
     q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
     return Run(
         t=torch.arange(len(rows), dtype=q.dtype, device=q.device) * period,
@@ -275,3 +259,40 @@ def simulate(
         high=high,
         controller_state=state,
     )
+
+
+def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
+    """A copy of ``q0 (B, n)``, refused outside the state space or inside an obstacle; the goals are
+    checked too."""
+    q = plant.check_state("initial state q0", q0).clone()
+    for _, phase in task.phases:
+        if isinstance(phase, Reach):
+            plant.check_state("goal", phase.goal_state(q)[None])
+    inside = task.at(0.0).collides(q, plant.low.to(q), plant.high.to(q))
+    if bool(inside.any()):
+        row = int(inside.nonzero()[0])
+        raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
+    return q
+
+
+def _substep(
+    plant: Plant, task: Task, q: Tensor, u: Tensor, running: Tensor, status: Tensor, end: Tensor, *,
+    t: float, s: int, dt: float, method: str | None,
+) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+    """Integration step ``s`` of the control period from ``t`` for the running plants at ``q (B, n)``.
+
+    A plant whose path reaches the goal stops where it does, at the time it does; one that leaves
+    the state space or hits an obstacle ends there. Sets their ``status (B,)`` and returns the new
+    states, which plants still run, and the end times ``(B,)``.
+    """
+    moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt, method=method), q)
+    arrival = task.arrival(q, moved)
+    reached = running & (arrival <= 1)
+    q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
+    left = running & ~reached & ~plant.contains(q)
+    low, high = plant.low.to(q), plant.high.to(q)
+    hit = running & ~reached & ~left & task.collides(q, low, high)
+    status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
+    end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
+    end = torch.where(left | hit, t + (s + 1) * dt, end)
+    return q, running & ~(reached | left | hit), end

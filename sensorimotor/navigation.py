@@ -14,6 +14,7 @@ oscillate or deadlock while the map stands still.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -139,8 +140,8 @@ class PathFollowingModel(PDAModel):
 
 def navigate(
     grid: GridMap,
-    start,
-    goal,
+    start: Sequence[int],
+    goal: Sequence[int],
     net: PDAController | None = None,
     *,
     leak: float = 1.0,

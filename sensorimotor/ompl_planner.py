@@ -154,6 +154,83 @@ def _check_valid_output(out: Any, batch: int) -> np.ndarray:
     return out.astype(bool)
 
 
+def _as_query(
+    start: ArrayLike, goal: ArrayLike, low: ArrayLike, high: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``start, goal, low, high`` as float64 ``(n,)`` arrays, checked: finite, ``low < high``, the ends inside."""
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    if low.ndim != 1 or low.size == 0 or high.shape != low.shape:
+        raise ValueError(f"low and high must both be (n,) with n >= 1, got shapes {low.shape} and {high.shape}")
+    n = low.size
+    start = np.asarray(start, dtype=np.float64)
+    goal = np.asarray(goal, dtype=np.float64)
+    for name, q in (("start", start), ("goal", goal)):
+        if q.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},) like the bounds, got {q.shape}")
+    for name, q in (("low", low), ("high", high), ("start", start), ("goal", goal)):
+        if not np.isfinite(q).all():
+            raise ValueError(f"{name} contains NaN or inf: {q}")
+    if not (low < high).all():
+        raise ValueError(f"low must be below high in every joint, got low={low}, high={high}")
+    for name, q in (("start", start), ("goal", goal)):
+        if ((q < low) | (q > high)).any():
+            raise ValueError(f"{name} {q} is outside the bounds [{low}, {high}]")
+    return start, goal, low, high
+
+
+def _check_settings(time_limit: float, seed: int, resolution: float, range: float | None) -> None:
+    """Check :func:`rrt_connect`'s ``time_limit``, ``seed``, ``resolution`` and ``range``."""
+    if not (math.isfinite(float(time_limit)) and time_limit > 0):
+        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit}")
+    if not (isinstance(seed, (int, np.integer)) and 0 <= seed <= 2**32 - 2):
+        raise ValueError(f"seed must be an integer in [0, 2**32 - 2], got {seed}")
+    if not (math.isfinite(resolution) and 0 < resolution <= 1):
+        raise ValueError(f"resolution must be in (0, 1] (a fraction of the space's extent), got {resolution}")
+    if range is not None and not (math.isfinite(range) and range > 0):
+        raise ValueError(f"range must be a positive distance or None, got {range}")
+
+
+def _check_ends(valid: Callable[[np.ndarray], np.ndarray], start: np.ndarray, goal: np.ndarray) -> None:
+    """Check that ``valid`` accepts ``start`` and ``goal`` (one batch of 2)."""
+    ends_ok = _check_valid_output(valid(np.stack([start, goal])), 2)
+    if not ends_ok[0]:
+        raise ValueError(f"start {start} is in collision (valid(start) is False)")
+    if not ends_ok[1]:
+        raise ValueError(f"goal {goal} is in collision (valid(goal) is False)")
+
+
+def _simple_setup(
+    ob: Any, og: Any, valid: Callable[[np.ndarray], np.ndarray], start: np.ndarray, goal: np.ndarray,
+    low: np.ndarray, high: np.ndarray, resolution: float, range: float | None,
+) -> Any:  # fmt: skip
+    """OMPL's ``SimpleSetup`` for the query, ready to ``solve``: the bounded ``RealVectorStateSpace``, the
+    checker ``valid`` at ``resolution``, the start and goal states and an ``RRTConnect`` planner."""
+    n = low.size
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    bounds.low = low.tolist()
+    bounds.high = high.tolist()
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+
+    def check(state) -> bool:
+        return bool(_check_valid_output(valid(np.array([state[0:n]], dtype=np.float64)), 1)[0])
+
+    ss.setStateValidityChecker(check)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(float(resolution))
+    s, g = space.allocState(), space.allocState()
+    s[0:n] = start.tolist()  # RealVectorStateType takes slices with explicit bounds only
+    g[0:n] = goal.tolist()
+    ss.setStartAndGoalStates(s, g)
+    planner = og.RRTConnect(si)
+    if range is not None:
+        planner.setRange(float(range))
+    ss.setPlanner(planner)
+    return ss
+
+
 def rrt_connect(
     valid: Callable[[np.ndarray], np.ndarray],
     start: ArrayLike,
@@ -204,37 +281,10 @@ def rrt_connect(
         ValueError: on bad inputs: shapes, NaN, bounds, start or goal outside the bounds or in collision,
             time limit, seed, resolution or range.
     """
-    low = np.asarray(low, dtype=np.float64)
-    high = np.asarray(high, dtype=np.float64)
-    if low.ndim != 1 or low.size == 0 or high.shape != low.shape:
-        raise ValueError(f"low and high must both be (n,) with n >= 1, got shapes {low.shape} and {high.shape}")
+    start, goal, low, high = _as_query(start, goal, low, high)
+    _check_settings(time_limit, seed, resolution, range)
+    _check_ends(valid, start, goal)
     n = low.size
-    start = np.asarray(start, dtype=np.float64)
-    goal = np.asarray(goal, dtype=np.float64)
-    for name, q in (("start", start), ("goal", goal)):
-        if q.shape != (n,):
-            raise ValueError(f"{name} must have shape ({n},) like the bounds, got {q.shape}")
-    for name, q in (("low", low), ("high", high), ("start", start), ("goal", goal)):
-        if not np.isfinite(q).all():
-            raise ValueError(f"{name} contains NaN or inf: {q}")
-    if not (low < high).all():
-        raise ValueError(f"low must be below high in every joint, got low={low}, high={high}")
-    for name, q in (("start", start), ("goal", goal)):
-        if ((q < low) | (q > high)).any():
-            raise ValueError(f"{name} {q} is outside the bounds [{low}, {high}]")
-    if not (math.isfinite(float(time_limit)) and time_limit > 0):
-        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit}")
-    if not (isinstance(seed, (int, np.integer)) and 0 <= seed <= 2**32 - 2):
-        raise ValueError(f"seed must be an integer in [0, 2**32 - 2], got {seed}")
-    if not (math.isfinite(resolution) and 0 < resolution <= 1):
-        raise ValueError(f"resolution must be in (0, 1] (a fraction of the space's extent), got {resolution}")
-    if range is not None and not (math.isfinite(range) and range > 0):
-        raise ValueError(f"range must be a positive distance or None, got {range}")
-    ends_ok = _check_valid_output(valid(np.stack([start, goal])), 2)
-    if not ends_ok[0]:
-        raise ValueError(f"start {start} is in collision (valid(start) is False)")
-    if not ends_ok[1]:
-        raise ValueError(f"goal {goal} is in collision (valid(goal) is False)")
 
     ob, og, ou = _ompl()
     t0 = time.perf_counter()
@@ -242,28 +292,7 @@ def rrt_connect(
     ou.setLogLevel(ou.LOG_NONE)  # re-seeding after the first query logs an error that does not apply here
     ou.RNG.setSeed(int(seed) + 1)
     ou.setLogLevel(level)
-
-    space = ob.RealVectorStateSpace(n)
-    bounds = ob.RealVectorBounds(n)
-    bounds.low = low.tolist()
-    bounds.high = high.tolist()
-    space.setBounds(bounds)
-    ss = og.SimpleSetup(space)
-
-    def check(state) -> bool:
-        return bool(_check_valid_output(valid(np.array([state[0:n]], dtype=np.float64)), 1)[0])
-
-    ss.setStateValidityChecker(check)
-    si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(float(resolution))
-    s, g = space.allocState(), space.allocState()
-    s[0:n] = start.tolist()  # RealVectorStateType takes slices with explicit bounds only
-    g[0:n] = goal.tolist()
-    ss.setStartAndGoalStates(s, g)
-    planner = og.RRTConnect(si)
-    if range is not None:
-        planner.setRange(float(range))
-    ss.setPlanner(planner)
+    ss = _simple_setup(ob, og, valid, start, goal, low, high, resolution, range)
     ss.solve(float(time_limit))
     if not ss.haveExactSolutionPath():
         return JointPath(Status.UNREACHABLE, start[None].copy(), time.perf_counter() - t0, 0.0)

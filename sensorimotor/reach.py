@@ -44,6 +44,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import torch
+from numpy.typing import ArrayLike
 from torch import Tensor
 from tqdm import tqdm
 
@@ -250,9 +251,12 @@ def pursuit(
     """The pursuit field ``s (B, n)`` at configurations ``theta (B, n)`` along polylines.
 
     Args:
+        theta: ``(B, n)`` the configurations.
         points: ``(B, T, n)`` path points, the first ``count[b]`` of row ``b`` valid (the rest repeat the last).
         count: ``(B,)`` valid points per row (≥ 1).
-        final: ``(B,)`` True where a path ends at the goal ``goal (B, n)``.
+        final: ``(B,)`` True where a path ends at the goal.
+        goal: ``(B, n)`` the goal configurations.
+        config: the ``speed``, ``lookahead`` and approach gain ``Λ_p`` of the field.
 
     The field heads at ``speed`` for the point ``lookahead`` further along the path than the point of
     the path nearest to ``θ``; when that passes the end of a path that ends at the goal, it is the
@@ -337,6 +341,7 @@ class LatticeField:
         return points, count + done.long(), done & self.plan.reachable
 
     def __call__(self, theta: Tensor) -> Tensor:
+        """The pursuit field ``(B, 3)`` along the re-planned paths from ``theta (B, 3)``."""
         t0 = time.perf_counter()
         points, count, final = self.path(theta)
         s = pursuit(theta.to(torch.float64), points, count=count, final=final, goal=self.goal, config=self.space.config)
@@ -353,6 +358,7 @@ class PathField:
         self.goal, self.config = goal, config
 
     def __call__(self, theta: Tensor) -> Tensor:
+        """The pursuit field ``(B, n)`` along the path from each of ``theta (B, n)``."""
         b = theta.shape[0]
         points = self.points.expand(b, -1, -1)
         count = torch.full((b,), points.shape[1], dtype=torch.long)
@@ -394,9 +400,11 @@ class ReachRun:
 
     @property
     def final_theta(self) -> list[float]:
+        """The joint angles at the end, rad."""
         return self.theta[-1].tolist()
 
     def to_dict(self) -> dict:
+        """The run as JSON-ready data (arrays as lists; an infinite clearance as None)."""
         return {
             "controller": self.controller,
             "arm": self.arm,
@@ -427,6 +435,7 @@ class Reach:
     robot: Robot = field(default_factory=chapter_arm)  # not saved: the pictures draw its links
 
     def to_dict(self) -> dict:
+        """The problem and its runs as JSON-ready data (the robot by name)."""
         return {
             "scene": self.scene.to_dict(),
             "start": self.start,
@@ -453,9 +462,14 @@ class Reach:
         return "\n".join(rows)
 
 
+#: what :func:`_run` simulates: a plant, the names of the arms in its rows, their task and, for the PDA
+#: controller, the lattice field the task follows (its re-planning time is reported)
+_Job = tuple[Plant, list[str], Task, "LatticeField | None"]
+
+
 def _run(
     controller: str,
-    jobs: list[tuple[Plant, list[str], Task, LatticeField | None]],
+    jobs: list[_Job],
     *,
     sds: SDS,
     start: Tensor,
@@ -497,7 +511,7 @@ def _unreachable(controller: str, arms: list[str], start: Tensor, planning: floa
 
 
 def reach(
-    net: PDAController, scene: Scene, start, goal, *, arms: list[str] | None = None,
+    net: PDAController, scene: Scene, start: ArrayLike, goal: ArrayLike, *, arms: list[str] | None = None,
     config: ReachConfig | None = None, progress: bool = False, space: JointSpace | None = None,
     ompl: JointPath | None = None, robot: Robot | None = None,
 ) -> Reach:  # fmt: skip
@@ -505,9 +519,19 @@ def reach(
     controllers on every arm of ``arms`` (default all three).
 
     Args:
+        net: the robot's joint-space map (``pda train --plant …``).
+        scene: the obstacles.
+        start: ``(n,)`` the start configuration.
+        goal: ``(n,)`` the goal configuration.
+        arms: the arms to run (names of :data:`~sensorimotor.robot.ARMS`).
+        config: the settings (default :class:`ReachConfig`).
+        progress: show progress bars.
         space: the scene's joint space, if already built (its setup counts as planning time).
         ompl: the baseline's path, if already planned (else RRT-Connect is queried here).
         robot: the robot (default: the space's, or the Lagrangian arm).
+
+    Returns:
+        The problem with one run per controller and arm.
 
     Raises:
         ValueError: start or goal outside the joint range or too near an obstacle, an unknown arm.
@@ -532,25 +556,28 @@ def reach(
     graph = net.geometry.graph  # every row of the map has the same goal: descend the first
     descent = descend(graph, first.potential[:1], torch.tensor([node]), first.blocked[:1], relative=True)[0]
     lattice_path = graph.positions[descent[descent >= 0]].double().numpy()
-    base = {"goal": goal_t[0], "tolerance": config.tolerance, "acceleration_gain": config.acceleration_gain,
-            "collision": space.collision_test}  # fmt: skip
+
+    def task(field_: Callable[[Tensor], Tensor]) -> Task:
+        return Task.reach(goal=goal_t[0], tolerance=config.tolerance, acceleration_gain=config.acceleration_gain,
+                          collision=space.collision_test, field=field_)  # fmt: skip
+
     if bool(first.status[0] == Status.UNREACHABLE.code):
         runs += _unreachable("pda_sds", arms, start_t, planning, space)
     else:
         sds = SDS(JointMapModel(net), gain=config.gain, differencing=config.differencing)
-        jobs = []
+        jobs: list[_Job] = []
         for plant, names in batches:  # a field per batch of arms (one row each)
             k = len(names)
             here = lattice if k == len(arms) else LatticeField(space, goal_t.expand(k, n), start_t.expand(k, n))
-            jobs.append((plant, names, Task.reach(field=here, **base), here))
+            jobs.append((plant, names, task(here), here))
         runs += _run("pda_sds", jobs, sds=sds, start=start_t, space=space, planning=planning, progress=progress)
     ompl = ompl or space.rrt_connect(start_t, goal_t)
     if ompl.status != Status.REACHED:
         runs += _unreachable("ompl_computed_torque", arms, start_t, ompl.seconds, space)
     else:
         ct = computed_torque(AnalyticModel(robot.nominal))
-        task = Task.reach(field=PathField(ompl.states, goal_t, config), **base)
-        jobs = [(plant, names, task, None) for plant, names in batches]
+        follow = task(PathField(ompl.states, goal_t, config))
+        jobs = [(plant, names, follow, None) for plant, names in batches]
         runs += _run("ompl_computed_torque", jobs, sds=ct, start=start_t, space=space, planning=ompl.seconds,
                      progress=progress)  # fmt: skip
     return Reach(scene, start_t[0].tolist(), goal_t[0].tolist(), runs, space.shortest(start_t, goal_t), ompl,
@@ -632,6 +659,7 @@ class ReachSummary:
 
     @classmethod
     def of(cls, reaches: list[Reach]) -> ReachSummary:
+        """The summary of ``reaches``."""
         rows = []
         for controller in CONTROLLERS:
             for arm in ARMS:
@@ -655,9 +683,11 @@ class ReachSummary:
         return cls(rows, len(reaches))
 
     def to_dict(self) -> dict:
+        """The summary as JSON-ready data."""
         return {"problems": self.problems, "rows": self.rows}
 
     def table(self) -> str:
+        """One line per controller and arm."""
         head = f"{'controller':36s} {'arm':10s} {'reached':>8s} {'collisions':>10s} {'path/opt mean':>13s} {'max':>6s}"
         rows = [head + f" {'time, s':>7s} {'planning, s':>11s}"]
         for r in self.rows:

@@ -33,7 +33,7 @@ import functools
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -80,8 +80,9 @@ def _vec3(what: str, value) -> Vec3:
     """``value`` as 3 finite floats."""
     if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) or len(value) != 3:
         raise ValueError(f"{what} must be a list of 3 finite numbers [x, y, z], got {value!r:.60}")
+    x, y, z = value
     try:
-        return tuple(_number(what, v) for v in value)
+        return _number(what, x), _number(what, y), _number(what, z)
     except ValueError:
         raise ValueError(f"{what} must be a list of 3 finite numbers [x, y, z], got {value!r:.60}") from None
 
@@ -184,6 +185,9 @@ class Scene:
     obstacles: tuple[Obstacle, ...] = ()
     link_radius: float = DEFAULT_LINK_RADIUS
     name: str = ""
+    _stacked: dict[tuple[torch.dtype, torch.device], _Stacked] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )  # filled by distances()
 
     def __post_init__(self):
         obstacles = tuple(self.obstacles)
@@ -197,7 +201,6 @@ class Scene:
             raise ValueError(f"name must be a string, got {self.name!r}")
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "link_radius", float(radius))
-        object.__setattr__(self, "_stacked", {})  # (dtype, device) -> _Stacked, filled by distances()
 
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_stacked": {}}  # pickles and copies remake the obstacle tensors when used
@@ -267,7 +270,7 @@ class Scene:
         items = []
         for o in self.obstacles:
             kind = _type_name(o)
-            item = {"type": kind}
+            item: dict[str, object] = {"type": kind}
             for k in _FIELDS[kind]:
                 v = getattr(o, k)
                 item[k] = list(v) if isinstance(v, tuple) else v
@@ -308,10 +311,10 @@ class Scene:
         d = b - a
         dot = torch.linalg.vecdot if batch * links <= _FEW_LINKS else k.dot
         parts = []
-        if k.c0 is not None:
-            parts.append(_round_distances(a, d, k, dot))
-        if k.faces is not None:
-            parts.append(_box_distances(a, d, k, dot))
+        if k.rounds is not None:
+            parts.append(_round_distances(a, d, k.rounds, k, dot))
+        if k.boxes is not None:
+            parts.append(_box_distances(a, d, k.boxes, k, dot))
         out = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
         if k.columns is not None:
             out = out.index_select(-1, k.columns)
@@ -326,23 +329,19 @@ class Scene:
         rounds = [o for o in self.obstacles if not isinstance(o, Box)]
         boxes = [o for o in self.obstacles if isinstance(o, Box)]
         order = sorted(range(len(self.obstacles)), key=lambda i: isinstance(self.obstacles[i], Box))
-        c0 = d2 = neg_dd2 = radius = faces = None
+        stacked_rounds = stacked_boxes = None
         if rounds:
             c0 = tensor([o.centre if isinstance(o, Sphere) else o.a for o in rounds])
             d2 = (tensor([o.centre if isinstance(o, Sphere) else o.b for o in rounds]) - c0)[None, None]
             dd2 = torch.linalg.vecdot(d2, d2)
             neg_dd2 = -torch.where(dd2 > 0, dd2, 1.0)
-            radius = tensor([o.radius for o in rounds])
+            stacked_rounds = _Rounds(c0=c0, d2=d2, neg_dd2=neg_dd2, radius=tensor([o.radius for o in rounds]))
         if boxes:
             faces = tensor([(o.low, o.high) for o in boxes])
+            stacked_boxes = _Boxes(faces=faces, low=faces[:, None, 0], high=faces[:, None, 1])
         stacked = _Stacked(
-            c0=c0,
-            d2=d2,
-            neg_dd2=neg_dd2,
-            radius=radius,
-            faces=faces,
-            low=None if faces is None else faces[:, None, 0],
-            high=None if faces is None else faces[:, None, 1],
+            rounds=stacked_rounds,
+            boxes=stacked_boxes,
             columns=None if order == sorted(order) else torch.tensor(_argsort(order), device=device),
             knot_low=tensor([0.0] * 7 + [1.0]),
             knot_high=tensor([1.0] * 6 + [0.0, 1.0]),
@@ -386,21 +385,35 @@ _Dot = Callable[[Tensor, Tensor], Tensor]  # u · v over the last axis (of lengt
 
 
 @dataclass(frozen=True, eq=False)
+class _Rounds:
+    """The ``M`` spheres and capsules of a scene, stacked (a sphere is a capsule with ``a = b``)."""
+
+    c0: Tensor  # (M, 3): the ends a of the axes of the M spheres and capsules
+    d2: Tensor  # (1, 1, M, 3): their axes b − a
+    neg_dd2: Tensor  # (1, 1, M): −|b − a|², −1 where 0
+    radius: Tensor  # (M,)
+
+
+@dataclass(frozen=True, eq=False)
+class _Boxes:
+    """The ``N`` boxes of a scene, stacked."""
+
+    faces: Tensor  # (N, 2, 3): the boxes' corners low and high
+    low: Tensor  # (N, 1, 3)
+    high: Tensor  # (N, 1, 3)
+
+
+@dataclass(frozen=True, eq=False)
 class _Stacked:
     """A scene's obstacles stacked by type, in one dtype on one device (see :meth:`Scene._stack`).
 
-    The distances are computed for the spheres and capsules (a sphere is a capsule with ``a = b``),
-    then for the boxes, each in file order; ``columns`` (``None`` when that is the file order) puts
+    The distances are computed for the spheres and capsules (``rounds``, ``None`` when there are none),
+    then for the ``boxes``, each in file order; ``columns`` (``None`` when that is the file order) puts
     them in the file order.
     """
 
-    c0: Tensor | None  # (M, 3): the ends a of the axes of the M spheres and capsules
-    d2: Tensor | None  # (1, 1, M, 3): their axes b − a
-    neg_dd2: Tensor | None  # (1, 1, M): −|b − a|², −1 where 0
-    radius: Tensor | None  # (M,)
-    faces: Tensor | None  # (N, 2, 3): the boxes' corners low and high
-    low: Tensor | None  # (N, 1, 3)
-    high: Tensor | None  # (N, 1, 3)
+    rounds: _Rounds | None
+    boxes: _Boxes | None
     columns: Tensor | None  # (O,) long: the computed column of each obstacle, in file order
     knot_low: Tensor  # (8,): the bounds of the box knots (0 ≤ knot ≤ 1), of a 0 and of a 1
     knot_high: Tensor
@@ -438,8 +451,10 @@ def _norm(v: Tensor) -> Tensor:
     return torch.linalg.vector_norm(v, dim=-1)
 
 
-def _round_distances(a: Tensor, d1: Tensor, k: _Stacked, dot: _Dot) -> Tensor:
-    """Links ``P(s) = a + s d1`` (``a, d1 (B, L, 1, 3)``) to the spheres and capsules of ``k`` -> ``(B, L, M)``.
+def _round_distances(a: Tensor, d1: Tensor, m: _Rounds, k: _Stacked, dot: _Dot) -> Tensor:
+    """Links ``P(s) = a + s d1`` (``a, d1 (B, L, 1, 3)``) to the spheres and capsules ``m`` -> ``(B, L, M)``.
+
+    ``k`` gives the constants in the dtype and on the device of ``m``.
 
     The distance between the link and an axis ``Q(t) = c0 + t d2`` (``d2 = 0`` for a sphere) is the
     minimum of ``|P(s) − Q(t)|`` over ``s, t ∈ [0, 1]``, a convex problem. Let ``s₀`` be the minimiser
@@ -450,21 +465,21 @@ def _round_distances(a: Tensor, d1: Tensor, k: _Stacked, dot: _Dot) -> Tensor:
     clamping, ``(s₀, t₁)`` already is one, and otherwise the minimum lies on the edge ``t = t₁``
     (Ericson, *Real-Time Collision Detection*, 5.1.9). Parallel and point segments need no special case.
     """
-    zero, one, d2 = k.zero, k.one, k.d2
+    zero, one, d2 = k.zero, k.one, m.d2
     dd1 = dot(d1, d1).clamp_min(k.tiny)  # (B, L, 1); where d1 = 0, the numerators below are 0 too
-    w = k.c0 - a  # (B, L, M, 3): c0 − P(0) = −r
+    w = m.c0 - a  # (B, L, M, 3): c0 − P(0) = −r
     n = torch.linalg.cross(d1, d2)
     nn = dot(n, n)
     s = dot(n, torch.linalg.cross(w, d2)) / torch.where(nn.ne(zero), nn, k.inf)  # parallel: 0, with no gradient
     u = torch.addcmul(w, s.clamp(zero, one).unsqueeze(-1), d1, value=-1)  # c0 − P(s₀)
-    t = (dot(u, d2) / k.neg_dd2).clamp(zero, one)  # (P(s₀) − c0)·d2 / |d2|²
+    t = (dot(u, d2) / m.neg_dd2).clamp(zero, one)  # (P(s₀) − c0)·d2 / |d2|²
     v = torch.addcmul(w, t.unsqueeze(-1), d2)  # Q(t₁) − a
     s = (dot(v, d1) / dd1).clamp(zero, one)
-    return (_norm(torch.addcmul(v, s.unsqueeze(-1), d1, value=-1)) - k.radius).clamp_min(zero)  # |Q(t₁) − P(s₁)|
+    return (_norm(torch.addcmul(v, s.unsqueeze(-1), d1, value=-1)) - m.radius).clamp_min(zero)  # |Q(t₁) − P(s₁)|
 
 
-def _box_distances(a: Tensor, d: Tensor, k: _Stacked, dot: _Dot) -> Tensor:
-    """Links ``a + t d`` (``a, d (B, L, 1, 3)``) to the boxes of ``k`` -> ``(B, L, N)``.
+def _box_distances(a: Tensor, d: Tensor, m: _Boxes, k: _Stacked, dot: _Dot) -> Tensor:
+    """Links ``a + t d`` (``a, d (B, L, 1, 3)``) to the boxes ``m`` -> ``(B, L, N)`` (``k``: the constants).
 
     The excess ``e(t) = p(t) − clamp(p(t), low, high)`` of ``p(t) = a + t d`` over the box is affine
     between the knots where a coordinate crosses a face plane (and the ends ``t = 0, 1``), so on each
@@ -472,11 +487,11 @@ def _box_distances(a: Tensor, d: Tensor, k: _Stacked, dot: _Dot) -> Tensor:
     clipped to [−1/2, 1/2] (0, the middle, on a piece where ``e`` is constant).
     """
     a, d = a.unsqueeze(2), d.unsqueeze(2)  # (B, L, 1, 1, 3)
-    knots = (k.faces - a) / torch.where(d.ne(k.zero), d, k.inf)  # (B, L, N, 2, 3); 0 where d = 0
+    knots = (m.faces - a) / torch.where(d.ne(k.zero), d, k.inf)  # (B, L, N, 2, 3); 0 where d = 0
     knots = torch.nn.functional.pad(knots.flatten(-2), (0, 2)).clamp(k.knot_low, k.knot_high)  # and 0, 1
     knots = knots.sort(dim=-1).values  # (B, L, N, 8): 0, the knots in [0, 1], 1
     p = torch.addcmul(a, knots.unsqueeze(-1), d)  # (B, L, N, 8, 3)
-    e = p - p.clamp(k.low, k.high)
+    e = p - p.clamp(m.low, m.high)
     de = e.diff(dim=-2)  # (B, L, N, 7, 3): e(hi) − e(lo)
     e = torch.addcmul(e[..., :-1, :], de, k.half)  # e(mid)
     tau = (dot(e, de) / dot(de, de).clamp_min(k.tiny)).clamp(k.minus_half, k.half)  # −τ; 0 where de = 0
@@ -558,8 +573,8 @@ def random_obstacles(
         if kind == "sphere":
             obstacles.append(Sphere(c, float(uniform(1, 0.08, 0.2))))
         elif kind == "box":
-            half = (uniform(3, 0.1, 0.35) / 2).tolist()
-            obstacles.append(Box(tuple(x - h for x, h in zip(c, half)), tuple(x + h for x, h in zip(c, half))))
+            halves = (uniform(3, 0.1, 0.35) / 2).tolist()
+            obstacles.append(Box(tuple(x - h for x, h in zip(c, halves)), tuple(x + h for x, h in zip(c, halves))))
         else:
             radius, half = float(uniform(1, 0.04, 0.08)), float(uniform(1, 0.3, 0.8)) / 2
             obstacles.append(Capsule((c[0], c[1], c[2] - half), (c[0], c[1], c[2] + half), radius))

@@ -68,7 +68,7 @@ def quality(net: PDAController, ideal: Tensor, border: Tensor) -> dict:
     c = net.control.commands.to(torch.float64)
     cos = cosines(c, ideal)
     gain = (c * ideal).sum(1) / (ideal * ideal).sum(1).clamp_min(1e-300)
-    out = {"untrained": int((net.control.weight == 0).sum())}
+    out: dict[str, int | dict[str, float]] = {"untrained": int((net.control.weight == 0).sum())}
     for name, mask in (("interior", ~border), ("border", border)):
         g = gain[mask]
         out[name] = {
@@ -98,16 +98,16 @@ def calibrate(net: PDAController, plant: Plant, generator: torch.Generator, how:
     how = how or Babbling()
     dtype = net.retina.centres.dtype
     inner = net.retina.high - BORDER * net.retina.spacing
-    phi, u_all = [], []
+    phi_parts, u_parts = [], []
     for q, u, moved in babble(plant, samples, generator, 8192, how, dtype):
         keep = (q.abs().amax(1) <= inner) & (moved.abs().amax(1) <= inner)
         if not bool(keep.any()):
             continue
-        phi.append(net.direction_command(q[keep], (moved[keep] - q[keep]) / how.duration))
-        u_all.append(u[keep])
-    if not phi:
+        phi_parts.append(net.direction_command(q[keep], (moved[keep] - q[keep]) / how.duration))
+        u_parts.append(u[keep])
+    if not phi_parts:
         raise ValueError("no babbling sample fell in the interior: the gain cannot be fitted")
-    phi, u_all = torch.cat(phi).double(), torch.cat(u_all).double()
+    phi, u_all = torch.cat(phi_parts).double(), torch.cat(u_parts).double()
     kappa = float((u_all * u_all).sum() / (phi * u_all).sum())
     if not 0 < kappa < float("inf"):
         raise ValueError(f"the gain fit failed (κ = {kappa}): the map does not move the plant the way it was driven")
@@ -140,11 +140,16 @@ def train(
 
     Args:
         net: the network to train (its control layer learns).
+        plant: the plant that babbles (2 states, as many controls as the network has inputs).
+        samples: how many babbling movements to learn, in all.
         generator: the only source of randomness; the same state gives the same network.
         batch: samples per Hebbian step (the result does not depend on it beyond rounding).
         how: babbling settings.
         progress: show a progress bar with samples/s and the current mean interior cosine.
         on_batch: called with the number of samples seen after every batch.
+
+    Returns:
+        The samples learnt, the time taken and the learning curve.
     """
     if plant.state_dim != 2 or plant.control_dim != net.control.commands.shape[1]:
         raise ValueError(

@@ -20,6 +20,7 @@ make of a fresh figure (constrained layout does not always settle in one draw).
 from __future__ import annotations
 
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import matplotlib.text
 from matplotlib.axes import Axes
@@ -89,6 +90,41 @@ def _tick_labels(axis) -> set[int]:
     return {id(label) for tick in (*axis.majorTicks, *axis.minorTicks) for label in (tick.label1, tick.label2)}
 
 
+@dataclass(frozen=True)
+class _Drawing:
+    """A drawn figure, as the checks below see it.
+
+    Attributes:
+        label: how the messages name the figure.
+        index: every axes (colour bars included) and its number.
+        owner: ``id(text) -> axes`` (:func:`_owners`).
+        width: the figure's width in pixels.
+        height: its height in pixels.
+    """
+
+    label: str
+    index: dict[Axes, int]
+    owner: dict[int, Axes]
+    width: float
+    height: float
+
+    def name(self, ax: Axes | None) -> str:
+        return _axes_name(ax, self.index)
+
+    def outside(self, extent) -> list[str]:
+        """The sides of the figure a display box reaches beyond, and by how much."""
+        sides = []
+        if extent.x0 < -TOLERANCE:
+            sides.append(f"left by {-extent.x0:.0f} px")
+        if extent.x1 > self.width + TOLERANCE:
+            sides.append(f"right by {extent.x1 - self.width:.0f} px")
+        if extent.y0 < -TOLERANCE:
+            sides.append(f"bottom by {-extent.y0:.0f} px")
+        if extent.y1 > self.height + TOLERANCE:
+            sides.append(f"top by {extent.y1 - self.height:.0f} px")
+        return sides
+
+
 def problems(fig: Figure, name: str = "", dpi: float | None = None) -> list[str]:
     """Every readability problem of ``fig`` (empty when readable), each a line naming figure,
     axes and text. ``dpi``: draw at this resolution (as ``savefig(dpi=...)`` would)."""
@@ -102,103 +138,118 @@ def problems(fig: Figure, name: str = "", dpi: float | None = None) -> list[str]
         with _recording_texts() as drawn:
             canvas.draw()
         renderer = canvas.get_renderer()
-        box = fig.bbox
-        width, height = box.width, box.height
         axes = fig.findobj(lambda a: isinstance(a, Axes))
         index = {ax: i for i, ax in enumerate(dict.fromkeys(axes))}
-        found: list[str] = []
-
-        def outside(extent) -> list[str]:
-            sides = []
-            if extent.x0 < -TOLERANCE:
-                sides.append(f"left by {-extent.x0:.0f} px")
-            if extent.x1 > width + TOLERANCE:
-                sides.append(f"right by {extent.x1 - width:.0f} px")
-            if extent.y0 < -TOLERANCE:
-                sides.append(f"bottom by {-extent.y0:.0f} px")
-            if extent.y1 > height + TOLERANCE:
-                sides.append(f"top by {extent.y1 - height:.0f} px")
-            return sides
-
-        owner = _owners(fig, list(index))
-        for text, extent in drawn:
-            sides = outside(extent)
-            if sides:
-                found.append(
-                    f"{label}, {_axes_name(owner.get(id(text)), index)}: the text {text.get_text()!r} is cut off "
-                    f"(outside the figure at the {', '.join(sides)})"
-                )
-
+        d = _Drawing(label, index, _owners(fig, list(index)), fig.bbox.width, fig.bbox.height)
         latest = {id(text): (text, extent) for text, extent in drawn}  # a text drawn twice: where it ended
         placed = list(latest.values())
-        for i, (text, extent) in enumerate(placed):
-            mine = owner.get(id(text))
-            for other, where in placed[i + 1 :]:
-                theirs = owner.get(id(other))
-                if theirs is mine:
-                    continue  # texts of one axes (e.g. an annotation on a tick label) are its own affair
-                if _overlap(extent, where):
-                    found.append(
-                        f"{label}: the text {text.get_text()!r} of {_axes_name(mine, index)} overlaps the text "
-                        f"{other.get_text()!r} of {_axes_name(theirs, index)}"
-                    )
-
-        def on(ax) -> bool:
-            return ax.get_visible() and (ax._axis3don if ax.name == "3d" else ax.axison)
-
-        boxes = [(ax, ax.get_window_extent(renderer)) for ax in index if on(ax)]
-        for text, extent in placed:
-            mine = owner.get(id(text))
-            for ax, box in boxes:
-                related = mine is not None and (
-                    ax in mine.child_axes or mine in ax.child_axes or ax._twinned_axes.joined(ax, mine)
-                )
-                if ax is mine or related:
-                    continue  # its own axes, an inset of it, or a twin on the same box
-                if _overlap(extent, box):
-                    found.append(
-                        f"{label}: the text {text.get_text()!r} of {_axes_name(mine, index)} runs into "
-                        f"{_axes_name(ax, index)}"
-                    )
-
-        for legend in fig.findobj(lambda a: isinstance(a, Legend)):
-            if not legend.get_visible():
-                continue
-            sides = outside(legend.get_window_extent(renderer))
-            if sides:
-                texts = [t.get_text() for t in legend.get_texts()][:3]
-                holder = legend.axes if isinstance(getattr(legend, "parent", None), Axes) else None
-                found.append(
-                    f"{label}, {_axes_name(holder, index)}: the legend {texts} reaches outside the figure "
-                    f"({', '.join(sides)})"
-                )
-
-        shown = {id(text) for text, _ in drawn}
-        for ax in index:
-            if not on(ax):
-                continue
-            where = f"{label}, {_axes_name(ax, index)}"
-            if hasattr(ax, "_colorbar"):
-                colorbar = ax._colorbar
-                long = getattr(colorbar, "long_axis", ax.yaxis if colorbar.orientation == "vertical" else ax.xaxis)
-                if not long.get_label_text().strip():
-                    found.append(f"{where}: the colour bar has no label on its long axis")
-                continue
-            if ax.name == "3d":
-                for letter in "xyz":
-                    axis = getattr(ax, f"{letter}axis")
-                    if axis.get_visible() and not axis.get_label_text().strip():
-                        found.append(f"{where}: the 3-D axes has no {letter} label")
-                continue
-            for letter in "xy":
-                axis = getattr(ax, f"{letter}axis")
-                ticks = _tick_labels(axis) & shown
-                if axis.get_visible() and ticks and not (axis.label.get_visible() and axis.get_label_text().strip()):
-                    found.append(f"{where}: the {letter} axis shows tick labels but has no {letter} label")
-        return found
+        boxes = [(ax, ax.get_window_extent(renderer)) for ax in index if _on(ax)]
+        return [
+            *_cut_off_texts(d, drawn),
+            *_overlapping_texts(d, placed),
+            *_texts_into_axes(d, placed, boxes),
+            *_legends_outside(d, fig, renderer),
+            *_unlabelled_axes(d, {id(text) for text, _ in drawn}),
+        ]
     finally:
         if dpi is not None and dpi != "figure":
             fig.dpi = old_dpi
+
+
+def _on(ax: Axes) -> bool:
+    """Whether ``ax`` is shown with its axes (not off, not invisible)."""
+    return ax.get_visible() and (ax._axis3don if ax.name == "3d" else ax.axison)
+
+
+def _cut_off_texts(d: _Drawing, drawn: list) -> list[str]:
+    """Texts that reach outside the figure."""
+    found = []
+    for text, extent in drawn:
+        sides = d.outside(extent)
+        if sides:
+            found.append(
+                f"{d.label}, {d.name(d.owner.get(id(text)))}: the text {text.get_text()!r} is cut off "
+                f"(outside the figure at the {', '.join(sides)})"
+            )
+    return found
+
+
+def _overlapping_texts(d: _Drawing, placed: list) -> list[str]:
+    """Texts of different axes (or of an axes and the figure) that overlap."""
+    found = []
+    for i, (text, extent) in enumerate(placed):
+        mine = d.owner.get(id(text))
+        for other, where in placed[i + 1 :]:
+            theirs = d.owner.get(id(other))
+            if theirs is mine:
+                continue  # texts of one axes (e.g. an annotation on a tick label) are its own affair
+            if _overlap(extent, where):
+                found.append(
+                    f"{d.label}: the text {text.get_text()!r} of {d.name(mine)} overlaps the text "
+                    f"{other.get_text()!r} of {d.name(theirs)}"
+                )
+    return found
+
+
+def _texts_into_axes(d: _Drawing, placed: list, boxes: list) -> list[str]:
+    """Texts that run into the box of another (shown) axes."""
+    found = []
+    for text, extent in placed:
+        mine = d.owner.get(id(text))
+        for ax, box in boxes:
+            related = mine is not None and (
+                ax in mine.child_axes or mine in ax.child_axes or ax._twinned_axes.joined(ax, mine)
+            )
+            if ax is mine or related:
+                continue  # its own axes, an inset of it, or a twin on the same box
+            if _overlap(extent, box):
+                found.append(f"{d.label}: the text {text.get_text()!r} of {d.name(mine)} runs into {d.name(ax)}")
+    return found
+
+
+def _legends_outside(d: _Drawing, fig: Figure, renderer) -> list[str]:
+    """Visible legends that reach outside the figure."""
+    found = []
+    for legend in fig.findobj(lambda a: isinstance(a, Legend)):
+        if not legend.get_visible():
+            continue
+        sides = d.outside(legend.get_window_extent(renderer))
+        if sides:
+            texts = [t.get_text() for t in legend.get_texts()][:3]
+            holder = legend.axes if isinstance(getattr(legend, "parent", None), Axes) else None
+            found.append(
+                f"{d.label}, {d.name(holder)}: the legend {texts} reaches outside the figure ({', '.join(sides)})"
+            )
+    return found
+
+
+def _unlabelled_axes(d: _Drawing, shown: set[int]) -> list[str]:
+    """Shown axes with tick labels (``shown``: the ids of the drawn texts) but no label on that axis."""
+    return [
+        f"{d.label}, {d.name(ax)}: {missing}" for ax in d.index if _on(ax) for missing in _missing_labels(ax, shown)
+    ]
+
+
+def _missing_labels(ax: Axes, shown: set[int]) -> list[str]:
+    """What labels ``ax`` lacks: a colour bar's on its long axis, a 3-D axes' x, y, z, a plot's x and y
+    where it shows tick labels."""
+    if hasattr(ax, "_colorbar"):
+        colorbar = ax._colorbar
+        long = getattr(colorbar, "long_axis", ax.yaxis if colorbar.orientation == "vertical" else ax.xaxis)
+        return [] if long.get_label_text().strip() else ["the colour bar has no label on its long axis"]
+    missing = []
+    if ax.name == "3d":
+        for letter in "xyz":
+            axis = getattr(ax, f"{letter}axis")
+            if axis.get_visible() and not axis.get_label_text().strip():
+                missing.append(f"the 3-D axes has no {letter} label")
+        return missing
+    for letter in "xy":
+        axis = getattr(ax, f"{letter}axis")
+        ticks = _tick_labels(axis) & shown
+        if axis.get_visible() and ticks and not (axis.label.get_visible() and axis.get_label_text().strip()):
+            missing.append(f"the {letter} axis shows tick labels but has no {letter} label")
+    return missing
 
 
 def _overlap(a, b) -> bool:

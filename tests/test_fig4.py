@@ -4,33 +4,50 @@ Settled values are judged in the interior (at least 4 pixels from the border) af
 expected values come from the geometry of the task and from Proposition 2, not from the runs.
 """
 
+import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
 import torch
+from matplotlib.figure import Figure
 
-from pda import PDAController
+import sensorimotor.experiments.fig4 as experiment
+from pda import PDAController, Status
 from pda.checkpoint import load
 from sensorimotor.cli import main
-from sensorimotor.experiments.fig4 import Fig4Config, run_fig4
+from sensorimotor.experiments.fig4 import Fig4Config, Fig4Result, run_fig4
+from sensorimotor.loop import Run
+
+
+def command(argv: list[str]) -> Fig4Result:
+    """Run ``pda reproduce fig4 ARGV``; returns the result the command printed and wrote."""
+    kept: list[Fig4Result] = []
+
+    def keep(*args, **kwargs) -> Fig4Result:
+        kept.append(run_fig4(*args, **kwargs))
+        return kept[-1]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(experiment, "run_fig4", keep)
+        assert main(["reproduce", "fig4", *argv]) == 0
+    return kept[0]
 
 
 @pytest.fixture(scope="module", params=["prewired", "trained", "learnt"])
 def fig4(request, tmp_path_factory):
-    """The command's outputs with the pre-wired map, a map trained by ``pda train``, and a map
-    trained on a self-organised layer (``pda train --stage geometry``, then ``--geometry``)."""
+    """The command's result and outputs with the pre-wired map, a map trained by ``pda train``, and a
+    map trained on a self-organised layer (``pda train --stage geometry``, then ``--geometry``)."""
     out = tmp_path_factory.mktemp("fig4")
     fixture = {"trained": "trained_map", "learnt": "learnt_map"}.get(request.param)
     extra = ["--checkpoint", str(request.getfixturevalue(fixture)[0])] if fixture else []
-    assert main(["reproduce", "fig4", "--out", str(out), "--no-progress", *extra]) == 0
-    data = json.loads((out / "fig4.json").read_text())
-    return data, out, (load(extra[1]) if extra else PDAController.prewired()).double()
+    result = command(["--out", str(out), "--no-progress", *extra])
+    return result, out, (load(extra[1]) if extra else PDAController.prewired()).double()
 
 
-def arrays(run):
-    return np.array(run["t"]), np.array(run["q"]), np.array(run["w"])
+def arrays(run: Run):
+    return run.t.numpy(), run.q[:, 0].numpy(), run.w[:, 0].numpy()
 
 
 def headings(q):
@@ -51,20 +68,53 @@ def rotation(alpha):
     return np.array([[math.cos(alpha), -math.sin(alpha)], [math.sin(alpha), math.cos(alpha)]])
 
 
+TRACKING = {
+    "summary": [
+        "compensated_initial_heading_deg", "compensated_settled_heading_deg", "settled_samples", "status",
+        "uncompensated_heading_deg", "w_ideal", "w_relative_error", "w_settled",
+    ],
+    "runs": ["compensated", "uncompensated"],
+}  # fmt: skip
+SCHEMA = {  # the documented structure of fig4.json: each panel's parts and their keys
+    "additive": {"params": ["b", "lambda", "start", "v"], **TRACKING},
+    "multiplicative": {"params": ["alpha", "lambda", "start", "v"], **TRACKING},
+    "inhomogeneous": {
+        "params": ["goal", "lambda", "peak", "speed", "start"],
+        "summary": ["compensated", "uncompensated", "unperturbed"],
+        "runs": ["compensated", "uncompensated", "unperturbed"],
+    },
+}
+
+
 def test_outputs_have_the_documented_structure(fig4):
-    data, out, _ = fig4
+    result, out, _ = fig4
     assert (out / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert set(data["additive"]["params"]) >= {"b", "v", "lambda"}
-    assert set(data["multiplicative"]["params"]) >= {"alpha", "v", "lambda"}
-    assert set(data["inhomogeneous"]["params"]) >= {"start", "goal", "lambda"}
-    assert set(data["additive"]["runs"]) == set(data["multiplicative"]["runs"]) == {"uncompensated", "compensated"}
-    assert set(data["inhomogeneous"]["runs"]) == {"unperturbed", "uncompensated", "compensated"}
-    runs = [r for p in ("additive", "multiplicative", "inhomogeneous") for r in data[p]["runs"].values()]
-    runs += [e["run"] for e in data["inhomogeneous"]["lambda_sweep"]]
+    data = json.loads((out / "fig4.json").read_text())
+    assert data == result.to_dict()  # the record round-trips through JSON unchanged
+    *_, config = data.values()
+    assert list(data) == [*SCHEMA, "config"] and config == dataclasses.asdict(result.config)
+    schema = {k: {part: sorted(v) for part, v in panel.items() if isinstance(v, dict)} for k, panel in data.items()}
+    assert {k: schema[k] for k in SCHEMA} == SCHEMA
+    inh = result.inhomogeneous
+    assert [r.gain for r in inh.sweep] == inh.settings.sweep
+    runs = [run for p in (result.additive, result.multiplicative) for run in (p.uncompensated, p.compensated)]
+    runs += [r.run for r in (*inh.named().values(), *inh.sweep)]
     for run in runs:
         t, q, w = arrays(run)
-        assert q.shape == (len(t), 2) and w.shape == (len(t), 2) and isinstance(run["status"], str)
+        assert q.shape == (len(t), 2) and w.shape == (len(t), 2) and isinstance(run.status[0], Status)
         assert np.all(np.abs(q[:-1]) <= 1.0)  # state-space coordinates; only an exit point lies outside
+
+
+def test_result_pictures_and_table(fig4):
+    result, out, _ = fig4
+    figures = result.figures()
+    assert all(isinstance(fig, Figure) for fig in figures.values())
+    assert sorted(figures) == sorted(path.name for path in out.glob("*.png")) == ["fig4.png", "fig4_lambda.png"]
+    text = result.table()
+    inh = result.inhomogeneous
+    for name, r in [*inh.named().items(), *((f"λ = {r.gain:g}", r) for r in inh.sweep)]:
+        assert f"{name:17s} {r.summary.status:14s}" in text
+    assert f"uncompensated plant: {result.additive.uncompensated.status[0]}" in text
 
 
 def predicted_headings(net, q, v, plant_velocity):
@@ -75,24 +125,23 @@ def predicted_headings(net, q, v, plant_velocity):
 
 
 def test_additive_perturbation(fig4):
-    data, _, net = fig4
-    p = data["additive"]["params"]
-    b, v, gain = np.array(p["b"]), np.array(p["v"]), p["lambda"]
-    un, co = data["additive"]["runs"]["uncompensated"], data["additive"]["runs"]["compensated"]
-    _, q_un, _ = arrays(un)
+    result, _, net = fig4
+    panel = result.additive
+    b, v, gain = np.array(panel.settings.b), np.array(panel.settings.v), panel.settings.gain
+    _, q_un, _ = arrays(panel.uncompensated)
     inside = interior(q_un[:-1])
     # q̇ = Φ(q, v) + b: the angle |b| and the commanded speed dictate, period by period
     predicted = predicted_headings(net, q_un[:-1][inside], v[None], lambda u: u + b)
     assert np.abs(headings(q_un)[inside] - predicted).max() < 0.01
     tilt = math.degrees(math.atan2(b[1], v[0]))
-    if data["config"]["checkpoint"] is None:  # the ideal map commands exactly v: the tilt is atan(|b| / |v|)
+    if result.config.checkpoint is None:  # the ideal map commands exactly v: the tilt is atan(|b| / |v|)
         assert np.abs(predicted - tilt).max() < 1.0
     else:  # a learnt map commands v up to its small gain and direction errors
         assert abs(headings(q_un)[inside].mean() - tilt) < 2.5
-    assert un["status"] == "left the state space" and q_un[-1, 1] > 1.0  # out through the north side
-    _, q_co, w_co = arrays(co)
+    assert panel.uncompensated.status == [Status.LEFT] and q_un[-1, 1] > 1.0  # out through the north side
+    _, q_co, w_co = arrays(panel.compensated)
     assert abs(headings(q_co)[0] - headings(q_un)[0]) < 1e-6  # it starts at the same angle ...
-    mask = settled_mask(co, gain)
+    mask = settled_mask(panel.compensated, gain)
     assert mask.sum() > 20
     assert abs(headings(q_co)[mask].mean()) < 3.0  # ... and settles west → east
     w = w_co[:-1][mask].mean(axis=0)
@@ -100,14 +149,12 @@ def test_additive_perturbation(fig4):
 
 
 def test_multiplicative_perturbation(fig4):
-    data, _, _ = fig4
-    p = data["multiplicative"]["params"]
-    alpha, v, gain = p["alpha"], np.array(p["v"]), p["lambda"]
-    un, co = data["multiplicative"]["runs"]["uncompensated"], data["multiplicative"]["runs"]["compensated"]
-    _, q_un, _ = arrays(un)
+    panel = fig4[0].multiplicative
+    alpha, v, gain = panel.settings.alpha, np.array(panel.settings.v), panel.settings.gain
+    _, q_un, _ = arrays(panel.uncompensated)
     assert abs(headings(q_un)[interior(q_un[:-1])].mean() - math.degrees(alpha)) < 2.0
-    _, q_co, w_co = arrays(co)
-    mask = settled_mask(co, gain)
+    _, q_co, w_co = arrays(panel.compensated)
+    mask = settled_mask(panel.compensated, gain)
     assert mask.sum() > 20 and abs(headings(q_co)[mask].mean()) < 3.0
     ideal = (np.linalg.inv(rotation(alpha)) - np.eye(2)) @ v  # (F⁻¹ − E) v
     w = w_co[:-1][mask].mean(axis=0)
@@ -121,24 +168,21 @@ def signed_deviation(q, start, goal):
 
 
 def test_inhomogeneous_perturbation_and_overcompensation(fig4):
-    data, _, _ = fig4
-    p = data["inhomogeneous"]
-    start, goal = np.array(p["params"]["start"]), np.array(p["params"]["goal"])
-    runs = p["runs"]
-    for name in ("unperturbed", "compensated"):
-        assert runs[name]["status"] == "reached goal"
-        assert np.linalg.norm(np.array(runs[name]["q"])[-1] - goal) <= 0.05 + 1e-9
+    p = fig4[0].inhomogeneous
+    start, goal = np.array(p.settings.start), np.array(p.settings.goal)
+    for r in (p.unperturbed, p.compensated):
+        assert r.run.status == [Status.REACHED]
+        assert np.linalg.norm(arrays(r.run)[1][-1] - goal) <= 0.05 + 1e-9
 
     def over(run):
-        dev = signed_deviation(np.array(run["q"]), start, goal)
+        dev = signed_deviation(arrays(run)[1], start, goal)
         peak = int(dev.argmax())
         return dev[peak], -dev[peak:].min()
 
-    left, right = over(runs["compensated"])
+    left, right = over(p.compensated.run)
     assert left > 0.1 and right > 0.02  # above the path first, then below it near the end
-    assert over(runs["uncompensated"])[1] < 0.005  # without compensation it never crosses
-    sweep = sorted(p["lambda_sweep"], key=lambda e: e["lambda"])
-    crossings = [over(e["run"])[1] for e in sweep]
+    assert over(p.uncompensated.run)[1] < 0.005  # without compensation it never crosses
+    crossings = [over(r.run)[1] for r in sorted(p.sweep, key=lambda r: r.gain)]
     assert all(a > b for a, b in zip(crossings, crossings[1:])), crossings  # shrinks as λ grows
 
 
@@ -146,30 +190,31 @@ def test_inhomogeneous_perturbation_and_overcompensation(fig4):
 def analytic():
     config = Fig4Config(model="analytic", period=0.005)
     config.inhomogeneous.sweep = [4.0, 8.0, 16.0, 32.0]
-    return run_fig4(config)[0]
+    return run_fig4(config)
 
 
 def test_proposition_2_limits_with_the_analytic_model(analytic):
-    for panel in ("additive", "multiplicative"):
-        p = analytic[panel]["params"]
-        v = np.array(p["v"])
-        ideal = -np.array(p["b"]) if panel == "additive" else (np.linalg.inv(rotation(p["alpha"])) - np.eye(2)) @ v
-        _, q, w = arrays(analytic[panel]["runs"]["compensated"])
+    m = analytic.multiplicative.settings
+    ideals = {
+        "additive": (analytic.additive, -np.array(analytic.additive.settings.b)),
+        "multiplicative": (analytic.multiplicative, (np.linalg.inv(rotation(m.alpha)) - np.eye(2)) @ np.array(m.v)),
+    }
+    for name, (panel, ideal) in ideals.items():
+        _, q, w = arrays(panel.compensated)
         last = w[interior(q)][-1]  # the last interior sample, 5.8/λ seconds in
-        assert np.linalg.norm(last - ideal) < 0.01 * np.linalg.norm(ideal), (panel, last, ideal)
+        assert np.linalg.norm(last - ideal) < 0.01 * np.linalg.norm(ideal), (name, last, ideal)
 
 
 def test_tracking_error_shrinks_like_one_over_lambda(analytic):
-    p = analytic["inhomogeneous"]
-    goal, speed = np.array(p["params"]["goal"]), p["params"]["speed"]
-    start = np.array(p["params"]["start"])
+    p = analytic.inhomogeneous
+    goal, speed, start = np.array(p.settings.goal), p.settings.speed, np.array(p.settings.start)
     lam, sup, rms, dev = [], [], [], []
-    for e in p["lambda_sweep"]:
-        t, q, _ = arrays(e["run"])
+    for e in p.sweep:
+        t, q, _ = arrays(e.run)
         d = goal - q[:-1]
         z = np.diff(q, axis=0) / np.diff(t)[:, None] - speed * d / np.linalg.norm(d, axis=1, keepdims=True)
         z = np.linalg.norm(z, axis=1)  # z = q̇ − v(q)
-        lam.append(e["lambda"])
+        lam.append(e.gain)
         sup.append(z.max())
         rms.append(np.sqrt((z**2).mean()))
         dev.append(np.abs(signed_deviation(q, start, goal)).max())
@@ -194,11 +239,12 @@ def test_cli_table_and_errors(tmp_path, capsys):
 
 def test_nothing_settled_is_null_in_valid_json(tmp_path, capsys):
     # 3/λ = 15 s is longer than the runs: no settled samples, so no settled values to report
-    assert (
-        main(["reproduce", "fig4", "--out", str(tmp_path), "--model", "analytic", "--lambda", "0.2", "--no-progress"])
-        == 0
-    )
+    result = command(["--out", str(tmp_path), "--model", "analytic", "--lambda", "0.2", "--no-progress"])
     data = json.loads((tmp_path / "fig4.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
-    assert data["additive"]["summary"]["w_settled"] is None
-    assert data["additive"]["summary"]["compensated_settled_heading_deg"] is None
-    assert "nan" in capsys.readouterr().out  # the table says so
+    assert data == result.to_dict()
+    summary = result.additive.summary
+    assert (
+        summary.w_settled is None and summary.compensated_settled_heading_deg is None and summary.settled_samples == 0
+    )
+    printed = capsys.readouterr().out
+    assert "nan" in printed and printed.startswith(result.table())  # the table says so

@@ -184,30 +184,31 @@ def test_geometry_picture():
 
 
 def test_fig4_pictures():
-    from sensorimotor.experiments.fig4 import Fig4Config, plot_fig4, plot_lambda_sweep, run_fig4
+    from sensorimotor.experiments.fig4 import Fig4Config, run_fig4
 
-    results, runs = run_fig4(Fig4Config(model="analytic"))  # the pictures do not depend on the model: exact Φ is fast
-    assert_readable(plot_fig4(results, runs), "fig4.png", dpi=110)
-    assert_readable(plot_lambda_sweep(results, runs), "fig4_lambda.png", dpi=110)
+    result = run_fig4(Fig4Config(model="analytic"))  # the pictures do not depend on the model: exact Φ is fast
+    figures = result.figures()
+    assert list(figures) == ["fig4.png", "fig4_lambda.png"]
+    for name, fig in figures.items():
+        assert_readable(fig, name, dpi=110)
 
 
 def test_bioreactor_pictures():
-    from sensorimotor.experiments.bioreactor import BioreactorConfig, plot_bioreactor, plot_sweep, run_bioreactor
+    from sensorimotor.experiments.bioreactor import BioreactorConfig, run_bioreactor
 
-    results = run_bioreactor(BioreactorConfig(phase=3.0, sweep=[0.3, 3.0], sweep_hold=0.1))
-    assert_readable(plot_bioreactor(results), "bioreactor.png", dpi=110)
-    assert_readable(plot_sweep(results), "bioreactor_lambda.png", dpi=110)
+    figures = run_bioreactor(BioreactorConfig(phase=3.0, sweep=[0.3, 3.0], sweep_hold=0.1)).figures()
+    assert list(figures) == ["bioreactor.png", "bioreactor_lambda.png"]
+    for name, fig in figures.items():
+        assert_readable(fig, name, dpi=110)
 
 
 def test_arm_pictures():
-    from sensorimotor.experiments.arm import ArmConfig, plot_arm, plot_poses, plot_sweep, run_arm, run_sweep
+    from sensorimotor.experiments.arm import ArmConfig, run_arm
 
-    config = ArmConfig(duration=1.0)
-    results = run_arm(config)
-    results["lambda_sweep"] = run_sweep(config, [3.0, 30.0])
-    assert_readable(plot_arm(results), "arm.png", dpi=110)
-    assert_readable(plot_poses(results), "arm_poses.png", dpi=110)
-    assert_readable(plot_sweep(results["lambda_sweep"]), "arm_lambda.png", dpi=110)
+    figures = run_arm(ArmConfig(duration=1.0), sweep=[3.0, 30.0]).figures()
+    assert list(figures) == ["arm.png", "arm_poses.png", "arm_lambda.png"]
+    for name, fig in figures.items():
+        assert_readable(fig, name, dpi=110)
 
 
 def test_training_pictures(tmp_path):
@@ -319,7 +320,8 @@ def test_joint_goals_picture():
 def test_replanning_summary_picture(tmp_path, saved, keep_maps):
     from sensorimotor.maps.animation import plot_summary
     from sensorimotor.maps.procedural import make_map
-    from sensorimotor.maps.replanning import make_scenario, run_replanning
+    from sensorimotor.maps.replanning import run_replanning
+    from sensorimotor.maps.scenario import make_scenario
 
     run = run_replanning(make_scenario(make_map("rooms", 16, seed=0), seed=0), steps=12, keep_maps=keep_maps)
     plot_summary(run, tmp_path / "replanning.png")

@@ -22,19 +22,20 @@ def test_arm_reproduction_on_the_mujoco_plant_matches_the_lagrangian_one():
     gains = [20.0, 100.0]
     lagrangian = arm.run_sweep(arm.ArmConfig(integrator="rk4", duration=3.0), gains)
     mujoco = arm.run_sweep(arm.ArmConfig(integrator="rk4", duration=3.0, plant="mujoco"), gains)
-    np.testing.assert_allclose(mujoco["max_deviation"], lagrangian["max_deviation"], rtol=1e-6)
+    np.testing.assert_allclose(mujoco.max_deviation, lagrangian.max_deviation, rtol=1e-6)
+    assert mujoco.status == lagrangian.status and mujoco.gain == lagrangian.gain == gains
     with pytest.raises(ValueError, match="unknown arm plant 'bullet'"):
         arm.ArmConfig(plant="bullet")
 
 
 def test_arm_runs_on_the_mujoco_plant_in_the_chapters_angles():
     config = arm.ArmConfig(integrator="rk4", duration=0.5, plant="mujoco")
-    run = arm.arm_run(config, "sds", config.fast, ["nominal"])
-    lagrangian = arm.arm_run(arm.ArmConfig(integrator="rk4", duration=0.5), "sds", config.fast, ["nominal"])
+    run = arm.arm_run(config, "sds", config.fast, arms=["nominal"])
+    lagrangian = arm.arm_run(arm.ArmConfig(integrator="rk4", duration=0.5), "sds", config.fast, arms=["nominal"])
     assert torch.allclose(run.q[0, 0, :3], torch.tensor(config.theta0, dtype=torch.float64))
     torch.testing.assert_close(run.q, lagrangian.q, atol=1e-8, rtol=0)  # the same steps in other coordinates
     with pytest.raises(ValueError, match="one kind of arm"):
-        arm.arm_run(config, "sds", config.fast, ["nominal", "perturbed"])
+        arm.arm_run(config, "sds", config.fast, arms=["nominal", "perturbed"])
 
 
 REACHER = MujocoPlant.from_name("gym:Reacher-v5", joints="actuated")

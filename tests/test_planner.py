@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pda import DiffusionPlanner, LateralGraph, Status, steepest_descent
+from pda.solvers import DenseInverse, Factorisation, SparseCholesky, Spreading
 from tests.conftest import random_obstacle_grid
 
 pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
@@ -191,6 +192,35 @@ def test_factorisation_is_cached_per_blocked_set_and_serves_a_batch():
         np.testing.assert_allclose(batch.potential[i].numpy(), single.potential[0].numpy(), atol=1e-12)
     planner.to(torch.float32)
     assert len(planner._cache) == 0  # moved buffers invalidate the cached factorisations
+
+
+@pytest.mark.parametrize(
+    ("options", "solver"),
+    [
+        ({"backend": "dense"}, DenseInverse),
+        ({"backend": "sparse"}, SparseCholesky),
+        ({"method": "spreading", "tol": 1e-10}, Spreading),
+        ({"method": "spreading", "leak": 0.5, "tol": 1e-12}, Spreading),
+    ],
+)
+def test_a_held_factorisation_plans_as_the_blocked_set_does(options, solver):
+    graph = LateralGraph.image_grid(10)
+    planner = DiffusionPlanner(graph, **options)
+    blocked = torch.zeros(100, dtype=torch.bool)
+    blocked[torch.arange(8) * 10 + 5] = True  # a wall with a gap
+    held = planner.factor(blocked)
+    assert isinstance(held, Factorisation) and isinstance(held.solver, solver)
+    src, snk = one_hot(100, 0, 11, 22), one_hot(100, 99, 9, 90)
+    by_set, by_held = planner(src, snk, blocked), planner(src, snk, factorisation=held)
+    for field in ("potential", "source", "sink", "blocked", "status", "iterations", "weight"):
+        assert torch.equal(getattr(by_set, field), getattr(by_held, field)), field
+    solution = held.solve(by_set.rhs)  # the solver alone gives the same map
+    assert torch.equal(solution.potential, by_set.potential) and torch.equal(solution.iterations, by_set.iterations)
+    with pytest.raises(ValueError, match="not both"):
+        planner(src, snk, blocked, factorisation=held)
+    planner.leak += 0.25  # other settings: the held factorisation is stale
+    with pytest.raises(ValueError, match="stale"):
+        planner(src, snk, factorisation=held)
 
 
 def test_unreachable_goal_is_a_status_not_nan():

@@ -199,7 +199,7 @@ def _no_work(monkeypatch):
         raise AssertionError("the work started before the output location was checked")
 
     for target in ("sensorimotor.cli.train.train", "sensorimotor.cli.demo.run_demo",
-                   "sensorimotor.cli.plan.GridPlanner", "sensorimotor.cli.reproduce.fig4.reproduce",
+                   "sensorimotor.cli.plan.GridPlanner", "sensorimotor.cli.reproduce.fig4.run_fig4",
                    "sensorimotor.cli.goals.run_goals", "sensorimotor.cli.reach.run",
                    "sensorimotor.cli.sign_proper.sign_properness"):  # fmt: skip
         monkeypatch.setattr(target, work)

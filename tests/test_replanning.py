@@ -1,4 +1,4 @@
-"""On-line replanning on a grid map (sensorimotor.maps.replanning) and its demo script."""
+"""On-line replanning on a grid map (sensorimotor.maps.scenario, sensorimotor.maps.replanning) and its demo script."""
 
 from __future__ import annotations
 
@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from pda import DiffusionPlanner, descend
+from pda import DiffusionPlanner, Status, descend
 from sensorimotor.maps.animation import plot_summary, render_animation
 from sensorimotor.maps.grid import GridMap, check_path
 from sensorimotor.maps.procedural import make_map
-from sensorimotor.maps.replanning import Scenario, make_scenario, run_replanning
+from sensorimotor.maps.replanning import run_replanning
+from sensorimotor.maps.scenario import Scenario, make_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,7 +54,7 @@ def inside(rect, cell) -> bool:
 def test_walker_reaches_a_moving_goal_with_valid_moves(chase):
     scenario, run = chase
     grid = scenario.grid
-    assert run.reached and run.status == "reached"
+    assert run.reached and run.status == Status.REACHED
     assert (run.walker[-1] == run.goal[-1]).all()
     assert len(np.unique(run.goal, axis=0)) > 2, "the goal should have moved"
     assert len(np.unique(run.block, axis=0)) > 2, "the block should have moved"
@@ -95,7 +96,7 @@ def test_summary_and_json(chase, tmp_path):
     assert s["updates_per_second"] == pytest.approx(run.steps / run.seconds.sum())
     text = json.dumps(run.to_dict(), allow_nan=False)
     back = json.loads(text)
-    assert back["steps"][-1]["status"] == "reached" and back["steps"][0]["status"] == "running"
+    assert back["steps"][-1]["status"] == "reached goal" and back["steps"][0]["status"] == "running"
     assert back["summary"]["cold_sweeps"] == run.cold_sweeps
 
 
@@ -103,7 +104,7 @@ def test_warm_updates_need_far_fewer_sweeps_than_cold_solves():
     """Only walker and block move, the block some 20 cells from the goal: its moves change the map by < tol."""
     grid = make_map("blocks", 48, seed=2)
     base = make_scenario(grid, seed=2)
-    still = Scenario(grid, base.start, base.goal_track[:1], base.block_track, base.block)  # only walker and block move
+    still = Scenario(grid, base.start, base.goal_track[:1], base.block_track, block=base.block)
     run = run_replanning(still, steps=200)
     assert run.reached and len(np.unique(run.block, axis=0)) > 3
     planner = DiffusionPlanner(grid.graph(), method="spreading", leak=1.0, tol=run.tol)
@@ -136,7 +137,7 @@ def test_a_far_walker_on_a_map_cut_short_by_the_budget_sweeps_on_until_it_has_a_
     source, sink = torch.zeros(1, 200), torch.zeros(1, 200)
     source[0, 0], sink[0, 199] = 1.0, 1.0
     cut = planner(source, sink)
-    assert cut.statuses() == ["did not converge"]
+    assert cut.statuses() == [Status.NOT_CONVERGED]
     assert cut.potential[0, 0] == 0 and len(cut.descend(torch.tensor([0]))[0]) == 1  # a spurious extremum
     assert run.retries[0] > 0 and run.action == ["moved"] * 3 and run.waits == 0
     assert run.sweeps[0] >= 199  # the activity had to travel the corridor: the extra sweeps are counted
@@ -154,7 +155,7 @@ def test_a_sealed_goal_is_unreachable_and_the_walker_waits():
     grid = GridMap(free, "door")
     scenario = Scenario(grid, (0, 2), [(11, 2)], [(5, 1), (5, 1)], block=3)  # the block sits on the door
     run = run_replanning(scenario, steps=5, keep_maps=False)
-    assert run.status == "out of time" and run.unreachable_steps == 5 and run.action == ["unreachable"] * 5
+    assert run.status == Status.OUT_OF_TIME and run.unreachable_steps == 5 and run.action == ["unreachable"] * 5
     assert (run.sweeps == 0).all() and (run.walker == [0, 2]).all() and run.summary()["first_sweeps"] is None
     assert run.cold_sweeps == 0
 
@@ -174,17 +175,17 @@ def test_bad_input():
     wall = tuple(int(v) for v in np.argwhere(~grid.free)[0][::-1])
     ok = make_scenario(grid, seed=0)
     with pytest.raises(ValueError, match="walker start .* obstacle"):
-        Scenario(grid, wall, ok.goal_track, ok.block_track, ok.block)
+        Scenario(grid, wall, ok.goal_track, ok.block_track, block=ok.block)
     with pytest.raises(ValueError, match="goal start .* obstacle"):
-        Scenario(grid, ok.start, [wall], ok.block_track, ok.block)
+        Scenario(grid, ok.start, [wall], ok.block_track, block=ok.block)
     with pytest.raises(ValueError, match="covers the walker start"):
-        Scenario(grid, ok.start, ok.goal_track, [ok.start], 2)
+        Scenario(grid, ok.start, ok.goal_track, [ok.start], block=2)
     with pytest.raises(ValueError, match="leaves the"):
-        Scenario(grid, ok.start, ok.goal_track, [(23, 23)], 2)
+        Scenario(grid, ok.start, ok.goal_track, [(23, 23)], block=2)
     with pytest.raises(ValueError, match="jumps"):
-        Scenario(grid, ok.start, ok.goal_track, [(1, 1), (5, 1)], 2)
+        Scenario(grid, ok.start, ok.goal_track, [(1, 1), (5, 1)], block=2)
     with pytest.raises(ValueError, match="goal_track is not a path"):
-        Scenario(grid, ok.start, np.concatenate([ok.goal_track[:1], ok.goal_track[:1] + 5]), ok.block_track, 2)
+        Scenario(grid, ok.start, np.concatenate([ok.goal_track[:1], ok.goal_track[:1] + 5]), ok.block_track, block=2)
     with pytest.raises(ValueError, match="steps must be"):
         run_replanning(ok, steps=0)
     with pytest.raises(ValueError, match="leak must be > 0"):

@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: pda <command> [options]   (pda <command> --help: its options; pda --version)\n\ncommands:")
         for name, module in COMMANDS.items():
-            print(f"  {name:12s} {module.__doc__.strip().splitlines()[0].replace('``', '')}")
+            summary = (module.__doc__ or "").strip().partition("\n")[0]
+            print(f"  {name:12s} {summary.replace('``', '')}")
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:

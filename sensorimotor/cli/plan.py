@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -16,7 +17,7 @@ from sensorimotor.cli._parser import Parser, output_file, output_folder
 from sensorimotor.io import atomic_write, write_json
 from sensorimotor.maps.files import read_map, read_scen
 from sensorimotor.maps.grid import GridMap
-from sensorimotor.maps.planning import GridPlanner, require_memory, summarise
+from sensorimotor.maps.planning import GridPath, GridPlanner, require_memory, summarise
 from sensorimotor.maps.procedural import MAPS, make_map
 
 #: maps with more cells than this report each phase of the work (progress on)
@@ -77,26 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     if argv and any(a == "--via" or a.startswith("--via=") for a in argv):
         p.error("--via retina is now its own command: pda navigate (the same map, start, goal and retina options)")
     args = p.parse_args(argv)
-    if args.scen is None and (args.start is None or args.goal is None):
-        p.error("give --start X Y and --goal X Y, or --scen FILE")
-    if args.scen is not None and (args.start is not None or args.goal is not None):
-        p.error("--scen plans its own starts and goals: drop --start and --goal")
-    if args.limit is not None and (args.scen is None or args.limit < 1):
-        p.error("--limit needs --scen and a positive number")
-    if not 0 <= args.leak < float("inf") or args.size < 8:
-        p.error("--leak must be a finite number >= 0 and --size at least 8")
+    _check_options(p, args)
     try:
         if is_procedural(args.map):  # refuse what cannot fit before making the map
             require_memory(args.size**2, 1, f"planning on a {args.size}×{args.size} map")
             _phase(args, args.size**2, f"making the {args.size}×{args.size} {args.map} map")
         grid = load(args.map, args.size, args.seed, args.threshold)
-        if args.scen is None:
-            scenarios, optimal = [(tuple(args.start), tuple(args.goal))], None
-            for what, cell in zip(("start", "goal"), scenarios[0]):
-                grid.check_cell(what, cell)
-        else:
-            found = read_scen(args.scen, grid, None if args.map in MAPS else args.map)[: args.limit]
-            scenarios, optimal = [(s.start, s.goal) for s in found], [s.optimal for s in found]
+        scenarios, known = _scenarios(args, grid)
         cells = int(grid.free.sum())
         require_memory(cells, len(scenarios), f"planning {len(scenarios)} paths on {grid.name!r}")
         t0 = time.perf_counter()
@@ -109,10 +97,47 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as err:
         print(f"pda plan: error: {err}", file=sys.stderr)
         return 2
-    if optimal is None:  # one plan: compare with Dijkstra's shortest octile path
+    if known is None:  # one plan: compare with Dijkstra's shortest octile path
         _phase(args, cells, "the shortest path by Dijkstra's algorithm, for comparison")
-        optimal = [float(grid.distances(paths[0].goal)[paths[0].start[1], paths[0].start[0]])]
-        optimal = [o if np.isfinite(o) else 0.0 for o in optimal]
+        shortest = float(grid.distances(paths[0].goal)[paths[0].start[1], paths[0].start[0]])
+        optimal = [shortest if np.isfinite(shortest) else 0.0]
+    else:
+        optimal = known
+    _report(args, grid, planner, paths, optimal, seconds)
+    return 0
+
+
+def _check_options(p: Parser, args: argparse.Namespace) -> None:
+    """Refuse (``p.error``: usage, exit 2) options that do not go together."""
+    if args.scen is None and (args.start is None or args.goal is None):
+        p.error("give --start X Y and --goal X Y, or --scen FILE")
+    if args.scen is not None and (args.start is not None or args.goal is not None):
+        p.error("--scen plans its own starts and goals: drop --start and --goal")
+    if args.limit is not None and (args.scen is None or args.limit < 1):
+        p.error("--limit needs --scen and a positive number")
+    if not 0 <= args.leak < float("inf") or args.size < 8:
+        p.error("--leak must be a finite number >= 0 and --size at least 8")
+
+
+def _scenarios(
+    args: argparse.Namespace, grid: GridMap
+) -> tuple[list[tuple[tuple[int, int], tuple[int, int]]], list[float] | None]:
+    """The ``(start, goal)`` cells to plan, and their optimal lengths from the ``.scen`` file (None for
+    ``--start`` and ``--goal``, checked to be free cells of ``grid``)."""
+    if args.scen is None:
+        start, goal = tuple(args.start), tuple(args.goal)
+        for what, cell in (("start", start), ("goal", goal)):
+            grid.check_cell(what, cell)
+        return [(start, goal)], None
+    found = read_scen(args.scen, grid, None if args.map in MAPS else args.map)[: args.limit]
+    return [(s.start, s.goal) for s in found], [s.optimal for s in found]
+
+
+def _report(
+    args: argparse.Namespace, grid: GridMap, planner: GridPlanner, paths: list[GridPath], optimal: list[float],
+    seconds: float,
+) -> None:  # fmt: skip
+    """Write the ``--json`` report and the ``--out`` picture, and print the result (one plan, or a summary)."""
     summary = summarise(paths, optimal, seconds) | {"map": args.map, "leak": args.leak}
     if args.json is not None:
         rows = [p.to_dict() | {"optimal": o} for p, o in zip(paths, optimal)]
@@ -135,4 +160,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {_picture(args.out, grid, planner, worst, title)}")
     if args.json is not None:
         print(f"wrote {args.json}")
-    return 0

@@ -172,10 +172,10 @@ def run(args: argparse.Namespace, config: ReachConfig, robot: Robot) -> int:
     progress = not args.no_progress
     if args.random is not None:
         reaches = []
-        for space, start, goal, ompl in random_problems(net, args.random, config=config, progress=progress,
-                                                        robot=robot):  # fmt: skip
+        for space, start_t, goal_t, ompl in random_problems(net, args.random, config=config, progress=progress,
+                                                            robot=robot):  # fmt: skip
             reaches.append(
-                reach(net, space.scene, start[0], goal[0], arms=args.arm, config=config, space=space, ompl=ompl)
+                reach(net, space.scene, start_t[0], goal_t[0], arms=args.arm, config=config, space=space, ompl=ompl)
             )
         summary = ReachSummary.of(reaches)
         print(summary.table())

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from sensorimotor.cli._parser import Parser, output_folder
-from sensorimotor.experiments import arm, bioreactor, fig4
+from sensorimotor.experiments import Result, arm, bioreactor, fig4
 
 FIGURES = {
     "fig4": "Fig. 4 of the 1997 paper: SDS on the point plant with the PDA network",
@@ -71,7 +73,7 @@ def _parser() -> Parser:
     return p
 
 
-def _fig4(args, p: Parser):
+def _fig4(args, p: Parser) -> fig4.Fig4Result:
     if args.gain is not None and not args.gain > 0:
         p.error(f"--lambda must be positive, got {args.gain}")
     if not 0 < args.dt <= 0.2:
@@ -89,12 +91,10 @@ def _fig4(args, p: Parser):
     )
     if args.gain is not None:
         config.set_gain(args.gain)
-    results = fig4.reproduce(config, args.out, progress=not args.no_progress)
-    summary = {k: results[k]["summary"] for k in ("additive", "multiplicative", "inhomogeneous")}
-    return summary, fig4.table(results), ("fig4.png", "fig4_lambda.png", "fig4.json")
+    return fig4.run_fig4(config, progress=not args.no_progress)
 
 
-def _bioreactor(args, p: Parser):
+def _bioreactor(args, p: Parser) -> bioreactor.BioreactorResult:
     config = bioreactor.BioreactorConfig(
         gamma_error=args.gamma_error,
         gain=args.gain,
@@ -102,42 +102,42 @@ def _bioreactor(args, p: Parser):
         field_gain=args.field_gain,
         integrator=args.integrator,
     )
-    results = bioreactor.reproduce(config, args.out, progress=not args.no_progress)
-    summary = {name: results[name]["summary"] for name in bioreactor.RUNS}
-    summary.update(lambda_sweep=results["lambda_sweep"], hopf=results["hopf"])
-    return summary, bioreactor.table(results), ("bioreactor.png", "bioreactor_lambda.png", "bioreactor.json")
+    return bioreactor.run_bioreactor(config, progress=not args.no_progress)
 
 
-def _arm(args, p: Parser):
+def _arm(args, p: Parser) -> arm.ArmResult:
     config = arm.ArmConfig(
         gain=args.gain, model_scale=args.model_scale, fast=args.fast, slow=args.slow, integrator=args.integrator,
         plant=args.plant,
     )  # fmt: skip
-    results = arm.reproduce(config, args.out, progress=not args.no_progress)
-    summary = {
-        name: {
-            s: {k: {x: v[x] for x in ("status", "end", "final_theta")} for k, v in arms.items()}
-            for s, arms in runs.items()
-        }
-        for name, runs in results["runs"].items()
-    }
-    summary["lambda_sweep"] = results["lambda_sweep"]
-    return summary, arm.table(results), ("arm.png", "arm_poses.png", "arm_lambda.png", "arm.json")
+    return arm.run_arm(config, progress=not args.no_progress)
+
+
+_RUNNERS: dict[str, Callable[[Any, Parser], Result]] = {"fig4": _fig4, "bioreactor": _bioreactor, "arm": _arm}
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``pda reproduce FIGURE [--out DIR] [--json] [figure options]``; ``pda reproduce FIGURE --help`` lists them."""
+    """``pda reproduce FIGURE [--out DIR] [--json] [figure options]``; ``pda reproduce FIGURE --help`` lists them.
+
+    Runs the reproduction, prints its table (with ``--json``: its summaries as JSON), then writes its
+    JSON and pictures into ``--out``.
+
+    Args:
+        argv: the arguments after ``pda reproduce`` (default: the command line's).
+
+    Returns:
+        The exit status: 0, or 2 for an error (one line on stderr).
+    """
     p = _parser()
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
-        summary, text, files = {"fig4": _fig4, "bioreactor": _bioreactor, "arm": _arm}[args.figure](args, p)
+        result = _RUNNERS[args.figure](args, p)
+        print(json.dumps(result.summary(), indent=2) if args.json else result.table())
+        files = result.write(args.out)
     except (ValueError, OSError) as err:
         print(f"pda reproduce {args.figure}: error: {err}", file=sys.stderr)
         return 2
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(text)
-        print(f"{time.perf_counter() - t0:.1f} s; wrote {args.out / files[0]}, {', '.join(files[1:])}")
+    if not args.json:
+        print(f"{time.perf_counter() - t0:.1f} s; wrote {files[0]}, {', '.join(f.name for f in files[1:])}")
     return 0

@@ -14,10 +14,13 @@ import math
 import sys
 from dataclasses import fields, replace
 
+import torch
+
 from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.plants import Additive, MujocoPlant, PointPlant, RadialRotation, Rotation
 from sensorimotor.plants.arm import NOMINAL, Arm, ArmParams
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
+from sensorimotor.plants.point import Perturbation
 from sensorimotor.sign_properness import payload_sweep, plot_payload, sign_properness
 
 KEYS = {
@@ -73,9 +76,9 @@ def build(plant: str, settings: dict[str, float]):
         return Bioreactor(BioreactorParams(**settings))
     if plant == "arm":
         return Arm(replace(NOMINAL, **settings))
-    pieces = []
+    pieces: list[Perturbation] = []
     if "bx" in settings or "by" in settings:
-        pieces.append(Additive([settings.get("bx", 0.0), settings.get("by", 0.0)]))
+        pieces.append(Additive(torch.tensor([settings.get("bx", 0.0), settings.get("by", 0.0)], dtype=torch.float64)))
     if "alpha" in settings:
         pieces.append(Rotation(settings["alpha"]))
     if "radial" in settings:

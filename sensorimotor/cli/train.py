@@ -127,6 +127,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", type=output_folder, help="write commands.png and learning_curve.png to this folder")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = p.parse_args(argv)
+    _check_options(p, args)
+    try:
+        if is_joint_plant(args.plant):
+            return _report_joint(run_joint(args), args)
+        if args.stage == "geometry":
+            return _report_geometry(run_geometry(args), args)
+        how = Babbling(args.duration, args.control, args.walk)
+        report = run(args, how)
+    except (ValueError, OSError, ImportError) as err:
+        print(f"pda train: error: {err}", file=sys.stderr)
+        return 2
+    return _report_commands(report, args)
+
+
+def _check_options(p: Parser, args: argparse.Namespace) -> None:
+    """Refuse (``p.error``: usage, exit 2) options that do not go together or do not apply to the plant."""
     changed = {"--neurons": args.neurons is not None, "--similarity": args.similarity != "cosine",
                "--density": args.density != "uniform"}  # fmt: skip
     if args.stage == "commands" and any(changed.values()):
@@ -149,16 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     if joint and args.grid is not None and not 8 <= args.grid <= 40:
         p.error(f"--grid for a joint-space lattice must lie in [8, 40] (40³ = 64,000 nodes), got {args.grid}")
-    try:
-        if joint:
-            return _report_joint(run_joint(args), args)
-        if args.stage == "geometry":
-            return _report_geometry(run_geometry(args), args)
-        how = Babbling(args.duration, args.control, args.walk)
-        report = run(args, how)
-    except (ValueError, OSError, ImportError) as err:
-        print(f"pda train: error: {err}", file=sys.stderr)
-        return 2
+
+
+def _report_commands(report: dict, args: argparse.Namespace) -> int:
     i, b = report["quality"]["interior"], report["quality"]["border"]
     print(
         f"trained {report['samples_total']:,} samples ({report['samples']:,} now) on {report['plant']} "
@@ -333,7 +342,7 @@ def run_joint(args: argparse.Namespace) -> dict:
         "samples_total": stats.samples,
         "seconds": stats.seconds,
         "samples_per_second": stats.samples_per_second,
-        "joints": list(getattr(plant, "joint_names", ("base", "shoulder", "elbow"))),
+        "joints": list(plant.joint_names if plant.joint_names is not None else ("base", "shoulder", "elbow")),
         "babbling": {"period": how.period, "torque": how.torque, "substeps": how.substeps, "batch": batch},
         "ridge": args.ridge,
         **joint_report(net, plant, stats, torch.Generator().manual_seed(seed + 1)),

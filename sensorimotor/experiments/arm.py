@@ -30,12 +30,15 @@ convention (``0.3 D`` per control step, whatever its length) is run too, as ``sd
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
 
+from pda import Status
+from sensorimotor.experiments import Result
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
 from sensorimotor.plants import Plant, in_chapter_angles, mujoco_arm
@@ -43,7 +46,12 @@ from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
 from sensorimotor.sds import SDS, computed_torque
 from sensorimotor.tasks import Task
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 CONTROLLERS = ("sds", "computed_torque", "sds_per_step")
+SAMPLINGS = ("fast", "slow")
+SWEEP = (3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 150.0)  # the gains of the λ sweep, 1/s
 PLANTS = ("lagrangian", "mujoco")
 ARMS = {"nominal": NOMINAL, "perturbed": PERTURBED}
 _LABELS = {"sds": "SDS", "computed_torque": "computed torque", "sds_per_step": "SDS, gain per step"}
@@ -104,9 +112,14 @@ class ArmConfig:
         )
 
 
-def controller(config: ArmConfig, name: str, gain=None) -> SDS:
-    """The controller called ``name`` (see ``CONTROLLERS``) around the under-estimated model;
-    ``gain`` overrides ``λ`` (a number or one per plant)."""
+def controller(config: ArmConfig, name: str, gain: float | torch.Tensor | None = None) -> SDS:
+    """The controller called ``name`` around the under-estimated model.
+
+    Args:
+        config: the settings.
+        name: one of ``CONTROLLERS``.
+        gain: overrides ``λ`` (a number or one per plant).
+    """
     model = AnalyticModel(config.arm(NOMINAL.scaled(config.model_scale)), simplified=True)
     if name == "computed_torque":
         return computed_torque(model)
@@ -116,11 +129,25 @@ def controller(config: ArmConfig, name: str, gain=None) -> SDS:
 
 
 def arm_run(
-    config: ArmConfig, name: str, period: float, arms: list[str], gains: list[float] | None = None, progress=False
+    config: ArmConfig,
+    name: str,
+    period: float,
+    *,
+    arms: list[str],
+    gains: list[float] | None = None,
+    progress: bool = False,
 ) -> Run:
-    """One batch of runs of controller ``name``: plant ``b`` is arm ``arms[b]`` (``"nominal"`` or
-    ``"perturbed"``; one kind per batch for MuJoCo, one model each) with gain ``gains[b]`` (default:
-    the configured one)."""
+    """One batch of runs of controller ``name``.
+
+    Args:
+        config: the settings.
+        name: the controller, one of ``CONTROLLERS``.
+        period: the control period, s.
+        arms: plant ``b`` is arm ``arms[b]``, ``"nominal"`` or ``"perturbed"`` (one kind per batch
+            for MuJoCo: one model each).
+        gains: plant ``b`` runs with gain ``gains[b]`` (default: the configured one).
+        progress: show a progress bar.
+    """
     q0 = torch.tensor([config.theta0 + [0.0, 0.0, 0.0]], dtype=torch.float64).expand(len(arms), 6).contiguous()
     gain = None if gains is None else torch.tensor(gains, dtype=torch.float64)
     if config.plant == "mujoco" and len(set(arms)) != 1:
@@ -146,29 +173,199 @@ def state_error(config: ArmConfig, q: np.ndarray) -> np.ndarray:
     return np.linalg.norm(q - goal, axis=-1)
 
 
-def run_arm(config: ArmConfig, progress: bool = False) -> dict:
-    """All runs of Figs. 7–8 (and the per-step SDS) as a JSON-ready dict."""
-    runs: dict = {}
+@dataclass
+class ArmRun:
+    """One run of Figs. 7–8: a controller, a sampling rate and an arm.
+
+    Attributes:
+        controller: one of ``CONTROLLERS``.
+        sampling: ``"fast"`` or ``"slow"`` (``SAMPLINGS``).
+        arm: ``"nominal"`` or ``"perturbed"`` (a key of ``ARMS``).
+        t: ``(S,)`` the sample times, s.
+        theta: ``(S, 3)`` the joint angles.
+        status: how it ended.
+        end: when it ended, s.
+        final_angle_error: ``‖θ − θ_d‖`` at its end.
+        final_state_error: ``‖(θ − θ_d, θ̇)‖`` at its end.
+        peak_torque: the largest ``|u|``, N m.
+    """
+
+    controller: str
+    sampling: str
+    arm: str
+    t: np.ndarray
+    theta: np.ndarray
+    status: Status
+    end: float
+    final_angle_error: float
+    final_state_error: float
+    peak_torque: float
+
+    @classmethod
+    def measure(cls, config: ArmConfig, key: tuple[str, str, str], run: Run) -> ArmRun:
+        """Measure a single-plant run.
+
+        Args:
+            config: the settings it ran with.
+            key: ``(controller, sampling, arm)``.
+            run: the run.
+        """
+        q = run.q[:, 0].numpy()
+        return cls(
+            *key,
+            t=run.t.numpy(),
+            theta=q[:, :3],
+            status=run.status[0],
+            end=float(run.end[0]),
+            final_angle_error=float(np.linalg.norm(q[-1, :3] - config.theta_d)),
+            final_state_error=float(state_error(config, q[-1])),
+            peak_torque=float(np.abs(run.u[:, 0].numpy()).max()),
+        )
+
+    @property
+    def label(self) -> str:
+        """The controller, in words."""
+        return _LABELS[self.controller]
+
+    def summary(self) -> dict[str, Any]:
+        """``{"status", "end", "final_theta"}`` (what ``pda reproduce arm --json`` prints)."""
+        return {"status": self.status, "end": self.end, "final_theta": self.theta[-1].tolist()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The samples and the measures, as saved in ``arm.json``."""
+        return {
+            "t": self.t.tolist(),
+            "theta": self.theta.tolist(),
+            "status": self.status,
+            "end": self.end,
+            "final_theta": self.theta[-1].tolist(),
+            "final_angle_error": self.final_angle_error,
+            "final_state_error": self.final_state_error,
+            "peak_torque": self.peak_torque,
+        }
+
+
+@dataclass
+class ArmSweep:
+    """SDS on the perturbed arm with fast control at each gain (:func:`run_sweep`).
+
+    Attributes:
+        gain: the gains λ, 1/s.
+        max_deviation: ``max_t ‖θ(t) − θ_ideal(t)‖`` at each gain, rad.
+        status: how each run ended.
+        end: when each run ended, s.
+    """
+
+    gain: list[float]
+    max_deviation: list[float]
+    status: list[Status]
+    end: list[float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields, as saved in ``arm.json`` (a status is its word there).
+
+        >>> import json
+        >>> json.dumps(ArmSweep([3.0], [2.0], [Status.LEFT], [1.25]).to_dict())
+        '{"gain": [3.0], "max_deviation": [2.0], "status": ["left the state space"], "end": [1.25]}'
+        """
+        return asdict(self)
+
+
+@dataclass
+class ArmResult(Result):
+    """The runs of Figs. 7–8 and the λ sweep (see :class:`sensorimotor.experiments.Result`).
+
+    Attributes:
+        config: the settings it ran with.
+        runs: every controller × sampling × arm, in the order of ``CONTROLLERS``, ``SAMPLINGS``, ``ARMS``.
+        sweep: the λ sweep (None: not run; then there is no ``arm_lambda.png``).
+    """
+
+    name: ClassVar[str] = "arm"
+    config: ArmConfig
+    runs: list[ArmRun]
+    sweep: ArmSweep | None = None
+
+    def run(self, controller: str, sampling: str, arm: str) -> ArmRun:
+        """The run of ``controller`` with ``sampling`` on ``arm``.
+
+        Args:
+            controller: one of ``CONTROLLERS``.
+            sampling: ``"fast"`` or ``"slow"``.
+            arm: ``"nominal"`` or ``"perturbed"``.
+
+        Raises:
+            KeyError: no such run.
+        """
+        for r in self.runs:
+            if (r.controller, r.sampling, r.arm) == (controller, sampling, arm):
+                return r
+        raise KeyError(f"no run of {controller!r} with {sampling!r} sampling on the {arm!r} arm")
+
+    def _nested(self, entry: Callable[[ArmRun], dict[str, Any]]) -> dict[str, Any]:
+        """``{controller: {sampling: {arm: entry(run)}}}``."""
+        out: dict[str, Any] = {}
+        for r in self.runs:
+            out.setdefault(r.controller, {}).setdefault(r.sampling, {})[r.arm] = entry(r)
+        return out
+
+    def _swept(self) -> dict[str, Any]:
+        """``{"lambda_sweep": …}``, or nothing without a sweep."""
+        return {} if self.sweep is None else {"lambda_sweep": self.sweep.to_dict()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """``arm.json``: the parameters, ``theta_d``, every run and the λ sweep (if run)."""
+        runs = self._nested(ArmRun.to_dict)
+        return {"parameters": asdict(self.config), "theta_d": self.config.theta_d, "runs": runs, **self._swept()}
+
+    def summary(self) -> dict[str, Any]:
+        """Each run's status, end and final angles, and the λ sweep (if run)."""
+        return {**self._nested(ArmRun.summary), **self._swept()}
+
+    def figures(self) -> dict[str, Figure]:
+        """``arm.png`` (:func:`plot_arm`), ``arm_poses.png`` (:func:`plot_poses`) and, with a sweep,
+        ``arm_lambda.png`` (:func:`plot_sweep`)."""
+        figures = {"arm.png": plot_arm(self), "arm_poses.png": plot_poses(self)}
+        if self.sweep is not None:
+            figures["arm_lambda.png"] = plot_sweep(self.sweep)
+        return figures
+
+    def table(self) -> str:
+        """Each run's status, time, final error and peak torque, and the λ sweep (if run)."""
+        rows = ["controller           sampling  arm        status          time, s  final ‖θ − θ_d‖  peak |u|, N m"]
+        for r in self.runs:
+            rows.append(
+                f"{r.label:20s} {r.sampling:9s} {r.arm:10s} {r.status:15s} {r.end:7.2f}"
+                f"  {r.final_angle_error:15.4f}  {r.peak_torque:12.1f}"
+            )
+        if self.sweep is not None:
+            s = self.sweep
+            rows.append(
+                "λ sweep, max ‖θ − θ_ideal‖: "
+                + ", ".join(f"λ={g:g}: {e:.3f} ({st})" for g, e, st in zip(s.gain, s.max_deviation, s.status))
+            )
+        return "\n".join(rows)
+
+
+def run_arm(config: ArmConfig, *, sweep: Sequence[float] | None = SWEEP, progress: bool = False) -> ArmResult:
+    """All runs of Figs. 7–8 (and the per-step SDS), then the λ sweep.
+
+    Args:
+        config: the settings.
+        sweep: the gains of the λ sweep (:func:`run_sweep`; None: no sweep).
+        progress: show a progress bar per batch.
+    """
+    runs = []
     for name in CONTROLLERS:
-        for sampling, period in (("fast", config.fast), ("slow", config.slow)):
+        for sampling in SAMPLINGS:
+            period = config.fast if sampling == "fast" else config.slow
             if config.plant == "mujoco":  # one model per arm
-                batches = [arm_run(config, name, period, [arm], progress=progress)[0] for arm in ARMS]
+                batches = [arm_run(config, name, period, arms=[arm], progress=progress)[0] for arm in ARMS]
             else:
-                batch = arm_run(config, name, period, list(ARMS), progress=progress)
+                batch = arm_run(config, name, period, arms=list(ARMS), progress=progress)
                 batches = [batch[b] for b in range(len(ARMS))]
-            for arm, r in zip(ARMS, batches):
-                q = r.q[:, 0].numpy()
-                runs.setdefault(name, {}).setdefault(sampling, {})[arm] = {
-                    "t": r.t.tolist(),
-                    "theta": q[:, :3].tolist(),
-                    "status": r.status[0],
-                    "end": float(r.end[0]),
-                    "final_theta": q[-1, :3].tolist(),
-                    "final_angle_error": float(np.linalg.norm(q[-1, :3] - config.theta_d)),
-                    "final_state_error": float(state_error(config, q[-1])),
-                    "peak_torque": float(np.abs(r.u[:, 0].numpy()).max()),
-                }
-    return {"parameters": asdict(config), "theta_d": config.theta_d, "runs": runs}
+            runs += [ArmRun.measure(config, (name, sampling, arm), r) for arm, r in zip(ARMS, batches)]
+    return ArmResult(config, runs, None if sweep is None else run_sweep(config, sweep, progress=progress))
 
 
 def ideal_trajectory(config: ArmConfig, t: np.ndarray) -> np.ndarray:
@@ -183,45 +380,47 @@ def ideal_trajectory(config: ArmConfig, t: np.ndarray) -> np.ndarray:
     return np.array(config.theta_d) + first[:, None] * e0
 
 
-def run_sweep(config: ArmConfig, gains: list[float], progress: bool = False) -> dict:
+def run_sweep(config: ArmConfig, gains: Sequence[float], *, progress: bool = False) -> ArmSweep:
     """SDS on the perturbed arm with fast control for each ``λ`` in ``gains`` (one batch): the
     largest distance ``max_t ‖θ(t) − θ_ideal(t)‖`` from the perfectly tracked motion (over the run;
-    a plant that ended keeps its last state), the status and the time each run ended."""
-    run = arm_run(config, "sds", config.fast, ["perturbed"] * len(gains), gains, progress)
+    a plant that ended keeps its last state), the status and the time each run ended.
+
+    Args:
+        config: the settings.
+        gains: the gains λ, 1/s.
+        progress: show a progress bar.
+    """
+    gains = list(gains)
+    run = arm_run(config, "sds", config.fast, arms=["perturbed"] * len(gains), gains=gains, progress=progress)
     ideal = ideal_trajectory(config, run.t.numpy())
     deviation = np.linalg.norm(run.q[:, :, :3].numpy() - ideal[:, None], axis=2)
-    return {
-        "gain": gains,
-        "max_deviation": deviation.max(0).tolist(),
-        "status": run.status,
-        "end": run.end.tolist(),
-    }
+    return ArmSweep(gain=gains, max_deviation=deviation.max(0).tolist(), status=run.status, end=run.end.tolist())
 
 
-def plot_arm(results: dict):
+def plot_arm(result: ArmResult) -> Figure:
     """Figs. 7 (SDS) and 8 (computed torque): joint angles against time; rows fast/slow sampling,
-    columns nominal/perturbed arm. The per-step SDS is dotted in the SDS panels."""
+    columns nominal/perturbed arm. The per-step SDS is dotted in the SDS panels.
+
+    Args:
+        result: the runs.
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(16, 6.5), layout="constrained")
     axes = fig.subplots(2, 4, sharex=True, sharey=True)
-    theta_d, colors = results["theta_d"], ("C0", "C1", "C2")
-    p = results["parameters"]
-    for i, sampling in enumerate(("fast", "slow")):
+    p, colors = result.config, ("C0", "C1", "C2")
+    for i, sampling in enumerate(SAMPLINGS):
         for j, (name, arm) in enumerate((c, a) for c in ("sds", "computed_torque") for a in ARMS):
-            ax, r = axes[i, j], results["runs"][name][sampling][arm]
-            theta = np.array(r["theta"])
+            ax, r = axes[i, j], result.run(name, sampling, arm)
             for k in range(3):
-                ax.plot(r["t"], theta[:, k], color=colors[k], label=f"θ{'₁₂₃'[k]}")
-                ax.axhline(theta_d[k], color=colors[k], ls="--", lw=0.8)
+                ax.plot(r.t, r.theta[:, k], color=colors[k], label=f"θ{'₁₂₃'[k]}")
+                ax.axhline(p.theta_d[k], color=colors[k], ls="--", lw=0.8)
             if name == "sds":
-                other = results["runs"]["sds_per_step"][sampling][arm]
-                for k, row in enumerate(np.array(other["theta"]).T):
-                    ax.plot(other["t"], row, color=colors[k], ls=":", lw=1)
-            period = p[sampling]
-            ax.set_title(
-                f"{_LABELS[name]}, {arm}, T = {period * 1000:g} ms\n{r['status']}, error {r['final_angle_error']:.3f}"
-            )
+                other = result.run("sds_per_step", sampling, arm)
+                for k, row in enumerate(other.theta.T):
+                    ax.plot(other.t, row, color=colors[k], ls=":", lw=1)
+            period = p.fast if sampling == "fast" else p.slow
+            ax.set_title(f"{r.label}, {arm}, T = {period * 1000:g} ms\n{r.status}, error {r.final_angle_error:.3f}")
             if i == 1:
                 ax.set_xlabel("time (s)")
             if j == 0:
@@ -229,14 +428,20 @@ def plot_arm(results: dict):
     axes[0, 0].legend(loc="center right")
     fig.suptitle(
         "3-joint arm, the chapter's Figs. 7 (SDS, dotted: gain per step) and 8 (computed torque); dashed: θ_d; "
-        f"model masses × {p['model_scale']}" + ("; MuJoCo plant" if p.get("plant") == "mujoco" else "")
+        f"model masses × {p.model_scale}" + ("; MuJoCo plant" if p.plant == "mujoco" else "")
     )
     return fig
 
 
-def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
+def plot_poses(result: ArmResult, *, sampling: str = "fast", every: float = 0.25) -> Figure:
     """The arm in its vertical plane (horizontal reach against height), every ``every`` seconds of the
-    first 2.5 s, under SDS and computed torque, nominal and perturbed; the goal pose dashed."""
+    first 2.5 s, under SDS and computed torque, nominal and perturbed; the goal pose dashed.
+
+    Args:
+        result: the runs.
+        sampling: ``"fast"`` or ``"slow"``.
+        every: the time between poses, s.
+    """
     from matplotlib import colormaps
     from matplotlib.figure import Figure
 
@@ -251,71 +456,38 @@ def plot_poses(results: dict, sampling: str = "fast", every: float = 0.25):
 
     fig = Figure(figsize=(16, 4.8), layout="constrained")
     axes = fig.subplots(1, 4, sharex=True, sharey=True)
-    goal_r, goal_z = links([results["theta_d"]])
+    goal_r, goal_z = links([result.config.theta_d])
     for ax, (name, plant) in zip(axes, ((c, a) for c in ("sds", "computed_torque") for a in ARMS)):
-        r = results["runs"][name][sampling][plant]
-        t, theta = np.array(r["t"]), np.array(r["theta"])
-        keep = [int(np.argmin(np.abs(t - x))) for x in np.arange(0, min(t[-1], 2.5) + 1e-9, every)]
-        rs, zs = links(theta[keep])
+        r = result.run(name, sampling, plant)
+        keep = [int(np.argmin(np.abs(r.t - x))) for x in np.arange(0, min(r.t[-1], 2.5) + 1e-9, every)]
+        rs, zs = links(r.theta[keep])
         for i, (x, z) in enumerate(zip(rs, zs)):
             ax.plot(x, z, "o-", color=colormaps["viridis"](i / max(len(keep) - 1, 1)), lw=1.5, ms=3)
         ax.plot(goal_r[0], goal_z[0], "k--", lw=1, label="goal pose θ_d")
-        ax.set(title=f"{_LABELS[name]}, {plant}", xlabel="horizontal reach (m)", aspect="equal")
+        ax.set(title=f"{r.label}, {plant}", xlabel="horizontal reach (m)", aspect="equal")
     axes[0].set_ylabel("height (m)")
     axes[0].legend(loc="lower left")
     fig.suptitle(f"The arm every {every:g} s of its first 2.5 s (dark → light), {sampling} sampling")
     return fig
 
 
-def plot_sweep(sweep: dict):
+def plot_sweep(sweep: ArmSweep) -> Figure:
     """The λ sweep: the largest distance of SDS on the perturbed arm from the perfectly tracked
-    motion, against λ; runs that did not reach
-    ``θ_d`` are marked by their status."""
+    motion, against λ; runs that did not reach ``θ_d`` are marked by their status.
+
+    Args:
+        sweep: the sweep.
+    """
     from matplotlib.figure import Figure
 
-    gain, error = np.array(sweep["gain"]), np.array(sweep["max_deviation"])
+    gain, error = np.array(sweep.gain), np.array(sweep.max_deviation)
     fig = Figure(figsize=(6, 4.2), layout="constrained")
     ax = fig.subplots()
     ax.loglog(gain, error, "o-", label="SDS, perturbed arm, T = 10 ms")
-    for g, e, status in zip(gain, error, sweep["status"]):
-        if status != "reached goal":
+    for g, e, status in zip(gain, error, sweep.status):
+        if status != Status.REACHED:
             ax.annotate(status, (g, e), textcoords="offset points", xytext=(4, 4), fontsize=8, color="C3")
     ax.loglog(gain, error[-1] * gain[-1] / gain, "k:", label="∝ 1/λ")
     ax.set(xlabel="λ (1/s)", ylabel="max ‖θ(t) − θ_ideal(t)‖ (rad)", title="Arm: the error shrinks as the gain grows")
     ax.legend()
     return fig
-
-
-def table(results: dict) -> str:
-    """The outcome as a short text table."""
-    rows = ["controller           sampling  arm        status          time, s  final ‖θ − θ_d‖  peak |u|, N m"]
-    for name in CONTROLLERS:
-        for sampling in ("fast", "slow"):
-            for arm in ARMS:
-                r = results["runs"][name][sampling][arm]
-                rows.append(
-                    f"{_LABELS[name]:20s} {sampling:9s} {arm:10s} {r['status']:15s} {r['end']:7.2f}"
-                    f"  {r['final_angle_error']:15.4f}  {r['peak_torque']:12.1f}"
-                )
-    if "lambda_sweep" in results:
-        s = results["lambda_sweep"]
-        rows.append(
-            "λ sweep, max ‖θ − θ_ideal‖: "
-            + ", ".join(f"λ={g:g}: {e:.3f} ({st})" for g, e, st in zip(s["gain"], s["max_deviation"], s["status"]))
-        )
-    return "\n".join(rows)
-
-
-def reproduce(config: ArmConfig, out: Path, sweep: list[float] | None = None, progress: bool = True) -> dict:
-    """Run, then write ``arm.png``, ``arm_poses.png``, ``arm_lambda.png`` and ``arm.json`` to ``out``."""
-    from sensorimotor.io import write_outputs
-
-    results = run_arm(config, progress)
-    results["lambda_sweep"] = run_sweep(config, sweep or [3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 150.0], progress)
-    figures = {
-        "arm.png": plot_arm(results),
-        "arm_poses.png": plot_poses(results),
-        "arm_lambda.png": plot_sweep(results["lambda_sweep"]),
-    }
-    write_outputs(out, figures, {"arm.json": results})
-    return results

@@ -17,16 +17,20 @@ ultimate bound shrinks as ``O(1/λ)``).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 import torch
 
+from sensorimotor.experiments import Result
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
-from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
+from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams, Hopf
 from sensorimotor.sds import SDS
-from sensorimotor.tasks import Schedule, Task
+from sensorimotor.tasks import Reach, Schedule, Task
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 RUNS = ("perfect_feedback", "approx_feedback", "approx_feedforward")
 _LABELS = {
@@ -77,8 +81,12 @@ class BioreactorConfig:
 
     @property
     def gamma_model(self) -> float:
-        """``γ̂``, the model's (wrong) ``γ``."""
-        return BioreactorParams().gamma * (1 + self.gamma_error)
+        """``γ̂``, the model's (wrong) ``γ``.
+
+        >>> BioreactorConfig(gamma_error=-0.1).gamma_model  # γ = 0.48
+        0.432
+        """
+        return float(BioreactorParams().gamma) * (1 + self.gamma_error)
 
 
 def schedule(config: BioreactorConfig) -> Schedule:
@@ -86,9 +94,10 @@ def schedule(config: BioreactorConfig) -> Schedule:
     return Schedule(tuple((i * config.phase, Task.hold(c, config.field_gain)) for i, c in enumerate(config.setpoints)))
 
 
-def _simulate(config: BioreactorConfig, gammas: list[float], gains: list[float], progress: bool, desc: str, hold=None):
+def _simulate(
+    config: BioreactorConfig, *, gammas: list[float], gains: list[float], hold: float, progress: bool, desc: str
+) -> Run:
     """One batch: plant ``b`` runs SDS with gain ``gains[b]`` around a model with ``γ̂ = gammas[b]``."""
-    hold = config.hold if hold is None else hold
     q0 = torch.tensor([config.start], dtype=torch.float64).expand(len(gains), 2).contiguous()
     model = AnalyticModel(Bioreactor(BioreactorParams(gamma=torch.tensor(gammas, dtype=torch.float64))))
     return simulate(
@@ -108,7 +117,7 @@ def _simulate(config: BioreactorConfig, gammas: list[float], gains: list[float],
 def targets(config: BioreactorConfig, t: np.ndarray) -> np.ndarray:
     """``(S, 2)`` the set point in force at each time."""
     task = schedule(config)
-    return np.array([task.at(float(x)).goal.tolist() for x in t])
+    return np.array([cast(Reach, task.at(float(x))).goal.tolist() for x in t])
 
 
 def error_percent(c: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -123,141 +132,258 @@ def tracking_error(config: BioreactorConfig, run: Run) -> np.ndarray:
     return (v - run.velocity()).norm(dim=2).numpy()
 
 
-def _summary(config: BioreactorConfig, t: np.ndarray, c: np.ndarray, u: np.ndarray, target: np.ndarray) -> dict:
-    """Per phase: the error at its end and the largest error over its last 10 s, in percent."""
-    e, out = error_percent(c, target), {}
-    for i in range(len(config.setpoints)):
-        start, end = i * config.phase, (i + 1) * config.phase
-        inside = (t >= start) & (t < end)
-        last = inside & (t >= end - 10)
-        out[f"phase{i + 1}"] = {
-            "final_error_percent": e[inside][-1].tolist(),
-            "max_error_last_10s_percent": np.abs(e[last]).max(0).tolist(),
-            "final_controls": u[inside][-1].tolist(),
+@dataclass
+class PhaseSummary:
+    """How one phase of a run ended, in percent of the set point.
+
+    Attributes:
+        final_error_percent: the error ``(ε₁, ε₂)`` at the phase's end.
+        max_error_last_10s_percent: the largest ``(|ε₁|, |ε₂|)`` over its last 10 s.
+        final_controls: the controls ``(u, v)`` at its end.
+    """
+
+    final_error_percent: list[float]
+    max_error_last_10s_percent: list[float]
+    final_controls: list[float]
+
+
+@dataclass
+class BioreactorRun:
+    """One run of Figs. 5–6 without its last sample (which ends the run: no control is applied from it).
+
+    Attributes:
+        name: which run, one of ``RUNS``.
+        t: ``(S,)`` the control instants, s.
+        c: ``(S, 2)`` the states.
+        u: ``(S, 2)`` the controls.
+        target: ``(S, 2)`` the set point in force.
+        ideal_controls: ``(S, 2)`` the equilibrium controls of that set point.
+        phases: how each phase ended.
+    """
+
+    name: str
+    t: np.ndarray
+    c: np.ndarray
+    u: np.ndarray
+    target: np.ndarray
+    ideal_controls: np.ndarray
+    phases: list[PhaseSummary]
+
+    @classmethod
+    def measure(cls, config: BioreactorConfig, name: str, run: Run) -> BioreactorRun:
+        """The samples of a single-plant ``run`` and, per phase, the error at its end and the largest
+        error over its last 10 s.
+
+        Args:
+            config: the settings it ran with.
+            name: which run.
+            run: the run.
+        """
+        t, c, u = run.t.numpy()[:-1], run.q[:-1, 0].numpy(), run.u[:-1, 0].numpy()
+        target = targets(config, t)
+        ideal = Bioreactor().equilibrium_controls(torch.as_tensor(target)).numpy()
+        e, phases = error_percent(c, target), []
+        for i in range(len(config.setpoints)):
+            start, end = i * config.phase, (i + 1) * config.phase
+            inside = (t >= start) & (t < end)
+            last = inside & (t >= end - 10)
+            phases.append(PhaseSummary(e[inside][-1].tolist(), np.abs(e[last]).max(0).tolist(), u[inside][-1].tolist()))
+        return cls(name, t, c, u, target, ideal, phases)
+
+    @property
+    def label(self) -> str:
+        """What the run is, in words."""
+        return _LABELS[self.name]
+
+    def summary(self) -> dict[str, Any]:
+        """``{"phase1": …, "phase2": …}``, as saved in ``bioreactor.json``."""
+        return {f"phase{i + 1}": asdict(p) for i, p in enumerate(self.phases)}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The samples and the summary, as saved in ``bioreactor.json``."""
+        return {
+            "t": self.t.tolist(),
+            "c": self.c.tolist(),
+            "u": self.u.tolist(),
+            "target": self.target.tolist(),
+            "ideal_controls": self.ideal_controls.tolist(),
+            "summary": self.summary(),
         }
-    return out
 
 
-def run_bioreactor(config: BioreactorConfig, progress: bool = False) -> dict:
-    """The three runs of Figs. 5–6 and the λ sweep, as a JSON-ready dict."""
-    gamma = BioreactorParams().gamma
+@dataclass
+class BioreactorSweep:
+    """The λ sweep: the wrong model's runs against the perfect model's at each gain.
+
+    Attributes:
+        gain: the gains λ, 1/s.
+        hold: the control period, s.
+        max_deviation: ``max_t ‖c(t) − c_perfect(t)‖`` at each gain.
+        rms_tracking_error: RMS ``‖v(c) − ċ‖`` of the wrong model's run at each gain, 1/s.
+    """
+
+    gain: list[float]
+    hold: float
+    max_deviation: list[float]
+    rms_tracking_error: list[float]
+
+
+@dataclass
+class BioreactorResult(Result):
+    """The runs of Figs. 5–6, the λ sweep and the Hopf point (see :class:`sensorimotor.experiments.Result`).
+
+    Attributes:
+        config: the settings it ran with.
+        perfect_feedback: SDS around the perfect model.
+        approx_feedback: SDS around the wrong model.
+        approx_feedforward: the wrong model without feedback.
+        sweep: the λ sweep.
+        hopf: the plant's Hopf point at ``v = 0``.
+    """
+
+    name: ClassVar[str] = "bioreactor"
+    config: BioreactorConfig
+    perfect_feedback: BioreactorRun
+    approx_feedback: BioreactorRun
+    approx_feedforward: BioreactorRun
+    sweep: BioreactorSweep
+    hopf: Hopf
+
+    @property
+    def gamma(self) -> float:
+        """The plant's true ``γ``."""
+        return float(BioreactorParams().gamma)
+
+    def runs(self) -> list[BioreactorRun]:
+        """The three runs, in the order of ``RUNS``."""
+        return [self.perfect_feedback, self.approx_feedback, self.approx_feedforward]
+
+    def _hopf(self) -> dict[str, Any]:
+        h = self.hopf
+        return {"u": h.u, "v": h.v, "c": list(h.c), "frequency": h.frequency}
+
+    def to_dict(self) -> dict[str, Any]:
+        """``bioreactor.json``: the parameters, each run, the λ sweep and the Hopf point."""
+        return {
+            "parameters": {**asdict(self.config), "gamma": self.gamma, "gamma_model": self.config.gamma_model},
+            **{run.name: run.to_dict() for run in self.runs()},
+            "lambda_sweep": asdict(self.sweep),
+            "hopf": self._hopf(),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """Each run's summary, the λ sweep and the Hopf point."""
+        return {
+            **{run.name: run.summary() for run in self.runs()},
+            "lambda_sweep": asdict(self.sweep),
+            "hopf": self._hopf(),
+        }
+
+    def figures(self) -> dict[str, Figure]:
+        """``bioreactor.png`` (:func:`plot_bioreactor`) and ``bioreactor_lambda.png`` (:func:`plot_sweep`)."""
+        return {"bioreactor.png": plot_bioreactor(self), "bioreactor_lambda.png": plot_sweep(self)}
+
+    def table(self) -> str:
+        """Each run's error per phase, the λ sweep's deviations and the Hopf point."""
+        rows = ["run                              phase  final error % (c1, c2)   max |error| % last 10 s"]
+        for run in self.runs():
+            for i, s in enumerate(run.phases):
+                e, m = s.final_error_percent, s.max_error_last_10s_percent
+                rows.append(f"{run.label:32s} {i + 1:>5d}  {e[0]:+8.2f} {e[1]:+8.2f}          {m[0]:7.2f} {m[1]:7.2f}")
+        sweep = self.sweep
+        rows.append(
+            "λ sweep, max deviation from the perfect-model run: "
+            + ", ".join(f"λ={g:g}: {e:.2e}" for g, e in zip(sweep.gain, sweep.max_deviation))
+        )
+        h = self.hopf
+        rows.append(f"Hopf point (v = 0): u = {h.u:.4f} at c = ({h.c[0]:.4f}, {h.c[1]:.4f})")
+        return "\n".join(rows)
+
+
+def run_bioreactor(config: BioreactorConfig, *, progress: bool = False) -> BioreactorResult:
+    """The three runs of Figs. 5–6 (one batch) and the λ sweep (another).
+
+    Args:
+        config: the settings.
+        progress: show a progress bar per batch.
+    """
+    gamma = float(BioreactorParams().gamma)
     settings = {
         "perfect_feedback": (gamma, config.gain),
         "approx_feedback": (config.gamma_model, config.gain),
         "approx_feedforward": (config.gamma_model, 0.0),
     }
-    plant, results = Bioreactor(), {"parameters": {**asdict(config), "gamma": gamma, "gamma_model": config.gamma_model}}
-    batch = _simulate(
-        config, [g for g, _ in settings.values()], [lam for _, lam in settings.values()], progress, "runs"
-    )
-    for b, name in enumerate(settings):
-        run = batch[b]
-        # the last sample ends the run: no control is applied from it
-        t, c, u = run.t.numpy()[:-1], run.q[:-1, 0].numpy(), run.u[:-1, 0].numpy()
-        target = targets(config, t)
-        ideal = plant.equilibrium_controls(torch.as_tensor(target)).numpy()
-        results[name] = {
-            "t": t.tolist(),
-            "c": c.tolist(),
-            "u": u.tolist(),
-            "target": target.tolist(),
-            "ideal_controls": ideal.tolist(),
-            "summary": _summary(config, t, c, u, target),
-        }
+    gammas, gains = [g for g, _ in settings.values()], [lam for _, lam in settings.values()]
+    batch = _simulate(config, gammas=gammas, gains=gains, hold=config.hold, progress=progress, desc="runs")
+    runs = [BioreactorRun.measure(config, name, batch[b]) for b, name in enumerate(settings)]
     n = len(config.sweep)
-    both = _simulate(
-        config, [config.gamma_model] * n + [gamma] * n, config.sweep * 2, progress, "λ sweep", config.sweep_hold
+    gammas, gains = [config.gamma_model] * n + [gamma] * n, config.sweep * 2
+    both = _simulate(config, gammas=gammas, gains=gains, hold=config.sweep_hold, progress=progress, desc="λ sweep")
+    sweep = BioreactorSweep(
+        gain=config.sweep,
+        hold=config.sweep_hold,
+        max_deviation=(both.q[:, :n] - both.q[:, n:]).norm(dim=2).max(0).values.tolist(),
+        rms_tracking_error=np.sqrt((tracking_error(config, both)[:, :n] ** 2).mean(0)).tolist(),
     )
-    results["lambda_sweep"] = {
-        "gain": config.sweep,
-        "hold": config.sweep_hold,
-        "max_deviation": (both.q[:, :n] - both.q[:, n:]).norm(dim=2).max(0).values.tolist(),
-        "rms_tracking_error": np.sqrt((tracking_error(config, both)[:, :n] ** 2).mean(0)).tolist(),
-    }
-    hopf = plant.hopf(v=0.0)
-    results["hopf"] = {"u": hopf.u, "v": hopf.v, "c": list(hopf.c), "frequency": hopf.frequency}
-    return results
+    return BioreactorResult(config, runs[0], runs[1], runs[2], sweep=sweep, hopf=Bioreactor().hopf(v=0.0))
 
 
-def plot_bioreactor(results: dict):
-    """Figs. 5–6: error percentages (top) and controls against the ideal equilibrium controls (bottom)."""
+def plot_bioreactor(result: BioreactorResult) -> Figure:
+    """Figs. 5–6: error percentages (top) and controls against the ideal equilibrium controls (bottom).
+
+    Args:
+        result: the runs.
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(14.5, 6.5), layout="constrained")
     axes = fig.subplots(2, 3, sharex=True)
-    for j, name in enumerate(RUNS):
-        r = results[name]
-        t, e = np.array(r["t"]), error_percent(np.array(r["c"]), np.array(r["target"]))
+    for j, r in enumerate(result.runs()):
+        t, e = r.t, error_percent(r.c, r.target)
         ax = axes[0, j]
         ax.plot(t, e[:, 0], label="ε₁ (cell mass)")
         ax.plot(t, e[:, 1], label="ε₂ (substrate)")
         ax.axhline(0, color="k", lw=0.5)
-        ax.set(title=_LABELS[name], ylabel="error (% of the set point)")
+        ax.set(title=r.label, ylabel="error (% of the set point)")
         ax = axes[1, j]
-        u, ideal = np.array(r["u"]), np.array(r["ideal_controls"])
-        ax.plot(t, u[:, 0], label="u (flow rate)")
-        ax.plot(t, u[:, 1], label="v (feed)")
-        ax.plot(t, ideal[:, 0], "k--", lw=1, label="u*, v* (ideal)")
-        ax.plot(t, ideal[:, 1], "k--", lw=1)
+        ax.plot(t, r.u[:, 0], label="u (flow rate)")
+        ax.plot(t, r.u[:, 1], label="v (feed)")
+        ax.plot(t, r.ideal_controls[:, 0], "k--", lw=1, label="u*, v* (ideal)")
+        ax.plot(t, r.ideal_controls[:, 1], "k--", lw=1)
         ax.set(xlabel="time (s)", ylabel="control (1/s)")
+    p = result.config
     for ax in axes.flat:
-        ax.axvline(results["parameters"]["phase"], color="grey", lw=0.8, ls=":")
+        ax.axvline(p.phase, color="grey", lw=0.8, ls=":")
     for ax in axes[:, -1]:  # right of the last column: the legends hide no curve
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9)
-    p = results["parameters"]
     fig.suptitle(
-        f"Bioreactor, the chapter's Figs. 5–6: γ̂ = {p['gamma_model']:.3f} (γ = {p['gamma']}), λ = {p['gain']}, "
-        f"hold {p['hold']} s"
+        f"Bioreactor, the chapter's Figs. 5–6: γ̂ = {p.gamma_model:.3f} (γ = {result.gamma}), λ = {p.gain}, "
+        f"hold {p.hold} s"
     )
     return fig
 
 
-def plot_sweep(results: dict):
+def plot_sweep(result: BioreactorResult) -> Figure:
     """The λ sweep: the wrong model's largest deviation from the perfect model's trajectory, and the
-    RMS tracking error of the speed field, against λ (log–log, with a ``1/λ`` reference)."""
+    RMS tracking error of the speed field, against λ (log–log, with a ``1/λ`` reference).
+
+    Args:
+        result: the runs.
+    """
     from matplotlib.figure import Figure
 
-    s = results["lambda_sweep"]
-    gain = np.array(s["gain"])
+    s = result.sweep
+    gain = np.array(s.gain)
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, key, label in (
-        (axes[0], "max_deviation", "max ‖c(t) − c_perfect(t)‖ (dimensionless)"),
-        (axes[1], "rms_tracking_error", "RMS ‖v(c) − ċ‖ (1/s)"),
+    for ax, values, label in (
+        (axes[0], s.max_deviation, "max ‖c(t) − c_perfect(t)‖ (dimensionless)"),
+        (axes[1], s.rms_tracking_error, "RMS ‖v(c) − ċ‖ (1/s)"),
     ):
-        y = np.array(s[key])
+        y = np.array(values)
         ax.loglog(gain, y, "o-", label="SDS, approximate model")
         ax.loglog(gain, y[-1] * gain[-1] / gain, "k:", label="∝ 1/λ")
         ax.set(xlabel="λ (1/s)", ylabel=label)
         ax.legend()
-    fig.suptitle(f"Bioreactor: the error shrinks as the gain grows (hold {s['hold']} s)")
+    fig.suptitle(f"Bioreactor: the error shrinks as the gain grows (hold {s.hold} s)")
     return fig
-
-
-def table(results: dict) -> str:
-    """The outcome as a short text table."""
-    rows = ["run                              phase  final error % (c1, c2)   max |error| % last 10 s"]
-    for name in RUNS:
-        for phase, s in results[name]["summary"].items():
-            e, m = s["final_error_percent"], s["max_error_last_10s_percent"]
-            rows.append(
-                f"{_LABELS[name]:32s} {phase[-1]:>5s}  {e[0]:+8.2f} {e[1]:+8.2f}          {m[0]:7.2f} {m[1]:7.2f}"
-            )
-    s = results["lambda_sweep"]
-    rows.append(
-        "λ sweep, max deviation from the perfect-model run: "
-        + ", ".join(f"λ={g:g}: {e:.2e}" for g, e in zip(s["gain"], s["max_deviation"]))
-    )
-    h = results["hopf"]
-    rows.append(f"Hopf point (v = 0): u = {h['u']:.4f} at c = ({h['c'][0]:.4f}, {h['c'][1]:.4f})")
-    return "\n".join(rows)
-
-
-def reproduce(config: BioreactorConfig, out: Path, progress: bool = True) -> dict:
-    """Run, then write ``bioreactor.png``, ``bioreactor_lambda.png`` and ``bioreactor.json`` to ``out``."""
-    from sensorimotor.io import write_outputs
-
-    results = run_bioreactor(config, progress)
-    figures = {"bioreactor.png": plot_bioreactor(results), "bioreactor_lambda.png": plot_sweep(results)}
-    write_outputs(out, figures, {"bioreactor.json": results})
-    return results

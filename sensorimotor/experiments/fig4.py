@@ -16,14 +16,16 @@ grid distorts the map, as the paper notes) and after ``3/λ`` seconds (``e⁻³`
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from pda import PDAController
+from pda import PDAController, Status
+from sensorimotor.experiments import Result
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, PDAModel
 from sensorimotor.plants import Additive, PointPlant, RadialRotation, Rotation, rotate
@@ -31,6 +33,10 @@ from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
 INTERIOR = 0.6  # |q|∞ ≤ 0.6: 4 pixels of the 20×20 grid away from the border
+PEAK = math.pi / 2  # the largest rotation of panel (c), at the centre
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 @dataclass
@@ -42,6 +48,14 @@ class Additive4a:
     gain: float = 2.0
     start: list[float] = field(default_factory=lambda: [-0.85, -0.3])
 
+    def params(self) -> dict[str, Any]:
+        """The settings as saved in ``fig4.json`` (``lambda``: the gain).
+
+        >>> Additive4a(gain=3.0).params()
+        {'b': [0.0, 0.4], 'v': [0.5, 0.0], 'lambda': 3.0, 'start': [-0.85, -0.3]}
+        """
+        return {"b": self.b, "v": self.v, "lambda": self.gain, "start": self.start}
+
 
 @dataclass
 class Multiplicative4b:
@@ -51,6 +65,10 @@ class Multiplicative4b:
     v: list[float] = field(default_factory=lambda: [0.5, 0.0])
     gain: float = 4.0
     start: list[float] = field(default_factory=lambda: [-0.85, -0.3])
+
+    def params(self) -> dict[str, Any]:
+        """The settings as saved in ``fig4.json`` (``lambda``: the gain)."""
+        return {"alpha": self.alpha, "v": self.v, "lambda": self.gain, "start": self.start}
 
 
 @dataclass
@@ -63,6 +81,13 @@ class Inhomogeneous4c:
     tolerance: float = 0.05
     gain: float = 2.0
     sweep: list[float] = field(default_factory=lambda: [1.0, 2.0, 4.0, 8.0, 16.0])
+
+    def params(self) -> dict[str, Any]:
+        """The settings as saved in ``fig4.json`` (``lambda``: the gain, ``peak``: the largest rotation)."""
+        return {"start": self.start, "goal": self.goal, "speed": self.speed, "lambda": self.gain, "peak": PEAK}
+
+
+S = TypeVar("S", Additive4a, Multiplicative4b)  # the settings of panel (a) or (b)
 
 
 @dataclass
@@ -77,6 +102,9 @@ class Fig4Config:
         noise: standard deviation of sensing noise on positions (0: none).
         seed: seed of the sensing noise.
         checkpoint: a trained network to use instead of the pre-wired one.
+        additive: the settings of panel (a).
+        multiplicative: the settings of panel (b).
+        inhomogeneous: the settings of panel (c) and its λ sweep.
     """
 
     model: str = "pda"
@@ -117,8 +145,9 @@ def _tensor(x) -> Tensor:
     return torch.as_tensor(x, dtype=torch.float64)
 
 
-def _simulate(config: Fig4Config, plant, gains, task, start, batch: int, progress: bool, desc: str) -> Run:
-    q0 = _tensor(start).expand(batch, 2).clone()
+def _simulate(config: Fig4Config, plant, task, *, gains, start, progress: bool, desc: str) -> Run:
+    """One batch: plant ``b`` runs SDS with gain ``gains[b]``, every plant from ``start``."""
+    q0 = _tensor(start).expand(len(gains), 2).clone()
     controller = SDS(_model(config), _tensor(gains))
     return simulate(
         plant, controller, task, q0, duration=config.duration, period=config.period, substeps=config.substeps,
@@ -138,27 +167,98 @@ def settled(run: Run, gain: float) -> np.ndarray:
     return (np.abs(q).max(axis=1) <= INTERIOR) & (t >= 3.0 / gain)
 
 
-def _mean(x: np.ndarray) -> float | list[float] | None:
+def _mean(x: np.ndarray) -> Any:
     """The mean over the first axis as JSON values; None for no samples (valid JSON, unlike NaN)."""
     return x.mean(axis=0).tolist() if len(x) else None
 
 
-def _tracking_summary(runs: dict[str, Run], gain: float, w_ideal: np.ndarray) -> dict:
-    un, co = runs["uncompensated"], runs["compensated"]
-    inside = np.abs(un.q[:-1, 0].numpy()).max(axis=1) <= INTERIOR
-    mask = settled(co, gain)
-    w = _mean(co.w[:-1, 0].numpy()[mask])
-    scale = np.linalg.norm(w_ideal)
-    return {
-        "uncompensated_heading_deg": _mean(heading(un)[inside]),
-        "compensated_initial_heading_deg": float(heading(co)[0]),
-        "compensated_settled_heading_deg": _mean(heading(co)[mask]),
-        "settled_samples": int(mask.sum()),
-        "w_settled": w,
-        "w_ideal": w_ideal.tolist(),
-        "w_relative_error": None if w is None or scale == 0 else float(np.linalg.norm(w - w_ideal) / scale),
-        "status": {name: run.status[0] for name, run in runs.items()},
-    }
+def _nan(x: float | None) -> float:
+    return math.nan if x is None else x
+
+
+def _pair(w: list[float] | None) -> list[float]:
+    return [math.nan, math.nan] if w is None else w
+
+
+@dataclass
+class TrackingSummary:
+    """What panel (a) or (b) shows, measured on its two runs (None: nothing to measure).
+
+    Attributes:
+        uncompensated_heading_deg: the uncompensated plant's mean heading in the interior.
+        compensated_initial_heading_deg: the compensated plant's first heading.
+        compensated_settled_heading_deg: its mean heading over the settled periods.
+        settled_samples: how many periods count as settled.
+        w_settled: the mean compensation signal ``w`` over the settled periods.
+        w_ideal: the limit of ``w`` Proposition 2 predicts.
+        w_relative_error: ``‖w_settled − w_ideal‖ / ‖w_ideal‖`` (None also where ``w_ideal = 0``).
+        uncompensated_status: how the uncompensated run ended.
+        compensated_status: how the compensated run ended.
+    """
+
+    uncompensated_heading_deg: float | None
+    compensated_initial_heading_deg: float
+    compensated_settled_heading_deg: float | None
+    settled_samples: int
+    w_settled: list[float] | None
+    w_ideal: list[float]
+    w_relative_error: float | None
+    uncompensated_status: Status
+    compensated_status: Status
+
+    @classmethod
+    def measure(cls, uncompensated: Run, compensated: Run, *, gain: float, w_ideal: np.ndarray) -> TrackingSummary:
+        """Measure a panel's runs.
+
+        Args:
+            uncompensated: the run without compensation.
+            compensated: the run with SDS at gain ``gain``.
+            gain: the compensated run's λ (it has settled after ``3/λ`` seconds).
+            w_ideal: the predicted limit of ``w``.
+        """
+        inside = np.abs(uncompensated.q[:-1, 0].numpy()).max(axis=1) <= INTERIOR
+        mask = settled(compensated, gain)
+        w = _mean(compensated.w[:-1, 0].numpy()[mask])
+        scale = np.linalg.norm(w_ideal)
+        return cls(
+            uncompensated_heading_deg=_mean(heading(uncompensated)[inside]),
+            compensated_initial_heading_deg=float(heading(compensated)[0]),
+            compensated_settled_heading_deg=_mean(heading(compensated)[mask]),
+            settled_samples=int(mask.sum()),
+            w_settled=w,
+            w_ideal=w_ideal.tolist(),
+            w_relative_error=None if w is None or scale == 0 else float(np.linalg.norm(w - w_ideal) / scale),
+            uncompensated_status=uncompensated.status[0],
+            compensated_status=compensated.status[0],
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """As saved in ``fig4.json``: the fields, the two statuses as ``status: {run: status}``."""
+        out = asdict(self)
+        out["status"] = {"uncompensated": out.pop("uncompensated_status"), "compensated": out.pop("compensated_status")}
+        return out
+
+
+@dataclass
+class TrackingPanel(Generic[S]):
+    """Panel (a) or (b): the plant tracking a constant speed field without and with compensation.
+
+    Attributes:
+        settings: the panel's settings.
+        uncompensated: the run with ``λ = 0``.
+        compensated: the run with the panel's gain.
+        summary: what the two runs show.
+    """
+
+    settings: S
+    uncompensated: Run
+    compensated: Run
+    summary: TrackingSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"params", "summary", "runs"}``, as saved in ``fig4.json``."""
+        runs = {"uncompensated": self.uncompensated.to_dict(), "compensated": self.compensated.to_dict()}
+        return {"params": self.settings.params(), "summary": self.summary.to_dict(), "runs": runs}
 
 
 def deviation(run: Run, start, goal) -> np.ndarray:
@@ -175,63 +275,179 @@ def overcompensation(run: Run, start, goal) -> float:
     return float(max(0.0, -dev[int(dev.argmax()) :].min()))
 
 
-def _reach_summary(run: Run, start, goal) -> dict:
-    dev = deviation(run, start, goal)
-    return {
-        "status": run.status[0],
-        "final_distance": float(np.linalg.norm(run.q[-1, 0].numpy() - np.asarray(goal))),
-        "time": float(run.t[-1]),
-        "max_left_deviation": float(dev.max()),
-        "overcompensation": overcompensation(run, start, goal),
-    }
+@dataclass
+class ReachSummary:
+    """How a run of panel (c) went.
+
+    Attributes:
+        status: how it ended.
+        final_distance: its last distance to the goal.
+        time: when it ended, s.
+        max_left_deviation: its largest distance on the left of the straight start → goal line.
+        overcompensation: its largest distance on the right after that (:func:`overcompensation`).
+    """
+
+    status: Status
+    final_distance: float
+    time: float
+    max_left_deviation: float
+    overcompensation: float
+
+    @classmethod
+    def measure(cls, run: Run, start: Sequence[float], goal: Sequence[float]) -> ReachSummary:
+        """Measure one plant's run.
+
+        Args:
+            run: the run.
+            start: the start position.
+            goal: the goal position.
+        """
+        dev = deviation(run, start, goal)
+        return cls(
+            status=run.status[0],
+            final_distance=float(np.linalg.norm(run.q[-1, 0].numpy() - np.asarray(goal))),
+            time=float(run.t[-1]),
+            max_left_deviation=float(dev.max()),
+            overcompensation=overcompensation(run, start, goal),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields, as saved in ``fig4.json``."""
+        return asdict(self)
 
 
-def run_fig4(config: Fig4Config, progress: bool = False) -> tuple[dict, dict[str, dict[str, Run]]]:
-    """Run the three panels; returns the JSON-ready results and the runs themselves."""
-    a, m, c = config.additive, config.multiplicative, config.inhomogeneous
-    results, runs = {}, {}
+@dataclass
+class ReachRun:
+    """One run of panel (c).
 
-    run = _simulate(config, PointPlant(Additive(a.b)), [0.0, a.gain], Task.track(a.v), a.start, 2, progress, "4a")
-    runs["additive"] = {"uncompensated": run[0], "compensated": run[1]}
-    results["additive"] = {
-        "params": {"b": a.b, "v": a.v, "lambda": a.gain, "start": a.start},
-        "summary": _tracking_summary(runs["additive"], a.gain, -np.asarray(a.b)),
-    }
+    Attributes:
+        gain: its λ (0: uncompensated).
+        run: the samples.
+        summary: how it went.
+    """
 
-    plant = PointPlant(Rotation(m.alpha))
-    run = _simulate(config, plant, [0.0, m.gain], Task.track(m.v), m.start, 2, progress, "4b")
-    runs["multiplicative"] = {"uncompensated": run[0], "compensated": run[1]}
+    gain: float
+    run: Run
+    summary: ReachSummary
+
+
+@dataclass
+class ReachPanel:
+    """Panel (c): reaching the goal across the inhomogeneous perturbation, and the λ sweep.
+
+    Attributes:
+        settings: the panel's settings.
+        unperturbed: the plant without perturbation, with SDS.
+        uncompensated: the perturbed plant without compensation.
+        compensated: the perturbed plant with SDS at the panel's gain.
+        sweep: the perturbed plant with SDS at each gain of ``settings.sweep``.
+    """
+
+    settings: Inhomogeneous4c
+    unperturbed: ReachRun
+    uncompensated: ReachRun
+    compensated: ReachRun
+    sweep: list[ReachRun]
+
+    def named(self) -> dict[str, ReachRun]:
+        """The three runs of the panel's picture, by name."""
+        return {"unperturbed": self.unperturbed, "uncompensated": self.uncompensated, "compensated": self.compensated}
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"params", "summary", "lambda_sweep", "runs"}``, as saved in ``fig4.json``."""
+        named = self.named()
+        return {
+            "params": self.settings.params(),
+            "summary": {name: r.summary.to_dict() for name, r in named.items()},
+            "lambda_sweep": [
+                {"lambda": r.gain, "run": r.run.to_dict(), "summary": r.summary.to_dict()} for r in self.sweep
+            ],
+            "runs": {name: r.run.to_dict() for name, r in named.items()},
+        }
+
+
+@dataclass
+class Fig4Result(Result):
+    """The three panels of Fig. 4 (see :class:`sensorimotor.experiments.Result`).
+
+    Attributes:
+        config: the settings it ran with.
+        additive: panel (a).
+        multiplicative: panel (b).
+        inhomogeneous: panel (c) and its λ sweep.
+    """
+
+    name: ClassVar[str] = "fig4"
+    config: Fig4Config
+    additive: TrackingPanel[Additive4a]
+    multiplicative: TrackingPanel[Multiplicative4b]
+    inhomogeneous: ReachPanel
+
+    def to_dict(self) -> dict[str, Any]:
+        """``fig4.json``: each panel's params, summary and runs, and the configuration."""
+        return {
+            "additive": self.additive.to_dict(),
+            "multiplicative": self.multiplicative.to_dict(),
+            "inhomogeneous": self.inhomogeneous.to_dict(),
+            "config": asdict(self.config),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """Each panel's summary (panel (c): of its three named runs)."""
+        return {
+            "additive": self.additive.summary.to_dict(),
+            "multiplicative": self.multiplicative.summary.to_dict(),
+            "inhomogeneous": {name: r.summary.to_dict() for name, r in self.inhomogeneous.named().items()},
+        }
+
+    def figures(self) -> dict[str, Figure]:
+        """``fig4.png`` (:func:`plot_fig4`) and ``fig4_lambda.png`` (:func:`plot_lambda_sweep`)."""
+        return {"fig4.png": plot_fig4(self), "fig4_lambda.png": plot_lambda_sweep(self)}
+
+    def table(self) -> str:
+        """What the panels show, measured against the ideal (``nan``: nothing settled in the interior)."""
+        return _table(self)
+
+
+def _tracking(
+    config: Fig4Config, settings: S, plant, *, w_ideal: np.ndarray, progress: bool, desc: str
+) -> TrackingPanel[S]:
+    """Panel (a) or (b): one batch of the plant without and with compensation."""
+    gains = [0.0, settings.gain]
+    run = _simulate(
+        config, plant, Task.track(settings.v), gains=gains, start=settings.start, progress=progress, desc=desc
+    )
+    un, co = run[0], run[1]
+    return TrackingPanel(settings, un, co, TrackingSummary.measure(un, co, gain=settings.gain, w_ideal=w_ideal))
+
+
+def _reaching(config: Fig4Config, progress: bool) -> ReachPanel:
+    """Panel (c): one batch of the unperturbed, uncompensated, compensated and λ-sweep runs."""
+    c = config.inhomogeneous
+    peaks = [0.0, PEAK, PEAK] + [PEAK] * len(c.sweep)
+    gains = [c.gain, 0.0, c.gain] + list(c.sweep)
+    plant = PointPlant(RadialRotation(_tensor(peaks)))
+    task = Task.reach(c.goal, c.speed, c.tolerance)
+    run = _simulate(config, plant, task, gains=gains, start=c.start, progress=progress, desc="4c")
+    reach = [ReachRun(g, run[i], ReachSummary.measure(run[i], c.start, c.goal)) for i, g in enumerate(gains)]
+    return ReachPanel(c, reach[0], reach[1], reach[2], sweep=reach[3:])
+
+
+def run_fig4(config: Fig4Config, *, progress: bool = False) -> Fig4Result:
+    """Run the three panels, each as one batch of plants.
+
+    Args:
+        config: the settings.
+        progress: show a progress bar per panel.
+    """
+    a, m = config.additive, config.multiplicative
+    plant = PointPlant(Additive(_tensor(a.b)))
+    additive = _tracking(config, a, plant, w_ideal=-np.asarray(a.b), progress=progress, desc="4a")
     v = _tensor([m.v])
     ideal = (rotate(v, -m.alpha) - v)[0].numpy()  # (F(α)⁻¹ − E) v
-    results["multiplicative"] = {
-        "params": {"alpha": m.alpha, "v": m.v, "lambda": m.gain, "start": m.start},
-        "summary": _tracking_summary(runs["multiplicative"], m.gain, ideal),
-    }
-
-    peak = math.pi / 2
-    peaks = [0.0, peak, peak] + [peak] * len(c.sweep)
-    gains = [c.gain, 0.0, c.gain] + list(c.sweep)
-    task = Task.reach(c.goal, c.speed, c.tolerance)
-    plant = PointPlant(RadialRotation(_tensor(peaks)))
-    run = _simulate(config, plant, gains, task, c.start, len(gains), progress, "4c")
-    names = ["unperturbed", "uncompensated", "compensated"]
-    runs["inhomogeneous"] = {name: run[i] for i, name in enumerate(names)}
-    sweep = [run[3 + i] for i in range(len(c.sweep))]
-    runs["inhomogeneous"].update({f"lambda={g:g}": r for g, r in zip(c.sweep, sweep)})
-    results["inhomogeneous"] = {
-        "params": {"start": c.start, "goal": c.goal, "speed": c.speed, "lambda": c.gain, "peak": peak},
-        "summary": {name: _reach_summary(run[i], c.start, c.goal) for i, name in enumerate(names)},
-        "lambda_sweep": [
-            {"lambda": g, "run": r.to_dict(), "summary": _reach_summary(r, c.start, c.goal)}
-            for g, r in zip(c.sweep, sweep)
-        ],
-    }
-    for panel in ("additive", "multiplicative", "inhomogeneous"):
-        results[panel]["runs"] = {
-            name: r.to_dict() for name, r in runs[panel].items() if not name.startswith("lambda=")
-        }
-    results["config"] = asdict(config)
-    return results, runs
+    plant = PointPlant(Rotation(m.alpha))
+    multiplicative = _tracking(config, m, plant, w_ideal=ideal, progress=progress, desc="4b")
+    return Fig4Result(config, additive, multiplicative, _reaching(config, progress))
 
 
 # --------------------------------------------------------------------------------- pictures
@@ -245,86 +461,100 @@ def _grid(ax, size: int = 20) -> None:
         (4, 4), size - 8, size - 8, fill=False, ls=":", lw=0.8, ec="0.6"))  # fmt: skip
 
 
-def _trajectory(ax, run: Run, marker: str, label: str, color: str, every: int = 4) -> None:
+def _trajectory(ax, run: Run, *, marker: str, label: str, color: str, every: int = 4) -> None:
     g = run.grid(20)[:, 0].numpy()
     ax.plot(g[:, 0], g[:, 1], color=color, lw=0.8, marker=marker, ms=4, markevery=every, mfc="none", label=label)
 
 
-def plot_fig4(results: dict, runs: dict[str, dict[str, Run]]):
-    """The four panels of Fig. 4 (grid units 0…20); returns the matplotlib figure."""
+def _features(ax_f, panel: TrackingPanel[Additive4a]) -> None:
+    """Panel (a′): the compensated run's |heading| and ‖w‖ against time."""
+    co, b = panel.compensated, float(np.linalg.norm(panel.settings.b))
+    t = co.t[:-1].numpy()
+    ax_f.plot(t, np.abs(heading(co)), "k--", lw=1, label="|angle to the horizontal| (left axis)")
+    ax_f2 = ax_f.twinx()
+    ax_f2.plot(co.t.numpy(), co.w[:, 0].norm(dim=1).numpy(), "k-", lw=1.2, label="‖w‖ (right axis)")
+    ax_f2.axhline(b, color="tab:green", ls=":", label="‖b‖ (right axis; ideal: w → −b)")
+    ax_f.set(xlabel="time (s)", ylabel="|angle to the horizontal| (deg)", title="(a′) features of compensation in (a)")
+    ax_f2.set_ylabel("‖w‖ (state units/s)")
+    ax_f2.set_ylim(0, 1.6 * b)
+    lines = ax_f.get_legend_handles_labels(), ax_f2.get_legend_handles_labels()
+    ax_f.legend(lines[0][0] + lines[1][0], lines[0][1] + lines[1][1], fontsize=8, loc="center right")
+
+
+def _inhomogeneous(ax_c, panel: ReachPanel) -> None:
+    """Panel (c): the three named runs on the grid, the straight path and the goal."""
+    _grid(ax_c)
+    ax_c.set(xlabel="x (retina grid units)", ylabel="y (retina grid units)")
+    theta = np.linspace(0, 2 * np.pi, 200)
+    ax_c.plot(10 + 10 * np.cos(theta), 10 + 10 * np.sin(theta), color="0.6", lw=0.8, ls="--")
+    pc = panel.settings
+    s, g = (np.asarray(x) * 10 + 10 for x in (pc.start, pc.goal))
+    ax_c.plot(*zip(s, g), color="0.5", lw=0.8, ls=":")
+    _trajectory(ax_c, panel.unperturbed.run, marker="D", label="unperturbed", color="tab:green")
+    _trajectory(ax_c, panel.uncompensated.run, marker="+", label="without compensation", color="tab:red")
+    _trajectory(ax_c, panel.compensated.run, marker="s", label="with compensation", color="tab:blue")
+    ax_c.plot(*g, "k*", ms=10, label="goal")
+    ax_c.set_title(f"(c) inhomogeneous α(q) = π/2 (1 − ‖q‖)₊, λ = {pc.gain:g}", fontsize=10)
+    ax_c.legend(loc="lower right", fontsize=8)
+
+
+def plot_fig4(result: Fig4Result) -> Figure:
+    """The four panels of Fig. 4 (grid units 0…20).
+
+    Args:
+        result: the runs.
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 10.5), layout="constrained")
     axes = fig.subplots(2, 2)
     (ax_a, ax_f), (ax_b, ax_c) = axes
-    add, mul, inh = (runs[k] for k in ("additive", "multiplicative", "inhomogeneous"))
-    pa, pm = results["additive"]["params"], results["multiplicative"]["params"]
-
-    for ax, panel, title in (
-        (ax_a, add, f"(a) additive: b = {tuple(pa['b'])}, v = {tuple(pa['v'])}, λ = {pa['lambda']:g}"),
-        (ax_b, mul, f"(b) multiplicative: α = {math.degrees(pm['alpha']):.0f}°, λ = {pm['lambda']:g}"),
-    ):
+    pa, pm = result.additive.settings, result.multiplicative.settings
+    panels: tuple[tuple[Any, TrackingPanel[Any], str], ...] = (
+        (ax_a, result.additive, f"(a) additive: b = {tuple(pa.b)}, v = {tuple(pa.v)}, λ = {pa.gain:g}"),
+        (ax_b, result.multiplicative, f"(b) multiplicative: α = {math.degrees(pm.alpha):.0f}°, λ = {pm.gain:g}"),
+    )
+    for ax, panel, title in panels:
         _grid(ax)
         ax.set(xlabel="x (retina grid units)", ylabel="y (retina grid units)")
-        _trajectory(ax, panel["uncompensated"], "+", "without compensation", "tab:red")
-        _trajectory(ax, panel["compensated"], "D", "with compensation", "tab:blue")
+        _trajectory(ax, panel.uncompensated, marker="+", label="without compensation", color="tab:red")
+        _trajectory(ax, panel.compensated, marker="D", label="with compensation", color="tab:blue")
         ax.set_title(title, fontsize=10)
         ax.legend(loc="lower right", fontsize=8)
-
-    co = add["compensated"]
-    t = co.t[:-1].numpy()
-    ax_f.plot(t, np.abs(heading(co)), "k--", lw=1, label="|angle to the horizontal| (left axis)")
-    ax_f2 = ax_f.twinx()
-    ax_f2.plot(co.t.numpy(), co.w[:, 0].norm(dim=1).numpy(), "k-", lw=1.2, label="‖w‖ (right axis)")
-    ax_f2.axhline(float(np.linalg.norm(pa["b"])), color="tab:green", ls=":", label="‖b‖ (right axis; ideal: w → −b)")
-    ax_f.set(xlabel="time (s)", ylabel="|angle to the horizontal| (deg)", title="(a′) features of compensation in (a)")
-    ax_f2.set_ylabel("‖w‖ (state units/s)")
-    ax_f2.set_ylim(0, 1.6 * float(np.linalg.norm(pa["b"])))
-    lines = ax_f.get_legend_handles_labels(), ax_f2.get_legend_handles_labels()
-    ax_f.legend(lines[0][0] + lines[1][0], lines[0][1] + lines[1][1], fontsize=8, loc="center right")
-
-    _grid(ax_c)
-    ax_c.set(xlabel="x (retina grid units)", ylabel="y (retina grid units)")
-    theta = np.linspace(0, 2 * np.pi, 200)
-    ax_c.plot(10 + 10 * np.cos(theta), 10 + 10 * np.sin(theta), color="0.6", lw=0.8, ls="--")
-    pc = results["inhomogeneous"]["params"]
-    s, g = (np.asarray(pc[k]) * 10 + 10 for k in ("start", "goal"))
-    ax_c.plot(*zip(s, g), color="0.5", lw=0.8, ls=":")
-    _trajectory(ax_c, inh["unperturbed"], "D", "unperturbed", "tab:green")
-    _trajectory(ax_c, inh["uncompensated"], "+", "without compensation", "tab:red")
-    _trajectory(ax_c, inh["compensated"], "s", "with compensation", "tab:blue")
-    ax_c.plot(*g, "k*", ms=10, label="goal")
-    ax_c.set_title(f"(c) inhomogeneous α(q) = π/2 (1 − ‖q‖)₊, λ = {pc['lambda']:g}", fontsize=10)
-    ax_c.legend(loc="lower right", fontsize=8)
-    model = results["config"]["model"]
+    _features(ax_f, result.additive)
+    _inhomogeneous(ax_c, result.inhomogeneous)
     fig.suptitle(
-        f"Fig. 4 of Szepesvári & Lőrincz (1997), reproduced — model: {model}, T = {results['config']['period']} s"
+        f"Fig. 4 of Szepesvári & Lőrincz (1997), reproduced — model: {result.config.model},"
+        f" T = {result.config.period} s"
     )
     return fig
 
 
-def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
-    """Deviation from the straight path along the way, one curve per λ, and over-compensation vs λ."""
+def plot_lambda_sweep(result: Fig4Result) -> Figure:
+    """Deviation from the straight path along the way, one curve per λ, and over-compensation vs λ.
+
+    Args:
+        result: the runs.
+    """
     from matplotlib.figure import Figure
 
-    pc = results["inhomogeneous"]["params"]
-    start, goal = np.asarray(pc["start"]), np.asarray(pc["goal"])
+    panel = result.inhomogeneous
+    start, goal = np.asarray(panel.settings.start), np.asarray(panel.settings.goal)
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     (ax, ax2) = fig.subplots(1, 2)
     d = (goal - start) / np.linalg.norm(goal - start)
-    for entry in results["inhomogeneous"]["lambda_sweep"]:
-        run = runs["inhomogeneous"][f"lambda={entry['lambda']:g}"]
-        along = (run.q[:, 0].numpy() - start) @ d
-        ax.plot(along, deviation(run, start, goal), lw=1.2, label=f"λ = {entry['lambda']:g}")
-    un = runs["inhomogeneous"]["uncompensated"]
+    for entry in panel.sweep:
+        along = (entry.run.q[:, 0].numpy() - start) @ d
+        ax.plot(along, deviation(entry.run, start, goal), lw=1.2, label=f"λ = {entry.gain:g}")
+    un = panel.uncompensated.run
     ax.plot((un.q[:, 0].numpy() - start) @ d, deviation(un, start, goal), "k:", lw=1, label="uncompensated")
     ax.axhline(0, color="0.5", lw=0.6)
     ax.set(xlabel="distance along the straight path (state units)", ylabel="deviation (state units, +: left)",
            title="(c) the deviation changes sign as the perturbation fades")  # fmt: skip
     ax.legend(fontsize=8)
-    lam = [e["lambda"] for e in results["inhomogeneous"]["lambda_sweep"]]
-    over = [e["summary"]["overcompensation"] for e in results["inhomogeneous"]["lambda_sweep"]]
-    left = [e["summary"]["max_left_deviation"] for e in results["inhomogeneous"]["lambda_sweep"]]
+    lam = [e.gain for e in panel.sweep]
+    over = [e.summary.overcompensation for e in panel.sweep]
+    left = [e.summary.max_left_deviation for e in panel.sweep]
     ax2.loglog(lam, over, "o-", label="over-compensation (right of the path)")
     ax2.loglog(lam, left, "s-", label="largest deviation (left of the path)")
     ax2.loglog(lam, left[0] * lam[0] / np.asarray(lam), "k--", lw=0.8, label="∝ 1/λ")
@@ -333,53 +563,35 @@ def plot_lambda_sweep(results: dict, runs: dict[str, dict[str, Run]]):
     return fig
 
 
-def _filled(summary: dict) -> dict:
-    """``summary`` with NaN in place of values that could not be measured (for printing)."""
-    out = {k: (math.nan if v is None else v) for k, v in summary.items()}
-    for key in ("w_settled", "w_ideal"):
-        out[key] = [math.nan, math.nan] if summary[key] is None else summary[key]
-    out["w_relative_error"] = math.nan if summary["w_relative_error"] is None else summary["w_relative_error"]
-    return out
-
-
-def table(results: dict) -> str:
+def _table(result: Fig4Result) -> str:
     """A short text table of what the panels show (``nan``: nothing settled in the interior)."""
-    a, m = (_filled(results[k]["summary"]) for k in ("additive", "multiplicative"))
-    pa = results["additive"]["params"]
+    a, m = result.additive.summary, result.multiplicative.summary
+    pa, wa, wm = result.additive.settings, _pair(a.w_settled), _pair(m.w_settled)
     rows = [
         "panel            quantity                              measured         ideal",
-        f"(a) additive     uncompensated heading (deg)           {a['uncompensated_heading_deg']:8.2f}"
-        f"   {math.degrees(math.atan2(np.linalg.norm(pa['b']), np.linalg.norm(pa['v']))):8.2f}",
-        f"                 compensated: initial / settled (deg)  {a['compensated_initial_heading_deg']:6.2f} /"
-        f" {a['compensated_settled_heading_deg']:5.2f}       0.00",
-        f"                 ‖w‖ settled vs ‖b‖                    {np.linalg.norm(a['w_settled']):8.3f}"
-        f"   {np.linalg.norm(pa['b']):8.3f}",
-        f"                 w settled (rel. error to −b)          ({a['w_settled'][0]:+.3f}, {a['w_settled'][1]:+.3f})"
-        f"  {100 * a['w_relative_error']:.1f}%",
-        f"                 uncompensated plant: {a['status']['uncompensated']}",
-        f"(b) multiplic.   uncompensated heading (deg)           {m['uncompensated_heading_deg']:8.2f}"
-        f"   {math.degrees(results['multiplicative']['params']['alpha']):8.2f}",
-        f"                 compensated: initial / settled (deg)  {m['compensated_initial_heading_deg']:6.2f} /"
-        f" {m['compensated_settled_heading_deg']:5.2f}       0.00",
-        f"                 w settled vs (F⁻¹ − E) v              ({m['w_settled'][0]:+.3f}, {m['w_settled'][1]:+.3f})"
-        f"  ({m['w_ideal'][0]:+.3f}, {m['w_ideal'][1]:+.3f})  {100 * m['w_relative_error']:.1f}%",
+        f"(a) additive     uncompensated heading (deg)           {_nan(a.uncompensated_heading_deg):8.2f}"
+        f"   {math.degrees(math.atan2(np.linalg.norm(pa.b), np.linalg.norm(pa.v))):8.2f}",
+        f"                 compensated: initial / settled (deg)  {a.compensated_initial_heading_deg:6.2f} /"
+        f" {_nan(a.compensated_settled_heading_deg):5.2f}       0.00",
+        f"                 ‖w‖ settled vs ‖b‖                    {np.linalg.norm(wa):8.3f}"
+        f"   {np.linalg.norm(pa.b):8.3f}",
+        f"                 w settled (rel. error to −b)          ({wa[0]:+.3f}, {wa[1]:+.3f})"
+        f"  {100 * _nan(a.w_relative_error):.1f}%",
+        f"                 uncompensated plant: {a.uncompensated_status}",
+        f"(b) multiplic.   uncompensated heading (deg)           {_nan(m.uncompensated_heading_deg):8.2f}"
+        f"   {math.degrees(result.multiplicative.settings.alpha):8.2f}",
+        f"                 compensated: initial / settled (deg)  {m.compensated_initial_heading_deg:6.2f} /"
+        f" {_nan(m.compensated_settled_heading_deg):5.2f}       0.00",
+        f"                 w settled vs (F⁻¹ − E) v              ({wm[0]:+.3f}, {wm[1]:+.3f})"
+        f"  ({m.w_ideal[0]:+.3f}, {m.w_ideal[1]:+.3f})  {100 * _nan(m.w_relative_error):.1f}%",
         "(c) inhomog.     run               status         final dist.  left dev.  over-comp.",
     ]
-    inh = results["inhomogeneous"]
-    entries = list(inh["summary"].items()) + [(f"λ = {e['lambda']:g}", e["summary"]) for e in inh["lambda_sweep"]]
-    for name, s in entries:
+    inh = result.inhomogeneous
+    entries = list(inh.named().items()) + [(f"λ = {e.gain:g}", e) for e in inh.sweep]
+    for name, entry in entries:
+        s = entry.summary
         rows.append(
-            f"                 {name:17s} {s['status']:14s} {s['final_distance']:9.3f}  {s['max_left_deviation']:9.3f}"
-            f"  {s['overcompensation']:9.3f}"
+            f"                 {name:17s} {s.status:14s} {s.final_distance:9.3f}  {s.max_left_deviation:9.3f}"
+            f"  {s.overcompensation:9.3f}"
         )
     return "\n".join(rows)
-
-
-def reproduce(config: Fig4Config, out: Path, progress: bool = True) -> dict:
-    """Run, then write ``fig4.png``, ``fig4_lambda.png`` and ``fig4.json`` to ``out``."""
-    from sensorimotor.io import write_outputs
-
-    results, runs = run_fig4(config, progress)
-    figures = {"fig4.png": plot_fig4(results, runs), "fig4_lambda.png": plot_lambda_sweep(results, runs)}
-    write_outputs(out, figures, {"fig4.json": results})
-    return results

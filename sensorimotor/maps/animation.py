@@ -15,9 +15,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from pda import checks
 from pda.atomic import atomic_write
 from sensorimotor.maps.grid import GridMap
-from sensorimotor.maps.replanning import ReplanningRun, _count
+from sensorimotor.maps.replanning import ReplanningRun
 
 __all__ = ["activity_frames", "gif_available", "plot_summary", "render_animation"]
 
@@ -42,7 +43,7 @@ def _decades(run: ReplanningRun) -> tuple[np.ndarray, float, float]:
 def _scale(grid: GridMap, scale: int | None) -> int:
     if scale is None:
         return max(1, 320 // max(grid.width, grid.height))
-    return _count("scale (pixels per cell)", scale)
+    return checks.count("scale (pixels per cell)", scale)
 
 
 def activity_frames(run: ReplanningRun, scale: int | None = None, every: int = 1) -> Iterator[np.ndarray]:
@@ -64,7 +65,7 @@ def activity_frames(run: ReplanningRun, scale: int | None = None, every: int = 1
     Raises:
         ValueError: a run without maps, ``scale`` or ``every`` not a positive integer.
     """
-    every = _count("every", every)
+    every = checks.count("every", every)
     s = _scale(run.scenario.grid, scale)
     logs, low, high = _decades(run)  # checked here, before the first frame is asked for
     return _frames(run, s, every, logs, low, high)
@@ -120,7 +121,7 @@ def _write_mp4(file: str, frames, fps: float) -> None:
         for frame in frames:
             if writer is None:
                 size = (frame.shape[1], frame.shape[0])
-                writer = cv2.VideoWriter(file, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+                writer = cv2.VideoWriter(file, cv2.VideoWriter.fourcc(*"mp4v"), float(fps), size)
                 if not writer.isOpened():
                     raise RuntimeError(f"OpenCV {cv2.__version__} cannot write MP4 ('mp4v') video to {file}")
             writer.write(frame)
@@ -186,7 +187,7 @@ def plot_summary(run: ReplanningRun, path: str | Path, dpi: int = 110) -> Path:
 
     grid = run.scenario.grid
     fig = Figure(figsize=(12, 5.6), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=[1, 1.15])
+    left, right = fig.subfigures(1, 2, width_ratios=[1, 1.15], squeeze=False)[0]
     ax = left.subplots()
     image = np.full(grid.free.shape, np.nan)
     if run.potentials is not None:

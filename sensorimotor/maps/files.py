@@ -116,31 +116,44 @@ def read_map(path: str | Path, *, threshold: int = 128) -> GridMap:
 
 
 def _parse_map(path: Path) -> np.ndarray:
+    """The free cells of a Moving AI ``.map`` file, a boolean array of shape ``(H, W)``."""
     lines = _lines(path)
+    h, w = _map_size(path, lines)
+    rows = _map_rows(path, lines, h, w)
+    chars = np.frombuffer("".join(rows).encode("ascii"), np.uint8).reshape(h, w)
+    return np.isin(chars, np.frombuffer(FREE_CHARS.encode("ascii"), np.uint8))
 
-    def header(i: int, key: str, expected: str) -> str:
-        if i >= len(lines):
-            raise ValueError(f"{path}:{i + 1}: expected {expected!r}, found the end of the file")
-        words = lines[i].split()
-        if not words or words[0] != key or len(words) != (1 if key == "map" else 2):
-            raise ValueError(f"{path}:{i + 1}: expected {expected!r}, found {lines[i]!r}")
-        return words[-1]
 
-    kind = header(0, "type", "type octile")
+def _map_header(path: Path, lines: list[str], i: int, key: str, expected: str) -> str:
+    """The value of header line ``i`` (``key value``, or just ``map``), which must start with ``key``."""
+    if i >= len(lines):
+        raise ValueError(f"{path}:{i + 1}: expected {expected!r}, found the end of the file")
+    words = lines[i].split()
+    if not words or words[0] != key or len(words) != (1 if key == "map" else 2):
+        raise ValueError(f"{path}:{i + 1}: expected {expected!r}, found {lines[i]!r}")
+    return words[-1]
+
+
+def _map_size(path: Path, lines: list[str]) -> tuple[int, int]:
+    """Check the four header lines of a ``.map`` file; returns the stated ``(height, width)``."""
+    kind = _map_header(path, lines, 0, "type", "type octile")
     if kind != "octile":
         raise ValueError(f"{path}:1: only 'type octile' maps are supported, found {lines[0]!r}")
     size = {}
     for i, key in ((1, "height"), (2, "width")):
-        value = header(i, key, f"{key} <positive integer>")
+        value = _map_header(path, lines, i, key, f"{key} <positive integer>")
         try:
             size[key] = int(value)
         except ValueError:
             size[key] = 0
         if size[key] <= 0:
             raise ValueError(f"{path}:{i + 1}: {key} must be a positive integer, found {value!r}")
-    header(3, "map", "map")
-    h, w = size["height"], size["width"]
+    _map_header(path, lines, 3, "map", "map")
+    return size["height"], size["width"]
 
+
+def _map_rows(path: Path, lines: list[str], h: int, w: int) -> list[str]:
+    """The ``h`` map rows after the header, each checked to hold ``w`` known characters, and nothing after."""
     rows = lines[4 : 4 + h]
     allowed = set(FREE_CHARS + OBSTACLE_CHARS)
     for r, row in enumerate(rows):
@@ -158,8 +171,7 @@ def _parse_map(path: Path) -> np.ndarray:
     for i in range(4 + h, len(lines)):
         if lines[i].strip():
             raise ValueError(f"{path}:{i + 1}: unexpected text after the {h} map rows: {lines[i][:40]!r}")
-    chars = np.frombuffer("".join(rows).encode("ascii"), np.uint8).reshape(h, w)
-    return np.isin(chars, np.frombuffer(FREE_CHARS.encode("ascii"), np.uint8))
+    return rows
 
 
 def _read_image(path: Path, threshold: int) -> np.ndarray:
@@ -203,7 +215,11 @@ def write_image(path: str | Path, grid: GridMap) -> Path:
     ok, data = cv2.imencode(".png", np.where(grid.free, 255, 0).astype(np.uint8))
     if not ok:  # pragma: no cover - OpenCV encodes any 8-bit gray image
         raise RuntimeError(f"OpenCV could not encode map {grid.name!r} as PNG")
-    return atomic_write(path, lambda tmp: Path(tmp).write_bytes(data.tobytes()))
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data.tobytes())
+
+    return atomic_write(path, write)
 
 
 # ----------------------------------------------------------------- scenarios
@@ -263,6 +279,23 @@ def read_scen(path: str | Path, grid: GridMap | None = None, map_path: str | Pat
     path = Path(path)
     _exists(path, "scenario")
     lines = _lines(path)
+    _check_scen_version(path, lines)
+    want_map = _basename(str(map_path)) if map_path is not None else None
+
+    scenarios = []
+    for i, text in enumerate(lines[1:], start=2):
+        if not text.strip():
+            continue
+        s = _parse_scen_line(path, i, text)
+        _check_scen_map(path, i, s, grid, want_map)
+        scenarios.append(s)
+    if not scenarios:
+        raise ValueError(f"{path}: no scenario: the file holds only its version line")
+    return scenarios
+
+
+def _check_scen_version(path: Path, lines: list[str]) -> None:
+    """Check that the first line of a ``.scen`` file is ``version 1``."""
     words = lines[0].split() if lines else []
     if len(words) != 2 or words[0] != "version":
         found = repr(lines[0]) if lines else "the end of the file"
@@ -273,61 +306,67 @@ def read_scen(path: str | Path, grid: GridMap | None = None, map_path: str | Pat
         version = math.nan
     if version != 1.0:
         raise ValueError(f"{path}:1: only scenario version 1 is supported, found {lines[0]!r}")
-    want_map = _basename(str(map_path)) if map_path is not None else None
 
-    scenarios = []
-    for i, text in enumerate(lines[1:], start=2):
-        if not text.strip():
-            continue
-        fields = [f.strip() for f in text.strip().split("\t")] if "\t" in text else text.split()
-        if len(fields) != len(_SCEN_FIELDS):
-            raise ValueError(
-                f"{path}:{i}: expected {len(_SCEN_FIELDS)} fields ({' '.join(_SCEN_FIELDS)}), found {len(fields)}"
-            )
-        values: dict[str, float | int] = {}
-        for name, field in zip(_SCEN_FIELDS, fields):
-            if name == "map_name":
-                continue
-            try:
-                values[name] = float(field) if name == "optimal_length" else int(field)
-            except ValueError:
-                kind = "a number" if name == "optimal_length" else "an integer"
-                raise ValueError(f"{path}:{i}: field {name} must be {kind}, found {field!r}") from None
-        for name in ("bucket", "map_width", "map_height", "start_x", "start_y", "goal_x", "goal_y"):
-            least = 1 if name in ("map_width", "map_height") else 0
-            if values[name] < least:
-                raise ValueError(f"{path}:{i}: field {name} must be an integer >= {least}, found {values[name]}")
-        optimal = values["optimal_length"]
-        if not (math.isfinite(optimal) and optimal >= 0):
-            raise ValueError(f"{path}:{i}: optimal_length must be a finite number >= 0, found {fields[8]!r}")
-        s = Scenario(
-            bucket=int(values["bucket"]),
-            map_name=fields[1],
-            width=int(values["map_width"]),
-            height=int(values["map_height"]),
-            start=(int(values["start_x"]), int(values["start_y"])),
-            goal=(int(values["goal_x"]), int(values["goal_y"])),
-            optimal=float(optimal),
+
+def _parse_scen_line(path: Path, i: int, text: str) -> Scenario:
+    """The scenario on line ``i`` of a ``.scen`` file, its fields checked against each other."""
+    fields = [f.strip() for f in text.strip().split("\t")] if "\t" in text else text.split()
+    if len(fields) != len(_SCEN_FIELDS):
+        raise ValueError(
+            f"{path}:{i}: expected {len(_SCEN_FIELDS)} fields ({' '.join(_SCEN_FIELDS)}), found {len(fields)}"
         )
-        for what, (x, y) in (("start", s.start), ("goal", s.goal)):
-            if not (x < s.width and y < s.height):
-                raise ValueError(f"{path}:{i}: {what} ({x}, {y}) lies outside the {s.width}x{s.height} map it states")
-        if want_map is not None and _basename(s.map_name) != want_map:
-            raise ValueError(f"{path}:{i}: the .scen is for map {s.map_name!r}, not {want_map!r}")
-        if grid is not None:
-            if (s.width, s.height) != (grid.width, grid.height):
-                raise ValueError(
-                    f"{path}:{i}: scenario is for a {s.width}x{s.height} map but the map is {grid.width}x{grid.height}"
-                )
-            for what, cell in (("start", s.start), ("goal", s.goal)):
-                try:
-                    grid.check_cell(what, cell)
-                except ValueError as e:
-                    raise ValueError(f"{path}:{i}: {e}") from None
-        scenarios.append(s)
-    if not scenarios:
-        raise ValueError(f"{path}: no scenario: the file holds only its version line")
-    return scenarios
+    values = _scen_numbers(path, i, fields)
+    optimal = values["optimal_length"]
+    if not (math.isfinite(optimal) and optimal >= 0):
+        raise ValueError(f"{path}:{i}: optimal_length must be a finite number >= 0, found {fields[8]!r}")
+    s = Scenario(
+        bucket=int(values["bucket"]),
+        map_name=fields[1],
+        width=int(values["map_width"]),
+        height=int(values["map_height"]),
+        start=(int(values["start_x"]), int(values["start_y"])),
+        goal=(int(values["goal_x"]), int(values["goal_y"])),
+        optimal=float(optimal),
+    )
+    for what, (x, y) in (("start", s.start), ("goal", s.goal)):
+        if not (x < s.width and y < s.height):
+            raise ValueError(f"{path}:{i}: {what} ({x}, {y}) lies outside the {s.width}x{s.height} map it states")
+    return s
+
+
+def _scen_numbers(path: Path, i: int, fields: list[str]) -> dict[str, float | int]:
+    """The numeric fields of scenario line ``i`` by name: integers (sizes at least 1, cells at least 0)
+    and the float ``optimal_length``."""
+    values: dict[str, float | int] = {}
+    for name, field in zip(_SCEN_FIELDS, fields):
+        if name == "map_name":
+            continue
+        try:
+            values[name] = float(field) if name == "optimal_length" else int(field)
+        except ValueError:
+            kind = "a number" if name == "optimal_length" else "an integer"
+            raise ValueError(f"{path}:{i}: field {name} must be {kind}, found {field!r}") from None
+    for name in ("bucket", "map_width", "map_height", "start_x", "start_y", "goal_x", "goal_y"):
+        least = 1 if name in ("map_width", "map_height") else 0
+        if values[name] < least:
+            raise ValueError(f"{path}:{i}: field {name} must be an integer >= {least}, found {values[name]}")
+    return values
+
+
+def _check_scen_map(path: Path, i: int, s: Scenario, grid: GridMap | None, want_map: str | None) -> None:
+    """Check scenario ``s`` (line ``i``) against the map's basename ``want_map`` and against ``grid``."""
+    if want_map is not None and _basename(s.map_name) != want_map:
+        raise ValueError(f"{path}:{i}: the .scen is for map {s.map_name!r}, not {want_map!r}")
+    if grid is not None:
+        if (s.width, s.height) != (grid.width, grid.height):
+            raise ValueError(
+                f"{path}:{i}: scenario is for a {s.width}x{s.height} map but the map is {grid.width}x{grid.height}"
+            )
+        for what, cell in (("start", s.start), ("goal", s.goal)):
+            try:
+                grid.check_cell(what, cell)
+            except ValueError as e:
+                raise ValueError(f"{path}:{i}: {e}") from None
 
 
 def scenario_file(map_path: str | Path) -> Path | None:

@@ -129,12 +129,13 @@ class GridPlanner:
     def _plan_batch(self, starts: np.ndarray, goals: np.ndarray, leak: float) -> list[GridPath]:
         plan = self.solve(starts, goals, leak)
         start_nodes = plan.source.argmax(1)
-        low = leak > 0 and plan.reachable & (plan.potential.gather(1, start_nodes[:, None])[:, 0].abs() < UNDERFLOW)
+        at_start = plan.potential.gather(1, start_nodes[:, None])[:, 0].abs()
+        low = plan.reachable & (at_start < UNDERFLOW) & (leak > 0)  # the leaky map underflowed at the start
         walks = plan.descend(start_nodes)
         goal_nodes = plan.sink.argmax(1)
         paths = []
         for i, (walk, status) in enumerate(zip(walks, plan.status.tolist())):
-            if leak > 0 and bool(low[i]):
+            if bool(low[i]):
                 smaller = leak / 4 if leak / 4 >= 1e-4 else 0.0  # the unit map never underflows
                 paths += self._plan_batch(starts[i : i + 1], goals[i : i + 1], smaller)
                 continue
@@ -144,7 +145,7 @@ class GridPlanner:
                 state = Status.UNREACHABLE
             else:
                 state = Status.REACHED if nodes[-1] == int(goal_nodes[i]) else Status.STUCK
-            start, goal = tuple(int(v) for v in starts[i]), tuple(int(v) for v in goals[i])
+            start, goal = (int(starts[i, 0]), int(starts[i, 1])), (int(goals[i, 0]), int(goals[i, 1]))
             paths.append(GridPath(start, goal, state, cells, octile_length(cells), leak))
         return paths
 

@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -29,14 +30,6 @@ __all__ = ["MAPS", "blocks", "keep_largest_component", "make_map", "maze", "rand
 Seed = int | np.random.Generator
 
 _FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)
-
-
-def _int(name: str, value, least: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if value < least:
-        raise ValueError(f"{name} must be >= {least}, got {value}")
-    return int(value)
 
 
 def _name(kind: str, width: int, height: int, seed: Seed) -> str:
@@ -86,12 +79,12 @@ def rooms(width: int = 32, height: int = 32, room: int = 8, door: int = 2, seed:
     Returns:
         The map, ``free`` of shape ``(H, W)``.
     """
-    room = _int("room", room, 1)
-    door = _int("door", door, 1)
+    room = checks.count("room", room, 1)
+    door = checks.count("door", door, 1)
     if door > room:
         raise ValueError(f"door ({door}) cannot be wider than the rooms ({room})")
     for name, size in (("width", width), ("height", height)):
-        if _int(name, size, 2) < room + 2:
+        if checks.count(name, size, 2) < room + 2:
             raise ValueError(
                 f"{name} {size} is too small for rooms of {room} cells: need at least room + 2 = {room + 2}"
             )
@@ -129,10 +122,10 @@ def maze(width: int = 32, height: int = 32, corridor: int = 2, seed: Seed = 0) -
     Returns:
         The map, ``free`` of shape ``(H, W)``.
     """
-    corridor = _int("corridor", corridor, 1)
+    corridor = checks.count("corridor", corridor, 1)
     least = 2 * corridor + 3
     for name, size in (("width", width), ("height", height)):
-        if _int(name, size, 2) < least:
+        if checks.count(name, size, 2) < least:
             raise ValueError(
                 f"{name} {size} is too small for a maze with corridors of {corridor} cells: "
                 f"need at least 2 * corridor + 3 = {least}"
@@ -191,14 +184,14 @@ def blocks(
     Returns:
         The map, ``free`` of shape ``(H, W)``.
     """
-    block = _int("block", block, 1)
+    block = checks.count("block", block, 1)
     if isinstance(density, bool) or not isinstance(density, (int, float, np.floating, np.integer)):
         raise ValueError(f"density must be a number in [0, 0.9], got {density!r}")
     if not 0.0 <= float(density) <= 0.9:
         raise ValueError(f"density must lie in [0, 0.9], got {density}")
     least = 3 if border else 2
     for name, size in (("width", width), ("height", height)):
-        if _int(name, size, 2) < least:
+        if checks.count(name, size, 2) < least:
             raise ValueError(f"{name} {size} is too small for a map with a border: need at least 3")
     rng = np.random.default_rng(seed)
     b = 1 if border else 0
@@ -219,7 +212,7 @@ def blocks(
     return GridMap(keep_largest_component(free), _name("blocks", width, height, seed))
 
 
-MAPS = {"rooms": rooms, "maze": maze, "blocks": blocks}
+MAPS: dict[str, Callable[..., GridMap]] = {"rooms": rooms, "maze": maze, "blocks": blocks}
 """The procedural map kinds, by name."""
 
 

@@ -8,7 +8,7 @@ import math
 from collections.abc import Callable
 
 from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams, absolute, relative
-from sensorimotor.plants.base import Plant, Scheduled
+from sensorimotor.plants.base import Plant, Scheduled, SupportsSimplifiedInverse
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.plants.coordinates import LinearCoordinates
 from sensorimotor.plants.mujoco import ARM_XML, MujocoPlant, in_chapter_angles, mujoco_arm
@@ -46,6 +46,7 @@ __all__ = [
     "RadialRotation",
     "Rotation",
     "Scheduled",
+    "SupportsSimplifiedInverse",
     "absolute",
     "in_chapter_angles",
     "make_plant",

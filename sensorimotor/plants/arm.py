@@ -44,13 +44,13 @@ class ArmParams:
     """Physical constants of the arm (chapter §3.2): numbers, or ``(B,)`` tensors, one per
     plant of a batch (:meth:`stack`)."""
 
-    J: float = 0.5  # base inertia, kg m²
-    M1: float = 10.0  # elbow mass, kg
-    M2: float = 10.0  # end mass with payload, kg
-    L1: float = 0.6  # upper-arm length, m
-    L2: float = 0.8  # forearm length, m
-    k: float = 20.0  # viscous friction, kg m²/s (the scan is uncertain)
-    g: float = 9.81  # gravity, m/s²
+    J: float | Tensor = 0.5  # base inertia, kg m²
+    M1: float | Tensor = 10.0  # elbow mass, kg
+    M2: float | Tensor = 10.0  # end mass with payload, kg
+    L1: float | Tensor = 0.6  # upper-arm length, m
+    L2: float | Tensor = 0.8  # forearm length, m
+    k: float | Tensor = 20.0  # viscous friction, kg m²/s (the scan is uncertain)
+    g: float | Tensor = 9.81  # gravity, m/s²
 
     def __post_init__(self):
         for f in fields(self):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 from abc import ABC, abstractmethod
 from dataclasses import fields
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import torch
 from torch import Tensor
@@ -57,6 +57,8 @@ class Plant(ABC):
         low: ``(n,)`` lower corner of the state space.
         high: ``(n,)`` upper corner of the state space.
         params: the default parameters passed to :meth:`dynamics` and :meth:`inverse`.
+        joint_names: the joints' names, one per joint in state order, where the plant names them
+            (a MuJoCo model's); None otherwise.
     """
 
     state_dim: int
@@ -64,6 +66,7 @@ class Plant(ABC):
     low: Tensor
     high: Tensor
     params: Any
+    joint_names: tuple[str, ...] | None = None
 
     @abstractmethod
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
@@ -121,6 +124,17 @@ class Plant(ABC):
         return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+@runtime_checkable
+class SupportsSimplifiedInverse(Protocol):
+    """A mechanical plant with state ``q = (θ, θ̇)`` that also has the simplified inverse dynamics
+    ``φ₀(θ, θ̈) = M(θ) θ̈ + G(θ)`` (chapter §3.2): :class:`~sensorimotor.plants.arm.Arm`,
+    :class:`~sensorimotor.plants.mujoco.MujocoPlant`, :class:`~sensorimotor.plants.coordinates.LinearCoordinates`."""
+
+    def simplified_inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
+        """``φ₀ (B, m)`` at the configurations of ``q (B, 2n)`` for the accelerations ``qdot[:, n:]``."""
+        ...
+
+
 class Scheduled(Plant):
     """A plant whose parameters change during a run: ``phases = ((0, p₀), (t₁, p₁), …)`` uses ``p₀``
     until ``t₁``, then ``p₁`` (a payload grasped, a parameter that jumps).
@@ -151,9 +165,11 @@ class Scheduled(Plant):
         return [p for start, p in self.phases if start <= t + 1e-12][-1]
 
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
+        """The plant's ``q̇ (B, n)`` with the parameters in force at ``t``."""
         return self.plant.dynamics(t, q, u, self.params_at(t) if params is None else params)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
+        """The plant's inverse ``u (B, m)`` with the first phase's parameters."""
         return self.plant.inverse(q, qdot, self.params if params is None else params)
 
     def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None) -> Tensor:

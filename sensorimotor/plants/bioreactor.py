@@ -41,9 +41,9 @@ class BioreactorParams:
     """The constants of the chapter's eq. (9): growth ``β``, nutrient consumption ``γ``, feed concentration ``S``;
     numbers, or ``(B,)`` tensors, one per plant of a batch."""
 
-    beta: float = 0.02
-    gamma: float = 0.48
-    S: float = 1.0
+    beta: float | Tensor = 0.02
+    gamma: float | Tensor = 0.48
+    S: float | Tensor = 1.0
 
     def __post_init__(self):
         for name in ("beta", "gamma", "S"):

@@ -14,7 +14,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from sensorimotor.plants.base import Plant
+from sensorimotor.plants.base import Plant, SupportsSimplifiedInverse
 
 
 class LinearCoordinates(Plant):
@@ -56,14 +56,19 @@ class LinearCoordinates(Plant):
         return torch.cat([x[:, :n] @ m.T, x[:, n:] @ m.T], dim=1)
 
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
+        """The plant's ``q̇ (B, 2n)`` in the new coordinates."""
         return self.outer(self.plant.dynamics(t, self.inner(q), u, params))
 
     def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
+        """The plant's inverse ``u (B, m)`` at ``q, qdot (B, 2n)`` of the new coordinates."""
         return self.plant.inverse(self.inner(q), self.inner(qdot), params)
 
     def simplified_inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
         """The plant's ``φ₀`` at ``q (B, 2n)`` for the accelerations ``qdot[:, n:]`` of the new coordinates."""
-        return self.plant.simplified_inverse(self.inner(q), self.inner(qdot), params)  # type: ignore[attr-defined]
+        plant = self.plant
+        if not isinstance(plant, SupportsSimplifiedInverse):
+            raise AttributeError(f"{type(plant).__name__} has no simplified inverse dynamics")
+        return plant.simplified_inverse(self.inner(q), self.inner(qdot), params)
 
     def control_matrix(self, q: Tensor, params: Any = None) -> Tensor:
         """``∂θ̈/∂u = C ∂φ̈/∂u (B, n, m)``."""

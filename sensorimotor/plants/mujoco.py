@@ -38,7 +38,7 @@ import math
 import numbers
 import os
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import fields
 from importlib import resources
 from pathlib import Path
@@ -96,6 +96,8 @@ class MujocoPlant(Plant):
         name: the model's name, or the name it was built from (:meth:`from_name`).
     """
 
+    joint_names: tuple[str, ...]
+
     def __init__(self, model: Any, *, max_speed: float = 20.0, threads: int | None = None):
         mujoco = _mujoco()
         if not isinstance(model, mujoco.MjModel):
@@ -112,15 +114,15 @@ class MujocoPlant(Plant):
         self.actuator_names = tuple(model.actuator(a).name or f"actuator{a}" for a in range(model.nu))
         box = []
         for j in range(model.njnt):
-            low, high = (float(x) for x in model.jnt_range[j])
-            if low >= high:
+            j_low, j_high = (float(x) for x in model.jnt_range[j])
+            if j_low >= j_high:
                 if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE):
                     raise ValueError(
                         f'slide joint {self.joint_names[j]!r} has no range: give it range="LOW HIGH" in the model '
                         "(the state space must be bounded)"
                     )
-                low, high = -math.pi, math.pi
-            box.append((low, high))
+                j_low, j_high = -math.pi, math.pi
+            box.append((j_low, j_high))
         low = torch.tensor([lo for lo, _ in box] + [-max_speed] * n, dtype=torch.float64)
         high = torch.tensor([hi for _, hi in box] + [max_speed] * n, dtype=torch.float64)
         self.low, self.high = low, high
@@ -140,6 +142,7 @@ class MujocoPlant(Plant):
         """The plant of an MJCF model: a file path, or the XML text itself (a string holding ``<mujoco``).
 
         Args:
+            source: the MJCF file's path, or its XML text.
             joints: keep only these joints (by name); the others are removed, their bodies welded
                 at the model's reference pose (e.g. Reacher's target). ``"actuated"`` keeps the
                 joints some actuator drives (at the reference pose).
@@ -210,7 +213,7 @@ class MujocoPlant(Plant):
         mass_scale: float = 1.0,
         armature_scale: float = 1.0,
         damping_scale: float = 1.0,
-        payload: dict[str, float | tuple[float, Sequence[float]]] | None = None,
+        payload: Mapping[str, float | tuple[float, Sequence[float]]] | None = None,
     ) -> MujocoPlant:
         """A wrong model (or a changed robot): a copy with every body's mass and inertia times
         ``mass_scale``, rotor inertias times ``armature_scale``, joint and tendon damping times
@@ -630,9 +633,9 @@ def _add_point_mass(mujoco, model, body: int, mass: float, at: np.ndarray) -> No
     """Add ``mass`` kg at the point ``at (3,)`` of ``body``'s frame: new centre of mass, inertia
     (parallel axes) and principal axes of the combined body, in place."""
     m0, c0 = float(model.body_mass[body]), model.body_ipos[body].copy()
-    rotation = np.empty(9)
-    mujoco.mju_quat2Mat(rotation, model.body_iquat[body])
-    rotation = rotation.reshape(3, 3)
+    flat = np.empty(9)
+    mujoco.mju_quat2Mat(flat, model.body_iquat[body])
+    rotation = flat.reshape(3, 3)
     total = m0 + mass
     if total <= 0:
         return

@@ -64,9 +64,11 @@ class Additive(_PerPlant):
         object.__setattr__(self, "b", b)
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        """``v + b``, ``(B, 2)``."""
         return v + self.b.to(v)
 
     def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        """``q̇ − b``, ``(B, 2)``."""
         return qdot - self.b.to(qdot)
 
 
@@ -87,9 +89,11 @@ class Rotation(_PerPlant):
         object.__setattr__(self, "alpha", alpha)
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        """``F(α) v``, ``(B, 2)``."""
         return rotate(v, self.alpha)
 
     def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        """``F(−α) q̇``, ``(B, 2)``."""
         return rotate(qdot, -self.alpha)
 
 
@@ -119,12 +123,14 @@ class RadialRotation(_PerPlant):
     def angle(self, q: Tensor) -> Tensor:
         """``α(q)``, ``(B,)`` radians."""
         d = (q - torch.tensor(self.centre, dtype=q.dtype, device=q.device)).norm(dim=1)
-        return self.peak.to(q) * (1 - d / self.radius).clamp_min(0)
+        return torch.as_tensor(self.peak).to(q) * (1 - d / self.radius).clamp_min(0)
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
+        """``F(α(q)) v``, ``(B, 2)``."""
         return rotate(v, self.angle(q))
 
     def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+        """``F(−α(q)) q̇``, ``(B, 2)``."""
         return rotate(qdot, -self.angle(q))
 
 

@@ -25,7 +25,8 @@ import torch
 
 from pda import DiffusionPlanner, descend
 from sensorimotor.maps.procedural import make_map
-from sensorimotor.maps.replanning import ReplanningRun, Scenario, make_scenario, run_replanning
+from sensorimotor.maps.replanning import ReplanningRun, run_replanning
+from sensorimotor.maps.scenario import Scenario, make_scenario
 
 
 def problems(run: ReplanningRun) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
@@ -35,10 +36,7 @@ def problems(run: ReplanningRun) -> list[tuple[torch.Tensor, torch.Tensor, torch
     index = grid.index
     out = []
     for t in np.flatnonzero(run.solved):
-        x, y, w, h = run.block[t]
-        under = index[y : y + h, x : x + w]
-        blocked = torch.zeros(k, dtype=torch.bool)
-        blocked[torch.as_tensor(under[under >= 0])] = True
+        blocked = run.scenario.blocked_nodes(run.block[t][:2])
         source, sink = torch.zeros(1, k, dtype=torch.float64), torch.zeros(1, k, dtype=torch.float64)
         source[0, index[run.walker[t][1], run.walker[t][0]]] = 1.0
         sink[0, index[run.goal[t][1], run.goal[t][0]]] = 1.0
@@ -93,7 +91,7 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     grid = make_map("rooms", args.size, args.seed)
     base = make_scenario(grid, args.seed)
-    still = Scenario(grid, base.start, base.goal_track[:1], base.block_track, base.block)
+    still = Scenario(grid, base.start, base.goal_track[:1], base.block_track, block=base.block)
     print(
         f"{grid!r}, block {base.block}x{base.block} over {len(base.block_track)} positions, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads"
