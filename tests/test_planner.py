@@ -267,22 +267,21 @@ def test_new_conductances_from_load_state_dict_are_planned_with():
     """Issue 13, bug 2: after load_state_dict the planner served the old cached factorisation."""
     from pda import PDAController
 
-    a, b = PDAController.prewired(), PDAController.prewired()
-    g = torch.Generator().manual_seed(0)
-    state = b.state_dict()
-    state["geometry.graph.conductance"] = 0.5 + torch.rand(state["geometry.graph.conductance"].shape, generator=g)
-    half = state["geometry.graph.conductance"].shape[0] // 2
-    state["geometry.graph.conductance"][half:] = state["geometry.graph.conductance"][:half]  # symmetric
-    b.load_state_dict(state)
+    state = PDAController.prewired().state_dict()
+    old = state["geometry.graph.conductance"]
+    new = 0.5 + torch.rand(old.shape, generator=torch.Generator().manual_seed(0))
+    new[old.shape[0] // 2 :] = new[: old.shape[0] // 2]  # symmetric: one value per connection, both ways
+    for key in [k for k in state if k.endswith("graph.conductance")]:  # the planner shares the graph
+        state[key] = new
     q, goal = torch.tensor([[-0.5, 0.2]]), torch.tensor([[0.5, 0.3]])
     for method in ("direct", "spreading"):
-        a.planner.method = b.planner.method = method
-        a.plan_command(q, goal, 1.0)  # caches a's factorisation
-        a.load_state_dict(state)  # a now has b's conductances
+        a = PDAController.prewired()
+        a.planner.method = method
+        uniform = a.plan_command(q, goal, 1.0)[1].potential  # caches a's factorisation
+        a.load_state_dict(state)  # a now has the new conductances
         fresh = PDAController.prewired()
         fresh.load_state_dict(state)
         fresh.planner.method = method
-        torch.testing.assert_close(
-            a.plan_command(q, goal, 1.0)[1].potential, fresh.plan_command(q, goal, 1.0)[1].potential
-        )
-        a = PDAController.prewired()
+        expected = fresh.plan_command(q, goal, 1.0)[1].potential
+        assert not torch.allclose(expected, uniform, atol=1e-3)  # the new conductances change the map
+        torch.testing.assert_close(a.plan_command(q, goal, 1.0)[1].potential, expected)
