@@ -268,7 +268,7 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
     for _, phase in task.phases:
         if isinstance(phase, Reach):
             plant.check_state("goal", phase.goal_state(q)[None])
-    inside = task.at(0.0).collides(q, plant.low.to(q), plant.high.to(q))
+    inside = task.at(0.0).collides(q, plant.low, plant.high)
     if bool(inside.any()):
         row = int(inside.nonzero()[0])
         raise ValueError(f"initial state q0 row {row} = {q[row].tolist()} lies inside an obstacle")
@@ -290,8 +290,7 @@ def _substep(
     reached = running & (arrival <= 1)
     q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
     left = running & ~reached & ~plant.contains(q)
-    low, high = plant.low.to(q), plant.high.to(q)
-    hit = running & ~reached & ~left & task.collides(q, low, high)
+    hit = running & ~reached & ~left & task.collides(q, plant.low, plant.high)
     status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
     end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
     end = torch.where(left | hit, t + (s + 1) * dt, end)
