@@ -44,7 +44,10 @@ def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
 
 def in_box(name: str, x: Tensor, low: float, high: float, width: int | None = None) -> Tensor:
     """Check that ``x`` is ``(batch, width)`` and every row lies in the box ``[low, high]^width``."""
-    as_batch(name, x, width)
+    shaped(name, x, width)
+    if bool(((x >= low) & (x <= high)).all()):  # NaN fails both comparisons
+        return x
+    as_batch(name, x, width)  # NaN or infinite values: their own message
     outside = ((x < low) | (x > high)).any(dim=1)
     if bool(outside.any()):
         row = int(outside.nonzero()[0])

@@ -109,7 +109,7 @@ class ControlLayer(nn.Module):
         e, m = self.commands.shape
         if u.ndim != 2 or u.shape != (firing.shape[0], m) or not bool(torch.isfinite(u).all()):
             raise ValueError(f"u must be finite with shape ({firing.shape[0]}, {m}), got {tuple(u.shape)}")
-        if bool((firing < 0).any()) or not bool(torch.isfinite(firing).all()):
+        if not bool((firing >= 0).all()):  # NaN and −∞ fail too; +∞ is caught in the sums below
             raise ValueError("firing must be finite and non-negative")
         if rate is not None and not 0 < rate < float("inf"):
             raise ValueError(f"rate must be positive and finite, or None for the running mean; got {rate}")
@@ -118,11 +118,14 @@ class ControlLayer(nn.Module):
             firing = firing / firing.sum(1, keepdim=True).clamp_min(torch.finfo(firing.dtype).tiny)
         index = (torch.arange(e, device=firing.device).expand_as(firing) if edges is None else edges).reshape(-1)
 
-        def per_edge(values: Tensor) -> Tensor:  # Σ over the batch, per interneuron (a histogram)
-            return torch.bincount(index, weights=values.reshape(-1), minlength=e + 1)[:e].to(firing.dtype)
+        def per_edge(values: Tensor) -> Tensor:  # Σ over the batch, per interneuron and the padding E (a histogram)
+            return torch.bincount(index, weights=values.reshape(-1), minlength=e + 1).to(firing.dtype)
 
         mass = per_edge(firing)  # Σ_b x_be
-        pull = torch.stack([per_edge(firing * u[:, j : j + 1]) for j in range(m)], 1)  # Σ_b x_be u_b
+        if not bool(torch.isfinite(mass).all()):  # an infinite firing survives its sum
+            raise ValueError("firing must be finite and non-negative")
+        mass = mass[:e]
+        pull = torch.stack([per_edge(firing * u[:, j : j + 1])[:e] for j in range(m)], 1)  # Σ_b x_be u_b
         if rate is None:
             total = self.weight + mass
             # c_e ← c_e + Σ_b x_be (u_b − c_e) / W_e   (η_e = 1 / W_e: the running x-weighted mean)

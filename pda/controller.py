@@ -24,8 +24,11 @@ from pda import checks
 from pda.control import ControlLayer
 from pda.geometry import GeometryLayer
 from pda.interneurons import Interneurons
+from pda.local import Code, LocalPathway, Prepared
 from pda.planner import DiffusionPlanner, Plan
 from pda.retina import Retina
+from pda.solvers import DenseInverse
+from pda.threads import threads_for
 
 
 class PDAController(nn.Module):
@@ -73,6 +76,7 @@ class PDAController(nn.Module):
         self.retina, self.geometry, self.planner = retina, geometry, planner
         self.interneurons, self.control = interneurons, control
         self._support_key: Tensor | None = None  # the geometry's readers table the support table was built from
+        self.pathway = LocalPathway(self)
 
     @classmethod
     def prewired(
@@ -237,7 +241,8 @@ class PDAController(nn.Module):
             ValueError: positions outside the state space or inside an obstacle, bad shapes.
         """
         plant = self._positions("plant position", plant)
-        return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance, planner, blocked)
+        with threads_for(len(plant)):
+            return self._plan(plant, self.occupancy(plant), goal, obstacles, initial, clearance, planner, blocked)
 
     def _plan(self, plant, occupancy, goal, obstacles, initial, clearance, planner=None, blocked=None) -> Plan:
         """:meth:`plan` with the plant's occupancy ``(B, K)`` already sensed."""
@@ -252,7 +257,7 @@ class PDAController(nn.Module):
                 raise ValueError(
                     f"blocked must be a bool tensor of shape ({k},) or (B, {k}), got {tuple(blocked.shape)}"
                 )
-            self._refuse_inside(blocked.expand(plant.shape[0], -1), plant, goal)
+            self._refuse_inside(blocked, plant=plant, goal=goal)
         if obstacles is not None:
             if isinstance(obstacles, Tensor) and obstacles.ndim == 3 and obstacles.shape[0] not in (1, plant.shape[0]):
                 raise ValueError(
@@ -260,14 +265,15 @@ class PDAController(nn.Module):
                 )
             solid = self.blocked(obstacles).expand(plant.shape[0], -1)
             blocked = self.blocked(obstacles, clearance).expand(plant.shape[0], -1) if clearance else solid
-            self._refuse_inside(solid, plant, goal)
+            self._refuse_inside(solid, plant=plant, goal=goal)
         return (planner or self.planner)(occupancy, self.occupancy(goal), blocked, initial)
 
-    def _refuse_inside(self, solid: Tensor, plant: Tensor, goal: Tensor) -> None:
-        """Raise if the node nearest to a plant or a goal ``(B, n)`` is blocked in ``solid (B, K)``."""
+    def _refuse_inside(self, solid: Tensor, **positions: Tensor) -> None:
+        """Raise if the node nearest to a plant or a goal (``positions`` by name, ``(B, n)``) is
+        blocked in ``solid`` (``(B, K)`` or ``(1, K)``)."""
         graph = self.geometry.graph
-        for name, where in (("plant", plant), ("goal", goal)):
-            inside = solid.gather(1, graph.nearest_node(where)[:, None])[:, 0]
+        for name, where in positions.items():
+            inside = solid.expand(len(where), -1).gather(1, graph.nearest_node(where)[:, None])[:, 0]
             if bool(inside.any()):
                 row = int(inside.nonzero()[0])
                 raise ValueError(f"{name} position {where[row].tolist()} (plan {row}) lies inside an obstacle")
@@ -306,9 +312,64 @@ class PDAController(nn.Module):
     ) -> tuple[Tensor, Plan]:
         """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards ``goal (B, n)``, and the plan."""
         plant = self._positions("plant position", plant)
-        occupancy = self.occupancy(plant)
-        plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
-        return self.command_from_plan(plan, self._normalised(occupancy), speed, self.local(plant)), plan
+        with threads_for(len(plant)):
+            occupancy = self.occupancy(plant)
+            plan = self._plan(plant, occupancy, goal, obstacles, initial, clearance)
+            return self.command_from_plan(plan, self._normalised(occupancy), speed, self.local(plant)), plan
+
+    def prepare(
+        self, goal: Tensor | None = None, obstacles: Tensor | None = None, clearance: int = 0
+    ) -> Prepared | None:
+        """A goal ``(n,)`` and obstacle images ``(1, H, W)`` (each optional) prepared once for
+        :meth:`steer`; None where the local pathway does not apply (an iterative or sparse planner:
+        use :meth:`plan_command`). The factorisation comes from the planner's cache.
+
+        Raises:
+            ValueError: a goal outside the state space or inside an obstacle, a bad image.
+        """
+        if self.planner.method != "direct" or not self.planner.dense:
+            return None
+        k, device = self.geometry.num_nodes, self.geometry.graph.positions.device
+        if obstacles is None:
+            solid = blocked = torch.zeros(k, dtype=torch.bool, device=device)
+        else:
+            if not (isinstance(obstacles, Tensor) and obstacles.ndim == 3 and obstacles.shape[0] == 1):
+                shape = tuple(obstacles.shape) if isinstance(obstacles, Tensor) else type(obstacles).__name__
+                raise ValueError(f"prepare takes one obstacle image (1, H, W), got {shape}")
+            solid = self.blocked(obstacles)[0]
+            blocked = self.blocked(obstacles, clearance)[0] if clearance else solid
+        code = None
+        if goal is not None:
+            goal = self._positions("goal position", checks.as_batch("goal", goal.reshape(1, -1), self.dim))
+            self._refuse_inside(solid[None], goal=goal)
+            code = self.pathway.code(goal)
+        factorisation = self.planner.factor(blocked)
+        assert isinstance(factorisation.solver, DenseInverse)  # a direct, dense planner
+        unblocked = not bool(blocked.any())
+        return Prepared(obstacles, clearance, solid, factorisation, unblocked=unblocked, goal=code)
+
+    def steer(self, plant: Tensor, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
+        """:meth:`plan_command` for a control loop: the same control ``(B, m)`` and status ``(B,)``
+        (:attr:`pda.Status.code`) towards the prepared goal, worked out on the local nodes
+        (:mod:`pda.local`) with the goal and obstacles prepared once.
+
+        Args:
+            plant: ``(B, n)`` the plant positions.
+            speed: ``(B, 1)`` the speeds the commands encode.
+            prepared: from :meth:`prepare`, with a goal.
+
+        Raises:
+            ValueError: positions outside the state space or inside an obstacle, bad shapes, no goal.
+        """
+        if prepared.goal is None:
+            raise ValueError("steer needs a goal: prepare(goal, ...)")
+        plant = self._positions("plant position", plant)
+        if not prepared.unblocked:
+            self._refuse_inside(prepared.solid[None], plant=plant)
+        b = plant.shape[0]
+        goal = Code(*(x.expand(b, *x.shape[1:]) for x in prepared.goal))
+        with threads_for(b):
+            return self.pathway.plan_command(self.pathway.code(plant), goal, speed, prepared)
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
@@ -317,8 +378,8 @@ class PDAController(nn.Module):
         velocity = checks.as_batch("velocity", velocity, self.dim)
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
-        gate, edges = self.gate(plant), self.local(plant)
-        return self.control(self.interneurons.from_direction(velocity, gate, edges), edges)
+        with threads_for(len(plant)):
+            return self.pathway.direction_command(self.pathway.code(plant), velocity)
 
     def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float) -> Tensor:
         """``Φ(q, q̇)`` from an experienced displacement: "goal" at ``q + q̇ Δt`` (clipped to the box).
@@ -333,7 +394,13 @@ class PDAController(nn.Module):
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
         goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
-        u, _ = self.plan_command(plant, goal, velocity.norm(dim=1))
+        prepared = self.prepare()
+        if prepared is None:
+            u, _ = self.plan_command(plant, goal, velocity.norm(dim=1))
+            return u
+        path = self.pathway
+        with threads_for(len(plant)):
+            u, _ = path.plan_command(path.code(plant), path.code(goal), velocity.norm(dim=1, keepdim=True), prepared)
         return u
 
     # -------------------------------------------------------------------------- learning
@@ -341,7 +408,9 @@ class PDAController(nn.Module):
         """The firing of a movement from ``plant`` to ``moved`` (``(B, n)`` positions).
 
         The planning problem with "plant" at ``q`` and "goal" at ``q′``, through retina and
-        geometry layer (1997 paper §5.1); only the interneurons of gated nodes can fire.
+        geometry layer (1997 paper §5.1); only the interneurons of gated nodes can fire. With a
+        direct, dense planner it is worked out on the local nodes (:meth:`pda.local.LocalPathway.firing`),
+        otherwise by the full planner: the same firing to rounding.
 
         Returns:
             ``edges (B, S)`` local interneuron indices (``E`` pads) and their ``firing (B, S)``.
@@ -349,9 +418,13 @@ class PDAController(nn.Module):
         plant, moved = self._positions("position q", plant), self._positions("next position q′", moved)
         if plant.shape != moved.shape:
             raise ValueError(f"q and q′ batch sizes differ ({plant.shape[0]} and {moved.shape[0]})")
-        plan = self.planner(self.occupancy(plant), self.occupancy(moved))
-        gate, edges = plan.source, self.local(plant)  # source: the normalised occupancy (nothing blocked)
-        return edges, self.interneurons.from_potential(plan.potential, gate, edges)
+        with threads_for(len(plant)):
+            prepared = self.prepare()
+            if prepared is not None:
+                return self.pathway.firing(self.pathway.code(plant), self.pathway.code(moved), prepared)
+            plan = self.planner(self.occupancy(plant), self.occupancy(moved))
+            gate, edges = plan.source, self.local(plant)  # source: the normalised occupancy (nothing blocked)
+            return edges, self.interneurons.from_potential(plan.potential, gate, edges)
 
     @torch.no_grad()
     def learn(self, plant: Tensor, command: Tensor, moved: Tensor, rate: float | None = None) -> None:
@@ -360,8 +433,9 @@ class PDAController(nn.Module):
         See :meth:`pda.control.ControlLayer.learn` for the rule; ``rate=None`` is the running
         x-weighted mean (training), a number the constant-rate rule (learning while controlling).
         """
-        edges, firing = self.experience(plant, moved)
-        self.control.learn(firing, command, edges, rate)
+        with threads_for(len(plant)):
+            edges, firing = self.experience(plant, moved)
+            self.control.learn(firing, command, edges, rate)
 
     def forward(self, plant: Tensor, velocity: Tensor) -> Tensor:
         """Same as :meth:`direction_command`."""

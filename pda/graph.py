@@ -60,8 +60,10 @@ class LateralGraph(nn.Module):
             raise ValueError(f"connection indices must lie in [0, {k - 1}]")
         if bool((pairs[:, 0] == pairs[:, 1]).any()):
             raise ValueError("a connection joins a node to itself; self-loops are not allowed")
-        key = torch.minimum(pairs[:, 0], pairs[:, 1]) * k + torch.maximum(pairs[:, 0], pairs[:, 1])
-        if key.unique().numel() != key.numel():
+        key = np.sort(
+            (torch.minimum(pairs[:, 0], pairs[:, 1]) * k + torch.maximum(pairs[:, 0], pairs[:, 1])).cpu().numpy()
+        )
+        if bool((key[1:] == key[:-1]).any()):  # numpy's sort is several times faster than torch.unique here
             raise ValueError("a connection is listed twice; give each undirected connection once")
         if conductance is None:
             conductance = torch.ones(pairs.shape[0], dtype=positions.dtype)
@@ -90,13 +92,15 @@ class LateralGraph(nn.Module):
     @staticmethod
     def _out_edges(source: Tensor, k: int) -> Tensor:
         """``(K, D)`` the edges leaving each node (``D`` the largest out-degree), padded with ``E``."""
-        e = source.shape[0]
-        order = torch.argsort(source, stable=True)
-        degree = torch.bincount(source, minlength=k)
-        first = torch.cumsum(degree, 0) - degree
-        table = torch.full((k, max(1, int(degree.max()) if e else 1)), e, dtype=torch.long)
-        table[source[order], torch.arange(e) - first[source[order]]] = order
-        return table
+        tails = source.cpu().numpy()  # numpy's stable integer sort is several times faster than torch's
+        e = tails.shape[0]
+        order = np.argsort(tails, kind="stable")
+        degree = np.bincount(tails, minlength=k)
+        first = np.cumsum(degree) - degree
+        table = np.full((k, max(1, int(degree.max()) if e else 1)), e, dtype=np.int64)
+        sorted_tails = tails[order]
+        table[sorted_tails, np.arange(e) - first[sorted_tails]] = order
+        return torch.from_numpy(table).to(source.device)
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -133,31 +137,11 @@ class LateralGraph(nn.Module):
         mask = np.ones(shape, bool) if free is None else np.asarray(free, bool)
         if mask.shape != shape:
             raise ValueError(f"free mask has shape {mask.shape}, expected {shape}")
+        pairs = lattice_pairs(mask, diagonal, corner_cutting)
         steps = [(high - low) / s for s in shape]
-        index = -np.ones(shape, np.int64)
-        index[mask] = np.arange(int(mask.sum()))
-        if index.max() < 0:
-            raise ValueError("the free mask has no free cell")
         cells = np.argwhere(mask)
         positions = np.stack([low + (cells[:, i] + 0.5) * steps[i] for i in range(len(shape))], 1)
-        offsets = [o for o in itertools.product((-1, 0, 1), repeat=len(shape)) if o > (0,) * len(shape)]
-        if not diagonal:
-            offsets = [o for o in offsets if sum(map(abs, o)) == 1]
-        pairs = []
-        for off in offsets:
-            lo = [max(0, -o) for o in off]
-            hi = [s - max(0, o) for s, o in zip(shape, off)]
-            src = tuple(slice(a, b) for a, b in zip(lo, hi))
-            ok = mask[src].copy()
-            for sub in itertools.product(*[(0, o) if o else (0,) for o in off]):
-                if corner_cutting and sub != off:
-                    continue
-                ok &= mask[tuple(slice(a + s, b + s) for a, b, s in zip(lo, hi, sub))]
-            dst = tuple(slice(a + o, b + o) for a, b, o in zip(lo, hi, off))
-            pairs.append(np.stack([index[src][ok], index[dst][ok]], 1))
-        return cls(
-            torch.tensor(positions, dtype=dtype or torch.get_default_dtype()), torch.tensor(np.concatenate(pairs))
-        )
+        return cls(torch.tensor(positions, dtype=dtype or torch.get_default_dtype()), torch.from_numpy(pairs))
 
     @classmethod
     def image_grid(cls, size: int, low: float = -1.0, high: float = 1.0, diagonal: bool = True) -> LateralGraph:
@@ -312,3 +296,45 @@ class LateralGraph(nn.Module):
     def extra_repr(self) -> str:
         """The sizes shown in the module's ``repr``."""
         return f"nodes={self.num_nodes}, connections={self.num_edges // 2}, dim={self.dim}"
+
+
+def lattice_pairs(free: np.ndarray, diagonal: bool = True, corner_cutting: bool = True) -> np.ndarray:
+    """The connections of a lattice's free cells, without building a graph.
+
+    Node ``n`` is the ``n``-th free cell of ``free`` in row-major order (as in
+    :meth:`LateralGraph.lattice`).
+
+    Args:
+        free: ``(s_1, …, s_d)`` bool mask of the cells that become nodes.
+        diagonal: connect all ``3^d − 1`` neighbours, else only the ``2d`` axis neighbours.
+        corner_cutting: if False, a diagonal connection needs every cell of the unit box it
+            crosses to be free (the Moving AI convention).
+
+    Returns:
+        ``(U, 2)`` int64 node pairs, one row per undirected connection.
+
+    Raises:
+        ValueError: the mask has no free cell.
+    """
+    mask = np.asarray(free, bool)
+    shape = mask.shape
+    index = -np.ones(shape, np.int64)
+    index[mask] = np.arange(int(mask.sum()))
+    if index.max() < 0:
+        raise ValueError("the free mask has no free cell")
+    offsets = [o for o in itertools.product((-1, 0, 1), repeat=len(shape)) if o > (0,) * len(shape)]
+    if not diagonal:
+        offsets = [o for o in offsets if sum(map(abs, o)) == 1]
+    pairs = []
+    for off in offsets:
+        lo = [max(0, -o) for o in off]
+        hi = [s - max(0, o) for s, o in zip(shape, off)]
+        src = tuple(slice(a, b) for a, b in zip(lo, hi))
+        ok = mask[src].copy()
+        for sub in itertools.product(*[(0, o) if o else (0,) for o in off]):
+            if corner_cutting and sub != off:
+                continue
+            ok &= mask[tuple(slice(a + s, b + s) for a, b, s in zip(lo, hi, sub))]
+        dst = tuple(slice(a + o, b + o) for a, b, o in zip(lo, hi, off))
+        pairs.append(np.stack([index[src][ok], index[dst][ok]], 1))
+    return np.concatenate(pairs)

@@ -53,6 +53,7 @@ from pda import checks
 from pda.graph import LateralGraph
 from pda.solvers import CsrLayout, DenseInverse, Factorisation, Solution, SparseCholesky, Spreading
 from pda.status import Status
+from pda.threads import threads_for
 
 
 @dataclass
@@ -368,25 +369,34 @@ class DiffusionPlanner(nn.Module):
         """
         g = self.graph
         occupancy = self._occupancy(source, sink)
-        batch = self._batch(blocked, occupancy.source.shape[0], factorisation)
-        source, sink, reachable = occupancy.restricted(batch).normalised()
-        rhs = -sink if self.leak else source - sink
-        rhs = rhs * reachable[:, None] if not bool(reachable.all()) else rhs
-        if initial is not None:
-            initial = checks.as_batch("initial", initial, g.num_nodes).to(rhs.dtype).expand_as(rhs)
-        solution = batch.solve(rhs, initial)
-        status = _status(solution, reachable)
-        weight = batch.per_plan(torch.stack([f.weight for f in batch.factors]))  # (B, E) or (1, E)
-        return Plan(solution.potential, source, sink, batch.blocked, status, solution.iterations, g, weight, self.leak)
+        with threads_for(occupancy.source.shape[0]):
+            batch = self._batch(blocked, occupancy.source.shape[0], factorisation)
+            free = ~batch.per_plan(batch.masks)  # (B, K) or (1, K)
+            labels = None
+            if len(batch.factors) > 1 or not batch.factors[0].connected:
+                labels = batch.per_plan(torch.stack([f.labels for f in batch.factors])).expand_as(occupancy.source)
+            source, sink, reachable = occupancy.restricted(
+                (free, free), None if labels is None else (labels, labels)
+            ).normalised()
+            rhs = -sink if self.leak else source - sink
+            rhs = rhs * reachable[:, None] if not bool(reachable.all()) else rhs
+            if initial is not None:
+                initial = checks.as_batch("initial", initial, g.num_nodes).to(rhs.dtype).expand_as(rhs)
+            solution = batch.solve(rhs, initial)
+            status = _status(solution, reachable)
+            weight = batch.per_plan(torch.stack([f.weight for f in batch.factors]))  # (B, E) or (1, E)
+            return Plan(
+                solution.potential, source, sink, batch.blocked, status, solution.iterations, g, weight, self.leak
+            )
 
-    def _occupancy(self, source: Tensor, sink: Tensor) -> _Occupancy:
+    def _occupancy(self, source: Tensor, sink: Tensor) -> Occupancies:
         """Plant and goal occupancies ``(B, K)`` checked and in the graph's dtype, with their totals."""
         g = self.graph
         k, dtype = g.num_nodes, g.positions.dtype
         source, sink = checks.shaped("source", source, k).to(dtype), checks.shaped("sink", sink, k).to(dtype)
         if sink.shape[0] != source.shape[0]:
             raise ValueError(f"source and sink batch sizes differ ({source.shape[0]} and {sink.shape[0]})")
-        occupancy = _Occupancy(source, sink, source.sum(1), sink.sum(1))  # one pass each: checks and normalisation
+        occupancy = Occupancies.of(source, sink)  # one pass each: checks and normalisation
         for name, occ, total in (("source", source, occupancy.plant), ("sink", sink, occupancy.goal)):
             if not bool(torch.isfinite(total).all()):  # NaN and ±inf survive a sum
                 raise ValueError(f"{name} contains NaN or infinite values")
@@ -434,27 +444,35 @@ class DiffusionPlanner(nn.Module):
         return f"method={self.method}, backend={backend}"
 
 
-class _Occupancy(NamedTuple):
-    """Plant and goal occupancies ``(B, K)`` and their totals ``(B,)``."""
+class Occupancies(NamedTuple):
+    """Plant and goal occupancies ``(B, ·)`` and their totals ``(B,)``: on all ``K`` nodes, or
+    each on nodes of its own (the plant's and the goal's support, :mod:`pda.local`)."""
 
     source: Tensor
     sink: Tensor
     plant: Tensor
     goal: Tensor
 
-    def masked(self, keep: Tensor) -> _Occupancy:
-        """The occupancies on the nodes ``keep`` (``(B, K)`` or ``(1, K)`` bool) only."""
-        source, sink = self.source * keep, self.sink * keep
-        return _Occupancy(source, sink, source.sum(1), sink.sum(1))
+    @classmethod
+    def of(cls, source: Tensor, sink: Tensor) -> Occupancies:
+        """The occupancies ``source, sink`` with their totals."""
+        return cls(source, sink, source.sum(1), sink.sum(1))
 
-    def restricted(self, batch: _Batch) -> _Occupancy:
+    def masked(self, source: Tensor, sink: Tensor) -> Occupancies:
+        """The occupancies on the nodes kept by the bool masks ``source`` and ``sink`` only."""
+        return Occupancies.of(self.source * source, self.sink * sink)
+
+    def restricted(self, free: tuple[Tensor, Tensor] | None, labels: tuple[Tensor, Tensor] | None) -> Occupancies:
         """The occupancies on the free nodes of the plant's component (holding its most occupied free node).
+
+        Args:
+            free: bool masks of the free nodes among the plant's and the goal's nodes (None: none is blocked).
+            labels: the component labels of those nodes (None: the free nodes form one component).
 
         Raises:
             ValueError: a plant or goal occupies only blocked nodes.
         """
-        free = ~batch.per_plan(batch.masks)  # (B, K) or (1, K)
-        occupancy = self if bool(free.all()) else self.masked(free)
+        occupancy = self if free is None or all(bool(mask.all()) for mask in free) else self.masked(*free)
         for name, total in (("plant", occupancy.plant), ("goal", occupancy.goal)):
             empty = total <= 0
             if bool(empty.any()):
@@ -462,13 +480,13 @@ class _Occupancy(NamedTuple):
                     f"plan {int(empty.nonzero()[0])}: the {name} occupies only blocked nodes "
                     "(it lies inside an obstacle)"
                 )
-        if len(batch.factors) == 1 and batch.factors[0].connected:
+        if labels is None:
             return occupancy
-        labels = batch.per_plan(torch.stack([f.labels for f in batch.factors])).expand_as(occupancy.source)
-        return occupancy.masked(labels == labels.gather(1, occupancy.source.argmax(1, keepdim=True)))
+        plant = labels[0].gather(1, occupancy.source.argmax(1, keepdim=True))
+        return occupancy.masked(labels[0] == plant, labels[1] == plant)
 
     def normalised(self) -> tuple[Tensor, Tensor, Tensor]:
-        """Unit plant inflow and unit goal outflow ``(B, K)`` (zero when the goal is off the plant's
+        """Unit plant inflow and unit goal outflow ``(B, ·)`` (zero when the goal is off the plant's
         component), and whether each goal is reachable ``(B,)``."""
         reachable = self.goal > 0
         source = self.source * (1 / self.plant)[:, None]  # a product with the reciprocal is faster than a quotient

@@ -57,6 +57,9 @@ class Retina(nn.Module):
     spacing: float
     _axes: tuple[int, ...]
     _flipped: tuple[bool, ...]
+    _pixel_axes: Tensor
+    _strides: Tensor
+    _pixel_frame: tuple[list[float], list[float]]
 
     def __init__(
         self,
@@ -91,6 +94,14 @@ class Retina(nn.Module):
             offset = (index[j] + 0.5) * self.spacing
             coordinate[axis] = self.high - offset if flipped else self.low + offset
         self.register_buffer("centres", torch.stack(coordinate, -1).reshape(-1, dim))
+        # pixel axis j: index ⌊sign_j (x[axes_j] − origin_j) / h⌋ (derived, not saved)
+        self.register_buffer("_pixel_axes", torch.tensor(self._axes), persistent=False)
+        self.register_buffer("_strides", self.size ** torch.arange(dim - 1, -1, -1), persistent=False)
+        self._frames: dict[tuple, Tensor] = {}  # the frame below as a tensor, per dtype and device
+        self._pixel_frame = (
+            [self.high if flipped else self.low for flipped in self._flipped],
+            [-1.0 if flipped else 1.0 for flipped in self._flipped],
+        )
 
     @property
     def num_pixels(self) -> int:
@@ -99,19 +110,20 @@ class Retina(nn.Module):
 
     def _index(self, positions: Tensor) -> Tensor:
         """``(B, n)`` multi-index (pixel axes, C order) of the pixel nearest to each of ``positions (B, n)``."""
-        columns = []
-        for axis, flipped in zip(self._axes, self._flipped):
-            x = positions[:, axis]
-            columns.append((((self.high - x) if flipped else (x - self.low)) / self.spacing).floor().long())
-        return torch.stack(columns, 1).clamp(0, self.size - 1)
+        # (x − low) / h, or (high − x) / h = −(x − high) / h on a flipped axis: the same rounding either way
+        key = (positions.dtype, positions.device)
+        if key not in self._frames:
+            self._frames[key] = torch.tensor(self._pixel_frame, dtype=positions.dtype, device=positions.device)
+        origin, sign = self._frames[key]
+        x = (positions.index_select(1, self._pixel_axes) - origin) * sign
+        return (x / self.spacing).floor().long().clamp(0, self.size - 1)
 
     def nearest(self, positions: Tensor) -> Tensor:
         """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)``."""
         return self._flat(self._index(positions))
 
     def _flat(self, index: Tensor) -> Tensor:
-        strides = self.size ** torch.arange(self.dim - 1, -1, -1, device=index.device)
-        return (index * strides).sum(-1)
+        return (index * self._strides).sum(-1)
 
     def code(self, positions: Tensor) -> tuple[Tensor, Tensor]:
         """The ``3ⁿ``-pixel code of point objects at ``positions (B, n)``.

@@ -11,8 +11,9 @@ and goal. It holds one of three solvers:
 
 * :class:`DenseInverse`: the dense inverse of the grounded system ``A = L_free + Σ_g e_g e_gᵀ``
   (``A = L_free + κ I`` with a leak); a batch is one matrix product ``φ = s A⁻¹``.
-* :class:`SparseCholesky`: a sparse Cholesky factor of the same ``A`` (cholespy, float64); a
-  batch is one pair of triangular solves.
+* :class:`SparseCholesky`: a sparse Cholesky factor of the same ``A`` (float64): on the CPU
+  CHOLMOD's supernodal factor (BLAS-blocked; cvxopt's wheels bundle CHOLMOD), on CUDA (or where
+  cvxopt is missing) cholespy's simplicial one; a batch is one pair of triangular solves.
 * :class:`Spreading`: the papers' iterative activity spreading, damped Jacobi sweeps
   ``φ ← φ + ω D⁻¹ (s − L φ)`` (Chebyshev-accelerated with a leak), warm-started from a previous map.
 """
@@ -28,6 +29,11 @@ import scipy.sparse as sp
 import torch
 from cholespy import CholeskySolverD, MatrixType
 from torch import Tensor
+
+try:  # CHOLMOD with BLAS, supernodal: several times faster to factorise than cholespy's simplicial CHOLMOD
+    from cvxopt import cholmod, spmatrix
+except ImportError:  # no cvxopt wheel for this platform (see pyproject.toml): cholespy factorises on the CPU too
+    cholmod = spmatrix = None
 
 from pda.graph import LateralGraph
 
@@ -102,15 +108,68 @@ class DenseInverse:
         return Solution.exact(rhs @ self.inverse)  # A⁻¹ is symmetric
 
 
+class _Supernodal:
+    """CHOLMOD's supernodal factor ``P A Pᵀ = R Rᵀ`` of ``a (K, K)`` (CPU, through cvxopt)."""
+
+    #: right-hand sides per call: CHOLMOD solves four columns at a time, and the sparse result stays small
+    COLUMNS = 4
+
+    def __init__(self, a: sp.spmatrix):
+        lower = sp.tril(a, format="coo")
+        matrix = spmatrix(lower.data, lower.row.astype(np.int64), lower.col.astype(np.int64), a.shape)
+        del lower  # CHOLMOD's analysis copies the matrix again: keep one copy at the peak
+        self.factor = cholmod.symbolic(matrix, uplo="L")
+        cholmod.numeric(matrix, self.factor)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``(B, K)`` solutions of the float64 right-hand sides ``rhs (B, K)``."""
+        b, k = rhs.shape
+        out = np.zeros((b, k))
+        for lo in range(0, b, self.COLUMNS):
+            rows, cols = np.nonzero(rhs[lo : lo + self.COLUMNS])
+            if not len(rows):
+                continue
+            width = min(b - lo, self.COLUMNS)
+            chunk = spmatrix(rhs[lo + rows, cols], cols.astype(np.int64), rows.astype(np.int64), (k, width))
+            solved = cholmod.spsolve(self.factor, chunk)
+            if len(solved) == width * k:  # no zero in the result: its values are the dense columns
+                out[lo : lo + width] = np.asarray(solved.V).reshape(width, k)
+                continue
+            starts, nodes, values = (np.asarray(m).ravel() for m in solved.CCS)
+            for j in range(width):
+                out[lo + j, nodes[starts[j] : starts[j + 1]]] = values[starts[j] : starts[j + 1]]
+        return out
+
+
+class _Simplicial:
+    """cholespy's simplicial factor of ``a (K, K)``, on the device of ``like`` (CPU or CUDA)."""
+
+    def __init__(self, a: sp.spmatrix, like: Tensor):
+        coo = a.tocoo()
+        ij = [torch.as_tensor(v.astype(np.int64), device=like.device) for v in (coo.row, coo.col)]
+        values = torch.as_tensor(coo.data, dtype=torch.float64, device=like.device)
+        self.factor = CholeskySolverD(a.shape[0], *ij, values, MatrixType.COO)
+
+    def solve(self, rhs: Tensor) -> Tensor:
+        """``(B, K)`` solutions of the float64 right-hand sides ``rhs (B, K)``, on their device."""
+        columns = rhs.T.contiguous()  # (K, B)
+        solved = torch.zeros_like(columns)
+        self.factor.solve(columns, solved)
+        return solved.T
+
+
 @dataclass(eq=False)
 class SparseCholesky:
-    """The direct solver with a sparse Cholesky factor ``A = R Rᵀ`` of the grounded system (float64).
+    """The direct solver with a sparse Cholesky factor ``P A Pᵀ = R Rᵀ`` of the grounded system (float64).
+
+    On the CPU the factor is CHOLMOD's supernodal one (cvxopt), else cholespy's simplicial one
+    (CUDA, or a platform without cvxopt): the same solutions to rounding.
 
     Attributes:
-        cholesky: the cholespy factor (on the graph's device).
+        factor: the prepared factor, on the graph's device.
     """
 
-    cholesky: CholeskySolverD
+    factor: _Supernodal | _Simplicial
 
     @classmethod
     def factorise(cls, a: sp.spmatrix, like: Tensor) -> SparseCholesky:
@@ -120,10 +179,8 @@ class SparseCholesky:
             a: the symmetric positive definite grounded system (scipy sparse).
             like: a tensor of the graph: the factor lives on its device.
         """
-        coo = a.tocoo()
-        ij = [torch.as_tensor(v.astype(np.int64), device=like.device) for v in (coo.row, coo.col)]
-        values = torch.as_tensor(coo.data, dtype=torch.float64, device=like.device)
-        return cls(CholeskySolverD(a.shape[0], *ij, values, MatrixType.COO))
+        supernodal = like.device.type == "cpu" and cholmod is not None
+        return cls(_Supernodal(a) if supernodal else _Simplicial(a, like))
 
     def solve(self, rhs: Tensor, initial: Tensor | None = None) -> Solution:
         """``φ (B, K)`` by two triangular solves per row of ``rhs (B, K)``, in float64.
@@ -132,10 +189,12 @@ class SparseCholesky:
             rhs: ``(B, K)`` right-hand sides.
             initial: ignored (an exact solve needs no start).
         """
-        columns = rhs.detach().T.to(torch.float64).contiguous()  # (K, B)
-        solved = torch.zeros_like(columns)
-        self.cholesky.solve(columns, solved)
-        return Solution.exact(solved.T.to(rhs.dtype))
+        s = rhs.detach().to(torch.float64)
+        if isinstance(self.factor, _Supernodal):
+            solved = torch.from_numpy(self.factor.solve(s.numpy()))
+        else:
+            solved = self.factor.solve(s)
+        return Solution.exact(solved.to(rhs.dtype))
 
 
 class CsrLayout(NamedTuple):

@@ -74,8 +74,9 @@ def babble(
         drawn += n
         if walkers is not None:  # walkers that would leave start afresh somewhere else
             walkers[:n] = torch.where(inside[:, None], moved, positions(n))
-        if not bool(inside.all()):
-            q, u, moved = q[inside], u[inside], moved[inside]
+        if not bool(inside.all()):  # an index, not a mask: boolean indexing waits for every thread
+            keep = inside.nonzero().squeeze(1)
+            q, u, moved = (x.index_select(0, keep) for x in (q, u, moved))
         if len(q):
             done += len(q)
             yield q, u, moved

@@ -16,7 +16,8 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from pda import Status
+from pda import Status, checks
+from pda.threads import threads_for
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
 from sensorimotor.sds import SDS, SDSState
@@ -204,6 +205,28 @@ def simulate(
     if integrator not in (None, "rk4", "euler"):
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4', 'euler' or None (the plant's own)")
     q = _initial_state(plant, task, q0)
+    with threads_for(q.shape[0]):  # one thread for a small batch (pda.threads)
+        return _run(
+            plant,
+            controller,
+            task,
+            q,
+            duration=duration,
+            period=period,
+            substeps=substeps,
+            sensor_noise=sensor_noise,
+            seed=seed,
+            progress=progress,
+            desc=desc,
+            integrator=integrator,
+        )
+
+
+def _run(
+    plant: Plant, controller: SDS, task: Task | Schedule, q: Tensor, *, duration: float, period: float,
+    substeps: int, sensor_noise: float, seed: int, progress: bool, desc: str, integrator: str | None,
+) -> Run:  # fmt: skip
+    """:func:`simulate` from the checked initial states ``q (B, n)``."""
     low, high = plant.low.to(q), plant.high.to(q)
     generator = torch.Generator(device=q.device).manual_seed(seed)
     steps, dt = math.ceil(duration / period - 1e-9), period / substeps
@@ -218,19 +241,22 @@ def simulate(
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
         t = k * period
         active = task.at(t)
-        status[(status == _RUNNING) & active.reached(q)] = _REACHED
+        status = torch.where((status == _RUNNING) & active.reached(q), _REACHED, status)
         running = status == _RUNNING
         if bool(running.any()):
-            noise = torch.randn(q.shape, generator=generator, device=q.device, dtype=q.dtype)
-            sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
+            sensed = q
+            if sensor_noise:
+                noise = torch.randn(q.shape, generator=generator, device=q.device, dtype=q.dtype)
+                sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
             accept = running & ~active.collides(sensed, low, high)
             reading = torch.where(accept[:, None], sensed, reading)
             out = controller(reading, period, active, state)
             state = out.state
-            status[running & (out.status == Status.UNREACHABLE.code)] = _UNREACHABLE
-            status[running & (out.status == Status.NOT_CONVERGED.code)] = _NOT_CONVERGED
+            # the planner's UNREACHABLE or NOT_CONVERGED end a plant; the others go on, or run out of time
+            failed = running & ((out.status == _UNREACHABLE) | (out.status == _NOT_CONVERGED))
+            status = torch.where(failed, out.status, status)
             if k == steps:
-                status[status == _RUNNING] = _OUT_OF_TIME
+                status = torch.where(status == _RUNNING, _OUT_OF_TIME, status)
             w = torch.where(running[:, None], out.w, w)  # updated at a plant's last sample too
             plan_status = torch.where(running, out.status, plan_status)
             running = status == _RUNNING
@@ -239,12 +265,13 @@ def simulate(
             u = torch.zeros_like(u)
         ended = (status != _RUNNING) & (length == 0)
         end = torch.where(ended & end.isnan(), t, end)  # ended at this control instant
-        length[ended] = k + 1
+        length = torch.where(ended, k + 1, length)
         rows.append((q, u, w, plan_status))
         if not bool(running.any()):
             break
-        for s in range(substeps):
-            q, running, end = _substep(plant, active, q, u, running, status, end, t=t, s=s, dt=dt, method=integrator)
+        q, running, status, end = _period(
+            plant, active, q, u, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator
+        )
     q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
     return Run(
         t=torch.arange(len(rows), dtype=q.dtype, device=q.device) * period,
@@ -265,6 +292,7 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
     """A copy of ``q0 (B, n)``, refused outside the state space or inside an obstacle; the goals are
     checked too."""
     q = plant.check_state("initial state q0", q0).clone()
+    plant.dynamics(0.0, q, q.new_zeros(q.shape[0], plant.control_dim))  # its parameters against the batch, once
     for _, phase in task.phases:
         if isinstance(phase, Reach):
             plant.check_state("goal", phase.goal_state(q)[None])
@@ -275,23 +303,47 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
     return q
 
 
-def _substep(
+def _period(
     plant: Plant, task: Task, q: Tensor, u: Tensor, running: Tensor, status: Tensor, end: Tensor, *,
-    t: float, s: int, dt: float, method: str | None,
-) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
-    """Integration step ``s`` of the control period from ``t`` for the running plants at ``q (B, n)``.
+    t: float, dt: float, substeps: int, method: str | None,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:  # fmt: skip
+    """The control period from ``t``: ``substeps`` integration steps of the running plants at ``q (B, n)``.
 
     A plant whose path reaches the goal stops where it does, at the time it does; one that leaves
-    the state space or hits an obstacle ends there. Sets their ``status (B,)`` and returns the new
-    states, which plants still run, and the end times ``(B,)``.
+    the state space or hits an obstacle ends there (the first of these events in the period counts;
+    the steps after it are not used). Returns the new states, which plants still run, their
+    statuses ``(B,)`` and end times ``(B,)``.
     """
-    moved = torch.where(running[:, None], plant.step(t + s * dt, q, u, dt, method=method), q)
-    arrival = task.arrival(q, moved)
-    reached = running & (arrival <= 1)
-    q = torch.where(reached[:, None], q + arrival.clamp(max=1)[:, None] * (moved - q), moved)
-    left = running & ~reached & ~plant.contains(q)
-    hit = running & ~reached & ~left & task.collides(q, plant.low, plant.high)
-    status[reached], status[left], status[hit] = _REACHED, _LEFT, _COLLISION
-    end = torch.where(reached, t + (s + arrival.clamp(max=1)) * dt, end)
-    end = torch.where(left | hit, t + (s + 1) * dt, end)
-    return q, running & ~(reached | left | hit), end
+    checks.as_batch("the controller's controls u", u, plant.control_dim)  # once: the substeps need not again
+    states = [q]
+    for s in range(substeps):
+        moved = plant.advance(t + s * dt, states[-1], u, dt, method=method)
+        states.append(torch.where(running[:, None], moved, states[-1]))
+    path = torch.stack(states)  # (substeps + 1, B, n)
+    b, n = q.shape
+    before, after = path[:-1].reshape(-1, n), path[1:].reshape(-1, n)  # every step's segment, (substeps · B, n)
+    arrival = task.arrival(before, after).reshape(substeps, b)
+    reached = arrival <= 1
+    left = ~reached & ~plant.contains(after).reshape(substeps, b)
+    hit = ~reached & ~left & task.collides(after, plant.low, plant.high).reshape(substeps, b)
+    event = (reached | left | hit) & running
+    if not bool(event.any()):
+        return path[-1], running, status, end
+    ended = event.any(0)
+    steps = torch.arange(substeps, device=q.device)[:, None]
+    first = torch.where(event, steps, substeps).amin(0).clamp_max(substeps - 1)  # the step of each plant's event
+    at = first[None, :]
+    reached, left, hit = (x.gather(0, at)[0] & ended for x in (reached, left, hit))
+    fraction = arrival.gather(0, at)[0].clamp(max=1)
+    start, stop = (
+        path.gather(0, at[:, :, None].expand(1, b, n))[0],
+        path.gather(0, at[:, :, None].expand(1, b, n) + 1)[0],
+    )
+    q = torch.where(
+        ended[:, None], torch.where(reached[:, None], start + fraction[:, None] * (stop - start), stop), path[-1]
+    )
+    status = torch.where(reached, _REACHED, torch.where(left, _LEFT, torch.where(hit, _COLLISION, status)))
+    first = first.to(end.dtype)
+    end = torch.where(reached, t + (first + fraction) * dt, end)
+    end = torch.where(left | hit, t + (first + 1) * dt, end)
+    return q, running & ~ended, status, end

@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from pda import PDAController, Status
+from pda.local import Prepared
 from sensorimotor.plants import Plant, SupportsSimplifiedInverse
 from sensorimotor.tasks import Reach, Task
 
@@ -103,11 +104,16 @@ class PlanMemory:
         potential: ``(B, K)`` the last activity map, to warm-start ``"spreading"`` (None: none yet).
         plans: planned commands so far (one per plant and step).
         sweeps: the spreading sweeps they took.
+        task: the task the plans are for.
+        prepared: its goal and obstacles prepared for the local pathway (:meth:`pda.PDAController.prepare`;
+            None where the planner is iterative or sparse).
     """
 
     potential: Tensor | None = None
     plans: int = 0
     sweeps: int = 0
+    task: Task | None = None
+    prepared: Prepared | None = None
 
     def after(self, potential: Tensor, iterations: Tensor) -> Self:
         """The memory after a plan with ``potential (B, K)`` that took ``iterations (B,)`` sweeps."""
@@ -136,6 +142,12 @@ class PDAModel:
         """The planner's command towards the task's goal (or the preset field), ``(B, m)``."""
         if not isinstance(task, Reach) or not self.plan:
             return self.net.direction_command(q, task.velocity(q)).to(q.dtype), _ok(q), memory
+        if memory.task is not task:  # a new task (or the first): its goal and obstacles, prepared once
+            memory = replace(memory, task=task, prepared=self.net.prepare(task.goal, task.obstacles, task.clearance))
+        if memory.prepared is not None:  # the local pathway
+            speed = torch.full((len(q), 1), task.speed, dtype=q.dtype, device=q.device)
+            u, status = self.net.steer(q, speed, memory.prepared)
+            return u.to(q.dtype), status, replace(memory, plans=memory.plans + len(q))
         goal = task.goal.to(q).expand_as(q)
         obstacles = None if task.obstacles is None else task.obstacles.to(q.device)
         u, plan = self.net.plan_command(q, goal, task.speed, obstacles, memory.potential, task.clearance)

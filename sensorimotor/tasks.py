@@ -237,7 +237,10 @@ class Reach(Task):
             return never
         # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
         d, step = before - self.goal_state(before), after - before
-        a, b, c = (step * step).sum(1), 2 * (d * step).sum(1), (d * d).sum(1) - self.tolerance**2
+        a, dd = (step * step).sum(1), (d * d).sum(1)
+        if not bool((dd <= (self.tolerance + a.sqrt()) ** 2).any()):  # |d| − |δ| > tol: no segment comes near
+            return never
+        b, c = 2 * (d * step).sum(1), dd - self.tolerance**2
         disc = b * b - 4 * a * c
         root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
         s = torch.where(c <= 0, 0.0, root)

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from pda import PDAController, default_dtype
 from pda.control import ControlLayer
+from pda.threads import threads_for
 from sensorimotor.babbling import Babbling, babble
 from sensorimotor.plants import Plant
 
@@ -99,12 +100,15 @@ def calibrate(net: PDAController, plant: Plant, generator: torch.Generator, how:
     dtype = net.retina.centres.dtype
     inner = net.retina.high - BORDER * net.retina.spacing
     phi_parts, u_parts = [], []
-    for q, u, moved in babble(plant, samples, generator, 8192, how, dtype):
-        keep = (q.abs().amax(1) <= inner) & (moved.abs().amax(1) <= inner)
-        if not bool(keep.any()):
-            continue
-        phi_parts.append(net.direction_command(q[keep], (moved[keep] - q[keep]) / how.duration))
-        u_parts.append(u[keep])
+    with threads_for(min(8192, samples)):
+        for q, u, moved in babble(plant, samples, generator, 8192, how, dtype):
+            # an index, not a mask: boolean indexing waits for every thread
+            keep = ((q.abs().amax(1) <= inner) & (moved.abs().amax(1) <= inner)).nonzero().squeeze(1)
+            if not len(keep):
+                continue
+            q, u, moved = (x.index_select(0, keep) for x in (q, u, moved))
+            phi_parts.append(net.direction_command(q, (moved - q) / how.duration))
+            u_parts.append(u)
     if not phi_parts:
         raise ValueError("no babbling sample fell in the interior: the gain cannot be fitted")
     phi, u_all = torch.cat(phi_parts).double(), torch.cat(u_parts).double()
@@ -156,19 +160,20 @@ def train(
             f"the network controls {net.control.commands.shape[1]} inputs of a 2-D plant; this plant has "
             f"{plant.control_dim} controls and {plant.state_dim} states"
         )
-    ideal, border = ideal_commands(net, plant), border_mask(net)
+    ideal, interior = ideal_commands(net, plant), (~border_mask(net)).nonzero().squeeze(1)
     dtype = net.retina.centres.dtype
     curve, seen, t0 = [], 0, time.perf_counter()
     bar = tqdm(total=samples, unit="sample", unit_scale=True, desc="babbling", disable=not progress)
-    for q, u, moved in babble(plant, samples, generator, batch, how, dtype):
-        net.learn(q, u, moved)
-        seen += len(q)
-        cos = float(cosines(net.control.commands, ideal)[~border].mean())
-        curve.append((seen, cos))
-        bar.set_postfix(cos=f"{cos:.4f}")
-        bar.update(len(q))
-        if on_batch is not None:
-            on_batch(seen)
+    with threads_for(min(batch, samples)):  # babbling and learning a batch: one thread for small work
+        for q, u, moved in babble(plant, samples, generator, batch, how, dtype):
+            net.learn(q, u, moved)
+            seen += len(q)
+            cos = float(cosines(net.control.commands, ideal).index_select(0, interior).mean())
+            curve.append((seen, cos))
+            bar.set_postfix(cos=f"{cos:.4f}")
+            bar.update(len(q))
+            if on_batch is not None:
+                on_batch(seen)
     bar.close()
     seconds = time.perf_counter() - t0
     return TrainStats(seen, seconds, seen / seconds, curve)

@@ -1,9 +1,12 @@
+import importlib
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from sensorimotor.cli import main
+from sensorimotor.cli import COMMANDS, main
 
 
 def test_demo_plans_around_the_obstacles_and_reaches_the_goal(tmp_path, capsys):
@@ -41,6 +44,43 @@ def test_unknown_command_and_help(capsys):
     assert "unknown command 'fly'" in capsys.readouterr().err
     assert main(["--help"]) == 0
     assert "demo" in capsys.readouterr().out
+
+
+#: what ``pda --help`` must not load: the numerical stack and the library
+HEAVY = ("torch", "numpy", "scipy", "matplotlib", "cv2", "pda")
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "loaded"),
+    [
+        (["--help"], 0, {"sensorimotor", "sensorimotor.cli"}),
+        ([], 2, {"sensorimotor", "sensorimotor.cli"}),
+        (["--version"], 0, {"sensorimotor", "sensorimotor.cli"}),
+        (["fly"], 2, {"sensorimotor", "sensorimotor.cli"}),
+        (["navigate", "--help"], 0, None),
+    ],
+    ids=["help", "no-args", "version", "unknown", "navigate-help"],
+)
+def test_help_and_version_load_neither_torch_nor_the_commands(args, code, loaded):
+    """A fresh interpreter: the modules a test session has loaded already would hide an import."""
+    child = (
+        "import json, sys; from sensorimotor.cli import main; code = main(sys.argv[1:]); "
+        "print(json.dumps(sorted(sys.modules)), file=sys.stderr); sys.exit(code)"
+    )
+    proc = subprocess.run([sys.executable, "-c", child, *args], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == code, proc.stderr
+    modules = json.loads(proc.stderr.strip().splitlines()[-1])
+    assert not [m for m in modules if m.split(".")[0] in HEAVY]
+    if loaded is not None:  # no command's module either
+        assert {m for m in modules if m.split(".")[0] == "sensorimotor"} == loaded
+
+
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_each_commands_summary_is_the_first_line_of_its_modules_docstring(name):
+    path, summary = COMMANDS[name]
+    module = importlib.import_module(path)
+    assert (module.__doc__ or "").strip().partition("\n")[0] == summary
+    assert callable(module.main)
 
 
 def test_commands_leave_matplotlibs_backend_and_pyplot_alone(tmp_path):

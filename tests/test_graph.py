@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from pda import LateralGraph
+from pda.graph import lattice_pairs
 
 
 def edge_set(graph: LateralGraph) -> set[tuple[int, int]]:
@@ -87,3 +88,23 @@ def test_out_edges_follow_the_edges_after_load_state_dict():
     for node in range(a.num_nodes):
         listed = sorted(e for e in a.out_edges[node].tolist() if e < a.num_edges)
         assert listed == sorted(torch.nonzero(a.source == node).flatten().tolist())
+
+
+def test_out_edges_of_a_random_graph_match_a_plain_loop():
+    rng = np.random.default_rng(5)
+    k = 30
+    pairs = np.array([(a, b) for a, b in itertools.combinations(range(k), 2) if rng.random() < 0.15])
+    g = LateralGraph(torch.zeros(k, 2), torch.as_tensor(pairs))
+    for node in range(k):
+        listed = [e for e in g.out_edges[node].tolist() if e < g.num_edges]
+        assert listed == [e for e, (a, _) in enumerate(g.edges.tolist()) if a == node]  # in edge order
+
+
+def test_lattice_pairs_match_brute_force():
+    free = np.random.default_rng(3).random((6, 7)) < 0.7
+    pairs = lattice_pairs(free, corner_cutting=False).tolist()
+    assert len(pairs) == len({frozenset(p) for p in pairs})  # each connection once
+    both_ways = {tuple(p) for p in pairs} | {(b, a) for a, b in pairs}
+    assert both_ways == brute_force_lattice(free.shape, free, True, False)
+    with pytest.raises(ValueError, match="no free cell"):
+        lattice_pairs(np.zeros((3, 3), bool))

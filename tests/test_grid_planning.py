@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -10,10 +12,11 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pda import DiffusionPlanner, LateralGraph, Status
+from pda import DiffusionPlanner, LateralGraph, Status, solvers
+from pda.solvers import SparseCholesky, _Simplicial, _Supernodal
 from sensorimotor.maps.files import read_map, read_scen
 from sensorimotor.maps.grid import GridMap, check_path, octile_length
-from sensorimotor.maps.planning import GridPlanner, summarise
+from sensorimotor.maps.planning import BATCH, BATCH_BYTES, BYTES_PER_CELL_AND_PLAN, GridPlanner, batch_size, summarise
 from sensorimotor.maps.procedural import make_map, random_free_pair
 from tests.conftest import random_obstacle_grid
 from tests.test_maps import MOVINGAI, _real_maps, _scen_for
@@ -43,6 +46,31 @@ def test_leaky_map_solves_the_screened_poisson_problem(seed, method):
     expected = spla.spsolve(lap.tocsc(), rhs)
     np.testing.assert_allclose(plan.potential[0].numpy(), expected, rtol=1e-9, atol=1e-12)
     assert plan.residual.item() < 1e-10
+
+
+@pytest.mark.parametrize("leak", [0.0, 0.7])
+def test_both_sparse_factors_solve_like_spsolve(leak):
+    """CHOLMOD's supernodal factor (cvxopt, the CPU's) and cholespy's simplicial one (CUDA's, and the
+    CPU's without cvxopt): batches with zero, one-hot and dense rows, against scipy's spsolve."""
+    rng = np.random.default_rng(7)
+    graph, blocked = random_obstacle_grid(rng, 30, 0.2)
+    a = graph.grounded_laplacian(blocked, leak)[0]
+    k = a.shape[0]
+    rhs = torch.zeros(9, k, dtype=torch.float64)
+    rhs[torch.arange(1, 9), torch.as_tensor(rng.choice(k, 8))] = -1.0
+    rhs[8] = torch.as_tensor(rng.normal(size=k))
+    expected = np.stack([spla.spsolve(a, r) for r in rhs.numpy()])
+    for factor in (_Supernodal(a), _Simplicial(a, graph.positions)):
+        phi = SparseCholesky(factor).solve(rhs).potential.numpy()
+        np.testing.assert_allclose(phi, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+def test_without_cvxopt_the_cpu_factor_is_cholespys(monkeypatch):
+    graph = LateralGraph.image_grid(8)
+    a = graph.grounded_laplacian(leak=1.0)[0]
+    assert isinstance(SparseCholesky.factorise(a, graph.positions).factor, _Supernodal)
+    monkeypatch.setattr(solvers, "cholmod", None)  # as where no cvxopt wheel installs
+    assert isinstance(SparseCholesky.factorise(a, graph.positions).factor, _Simplicial)
 
 
 @settings(max_examples=30, deadline=None)
@@ -167,18 +195,83 @@ def test_an_unreachable_goal_is_a_status_and_a_one_cell_path():
     assert p.status == "unreachable" and p.path.tolist() == [[0, 0]]
 
 
-def test_a_leaky_map_that_would_underflow_is_solved_with_a_smaller_leak():
-    """A serpentine corridor some 900 cells long: |φ| at the start falls below 1e-250 with κ = 1."""
-    free = np.zeros((41, 42), bool)
+def serpentine(rows: int, width: int = 42) -> GridMap:
+    """A one-cell corridor winding through ``rows`` (odd) rows of ``width`` cells, from (0, 0)."""
+    free = np.zeros((rows, width), bool)
     free[0::2, :] = True
     free[1::4, -1] = True
     free[3::4, 0] = True
     free[1::4, :-1] = free[3::4, 1:] = False
-    grid = GridMap(free)
-    start, goal = (0, 0), (41, 40) if free[40, 41] else (0, 40)
-    plan = GridPlanner(grid, leak=1.0).solve([start], [goal])
+    return GridMap(free)
+
+
+@pytest.mark.parametrize("rows", [41, 161])
+def test_a_start_far_beyond_the_leaky_maps_range_descends_chained_maps(rows):
+    """Serpentine corridors of some 900 and 3,500 cells: the only path, so the descent must find it.
+
+    Along a corridor the leaky map (κ = 1) falls by ``r = (3 − √5) / 2`` per cell (``(2 + κ) φ_i =
+    φ_{i−1} + φ_{i+1}``): the unscaled map underflows past about 600 cells, the scaled map's range
+    ``log(2^S / trusted)`` ends near 1,330, so the longer corridor needs a chain of three maps.
+    """
+    grid = serpentine(rows)
+    start, goal = (0, 0), (41, rows - 1) if grid.free[rows - 1, 41] else (0, rows - 1)
+    corridor = grid.distances(goal)[0, 0]
+    planner = GridPlanner(grid, leak=1.0)
+    plan = planner.solve([start], [goal])  # the unscaled map underflows at the start
     assert plan.potential[0, grid.index[0, 0]].abs() < 1e-250
-    [p] = GridPlanner(grid, leak=1.0).plan([start], [goal])
-    assert p.status == "reached goal" and p.leak < 1.0
+    cells_in_range = (math.log(planner.scale) - math.log(planner.trusted)) / -math.log((3 - 5**0.5) / 2)
+    [p] = planner.plan([start], [goal])
+    assert p.status == "reached goal" and p.leak == 1.0 and p.maps == math.ceil(corridor / cells_in_range)
     check_path(grid, p.path)
-    assert p.length == pytest.approx(grid.distances(goal)[0, 0])
+    assert p.length == pytest.approx(corridor)
+
+
+@pytest.mark.parametrize("leak", [1e2, 1e4])
+def test_chained_maps_on_an_open_strip_follow_near_shortest_paths(leak):
+    """A 400-cell strip with a strong leak (the map falls by a factor of about κ per cell): starts beyond one
+    map's range, paths within 1 % of Dijkstra's shortest octile path."""
+    grid = GridMap(np.ones((12, 400), bool))
+    starts = [(0, y) for y in range(0, 12, 3)] + [(5, 5)]
+    goals = [(399, 11 - y) for y in range(0, 12, 3)] + [(390, 2)]
+    for p in GridPlanner(grid, leak=leak).plan(starts, goals):
+        assert p.status == "reached goal" and p.maps >= 2
+        check_path(grid, p.path)
+        shortest = grid.distances(p.goal)[p.start[1], p.start[0]]
+        assert shortest - 1e-9 <= p.length <= 1.01 * shortest
+
+
+@pytest.mark.parametrize("leak", [0.0, 1.0])
+def test_paths_in_range_are_the_descents_of_the_planners_own_maps(leak):
+    """The scaled right-hand side is exact, and batching changes nothing: every path is the descent
+    of :class:`DiffusionPlanner`'s unscaled map, whatever the batch size."""
+    path = MOVINGAI / "LayeredMAPF/room-32-32-4.map"
+    if not path.exists():
+        pytest.skip(f"{path} is not in this checkout")
+    grid = read_map(path)
+    scenarios = read_scen(_scen_for(path), grid, path)[:40]
+    starts, goals = [s.start for s in scenarios], [s.goal for s in scenarios]
+    planner = GridPlanner(grid, leak=leak)
+    plan = planner.solve(starts, goals)
+    walks = plan.descend(plan.source.argmax(1))
+    for batch in (None, 7):
+        paths = planner.plan(starts, goals, batch=batch)
+        for p, walk in zip(paths, walks):
+            assert p.maps == 1 and p.path.tolist() == grid.cells(walk[walk >= 0].numpy()).tolist()
+
+
+def test_batches_stay_within_their_memory_budget():
+    cells = 1024 * 1024
+    assert (
+        batch_size(cells) * BYTES_PER_CELL_AND_PLAN * cells
+        <= BATCH_BYTES
+        < (batch_size(cells) + 1) * BYTES_PER_CELL_AND_PLAN * cells
+    )
+    assert batch_size(100) == BATCH and batch_size(10**9) == 1
+
+
+def test_bad_cells_are_refused_naming_the_cell():
+    planner = GridPlanner(GridMap(np.ones((4, 5), bool)))
+    with pytest.raises(ValueError, match="goal .5, 0. lies outside"):
+        planner.plan([(0, 0), (1, 1)], [(1, 1), (5, 0)])
+    with pytest.raises(ValueError, match="2 starts but 1 goals"):
+        planner.plan([(0, 0), (1, 1)], [(1, 1)])

@@ -177,3 +177,52 @@ def test_closed_loop_runs_on_cuda(net):
     cpu = simulate(PointPlant(Additive([0.0, 0.3])), SDS(PDAModel(net), 3.0), task, q0.double().cpu(), duration=1.0)
     assert run.q.device.type == "cuda"
     torch.testing.assert_close(run.q.cpu(), cpu.q, rtol=0, atol=1e-9)
+
+
+def test_nan_controls_are_refused_once_per_period_with_a_clear_error():
+    class Broken(AnalyticModel):
+        def planned(self, q, task, memory=None):
+            u, status, memory = super().planned(q, task, memory)
+            return u * float("nan"), status, memory
+
+    plant = PointPlant()
+    with pytest.raises(ValueError, match="controller's controls u contains NaN"):
+        simulate(plant, SDS(Broken(plant), 0.0), Task.track([1.0, 0.0]), torch.zeros(2, 2), duration=0.1)
+
+
+def test_a_plant_ends_at_the_substep_it_leaves_the_space_timed_in_its_own_dtype():
+    plant = PointPlant()
+    q0 = torch.tensor([[0.955, 0.0]], dtype=torch.float64)  # q̇ = (1, 0): x = 0.955 + 0.01 k passes 1 at k = 5
+    run = simulate(
+        plant, SDS(AnalyticModel(plant), 0.0), Task.track([1.0, 0.0]), q0, duration=1.0, period=0.1, substeps=10
+    )
+    assert run.status == ["left the state space"]
+    assert float(run.end[0]) == pytest.approx(0.05, rel=1e-12)  # the end of the step that left, k = 4 (0-based)
+    assert float(run.q[-1, 0, 0]) == pytest.approx(0.955 + 0.05, rel=1e-12)
+
+
+def test_a_run_leaves_the_thread_count_as_it_found_it(monkeypatch):
+    monkeypatch.delenv("PDA_THREADS", raising=False)
+    plant, seen = PointPlant(), []
+
+    class Watching(AnalyticModel):
+        def planned(self, q, task, memory=None):
+            seen.append(torch.get_num_threads())
+            return super().planned(q, task, memory)
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        simulate(plant, SDS(Watching(plant), 1.0), Task.track([1.0, 0.0]), torch.zeros(3, 2), duration=0.06)
+        assert set(seen) == {1} and torch.get_num_threads() == 2  # one thread for 3 plants (pda.threads)
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_plants_that_ended_keep_their_status_when_the_others_run_out_of_time():
+    plant = PointPlant()
+    q0 = torch.tensor([[0.5, 0.0], [-0.9, 0.0]], dtype=torch.float64)  # 0.4 and 1.8 from the goal at speed 1
+    task = Task.reach([0.9, 0.0], speed=1.0, tolerance=1e-3)
+    run = simulate(plant, SDS(AnalyticModel(plant), 0.0), task, q0, duration=1.0, period=0.1, substeps=2)
+    assert run.status == ["reached goal", "out of time"]
+    assert float(run.end[0]) == pytest.approx(0.4 - 1e-3, rel=1e-9) and float(run.end[1]) == pytest.approx(1.0)

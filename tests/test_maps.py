@@ -212,6 +212,32 @@ def test_round_trips(tmp_path):
         write_image(tmp_path / "b.jpg", grid)
 
 
+# ------------------------------------------------------------ the grid's graph
+@pytest.mark.parametrize("seed", range(3))
+def test_graph_and_lengths_are_the_8_moves_without_corner_cutting(seed):
+    """Cell by cell: every pair of free cells one king's move apart whose box is free, conductance 1/ℓ."""
+    grid = blocks(11, 8, density=0.3, seed=seed)
+    expected = {}
+    for y, x in zip(*np.nonzero(grid.free)):
+        for dx, dy in [(1, 0), (0, 1), (1, 1), (-1, 1)]:
+            bx, by = x + dx, y + dy
+            if (
+                0 <= bx < grid.width
+                and by < grid.height
+                and grid.free[by, bx]
+                and grid.free[y, bx]
+                and grid.free[by, x]
+            ):
+                a, b = int(grid.index[y, x]), int(grid.index[by, bx])
+                expected[a, b] = expected[b, a] = math.hypot(dx, dy)
+    g = grid.graph()
+    edges = {tuple(e): 1 / float(c) for e, c in zip(g.edges.tolist(), g.conductance)}
+    assert edges.keys() == expected.keys() and all(edges[e] == pytest.approx(expected[e]) for e in expected)
+    assert g.positions.tolist() == [[float(x), float(y)] for y, x in zip(*np.nonzero(grid.free))]
+    lengths = grid.lengths_matrix().todok()
+    assert dict(lengths.items()) == pytest.approx(expected)
+
+
 # ------------------------------------------------------------ procedural maps
 FRACTION = {"rooms": (0.6, 0.95), "maze": (0.4, 0.75), "blocks": (0.6, 0.85)}
 

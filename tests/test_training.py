@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from pda import PDAController
+from pda import DiffusionPlanner, GeometryLayer, Interneurons, LateralGraph, PDAController
 from pda.checkpoint import load, read_info
 from pda.control import ControlLayer
 from sensorimotor.babbling import Babbling, babble
@@ -92,6 +92,12 @@ def test_learning_refuses_eval_mode_and_bad_input():
         layer.learn(firing, torch.zeros(1, 3))
     with pytest.raises(ValueError, match="non-negative"):
         layer.learn(-firing, u)
+    for bad in (math.inf, math.nan):  # also at the padding index E, and under the constant rate
+        with pytest.raises(ValueError, match="finite and non-negative"):
+            layer.learn(torch.tensor([[1.0, bad]]), u, torch.tensor([[0, 4]]))
+        with pytest.raises(ValueError, match="finite and non-negative"):
+            layer.learn(torch.tensor([[1.0, bad, 0.0, 0.0]]), u, rate=0.5)
+    assert bool((layer.commands == 0).all() and (layer.weight == 0).all())  # nothing learnt from bad input
     with pytest.raises(ValueError, match="rate"):
         layer.learn(firing, u, rate=0.0)
     layer.eval()
@@ -107,6 +113,58 @@ def test_experience_firing_is_the_planners_flow_at_the_plant():
     dense = net.interneurons.from_potential(plan.potential, net.gate(q))  # every interneuron
     scattered = torch.zeros(2, dense.shape[1] + 1, dtype=dense.dtype).scatter_add_(1, edges, firing)[:, :-1]
     torch.testing.assert_close(scattered, dense, rtol=0, atol=1e-12)
+
+
+def split_network() -> PDAController:
+    """The pre-wired 12×12 network with every connection across ``x = 0`` cut: two components."""
+    net = PDAController.prewired(12)
+    g = net.geometry.graph
+    pairs = g.edges[: g.num_edges // 2]  # each connection once
+    x = g.positions[:, 0]
+    graph = LateralGraph(g.positions, pairs[(x[pairs[:, 0]] < 0) == (x[pairs[:, 1]] < 0)])
+    return PDAController(net.retina, GeometryLayer(net.geometry.filters, graph), DiffusionPlanner(graph),
+                         Interneurons(graph), ControlLayer.blank(graph, 2))  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", ["prewired", "leaky", "two components"])
+def test_experience_on_the_local_nodes_is_the_full_planners_firing_on_random_movements(kind):
+    if kind == "two components":
+        net = split_network()
+    else:
+        net = PDAController.prewired(12, leak=0.3 if kind == "leaky" else 0.0)
+    assert net.prepare() is not None  # experience takes the local pathway
+    g = torch.Generator().manual_seed(11)
+    q = torch.rand(300, 2, generator=g, dtype=torch.float64) * 2 - 1
+    reach = torch.tensor([0.2, 2.0, 0.0], dtype=torch.float64).repeat_interleave(100)[:, None]
+    moved = (q + reach * (torch.rand(300, 2, generator=g, dtype=torch.float64) * 2 - 1)).clamp(
+        -1, 1
+    )  # short, long, none
+    edges, firing = net.experience(q, moved)
+    plan = net.planner(net.occupancy(q), net.occupancy(moved))  # the full planner on all K nodes
+    expected = net.interneurons.from_potential(plan.potential, plan.source)  # (B, E)
+    scattered = torch.zeros(300, expected.shape[1] + 1, dtype=firing.dtype).scatter_add_(1, edges, firing)[:, :-1]
+    torch.testing.assert_close(scattered, expected, rtol=0, atol=1e-12)
+    fired = (expected > 0).any(1)
+    assert bool(fired[:200].float().mean() > 0.4)  # the oracle is not all zeros
+    assert bool(fired[200:].any()) == (kind == "leaky")  # no movement, no flow (but down the leaky map)
+
+
+def test_training_equals_a_plain_loop_over_the_samples_through_the_full_planner():
+    plant, samples, batch = PointPlant(), 800, 200
+    net = blank_network(12, torch.float64)
+    train(net, plant, samples, torch.Generator().manual_seed(2), batch=batch)
+    oracle = blank_network(12, torch.float64)
+    commands, mass = np.zeros((oracle.control.commands.shape[0], 2)), np.zeros(oracle.control.commands.shape[0])
+    for q, u, moved in babble(plant, samples, torch.Generator().manual_seed(2), batch, dtype=torch.float64):
+        for b in range(len(q)):  # one sample at a time: its firing on every interneuron, then the running mean
+            plan = oracle.planner(oracle.occupancy(q[b : b + 1]), oracle.occupancy(moved[b : b + 1]))
+            x = oracle.interneurons.from_potential(plan.potential, plan.source)[0].numpy()
+            for e in np.flatnonzero(x):
+                mass[e] += x[e]
+                commands[e] += x[e] * (u[b].numpy() - commands[e]) / mass[e]
+    np.testing.assert_allclose(net.control.weight.numpy(), mass, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(net.control.commands.numpy(), commands, rtol=1e-9, atol=1e-11)
+    assert float((mass > 0).mean()) > 0.5
 
 
 def test_babbling_is_seeded_inside_the_state_space_and_exact_in_count():

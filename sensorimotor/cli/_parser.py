@@ -14,8 +14,6 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-from pda.atomic import check_writable
-
 
 def integer(text: str) -> int:
     """A whole number: ``12``, ``200_000`` or ``1e6``."""
@@ -56,6 +54,8 @@ def within(low: int, high: int) -> Callable[[str], int]:
 
 
 def _output(text: str, folder: bool) -> Path:
+    from pda.atomic import check_writable  # here, not above: importing pda loads torch
+
     try:
         return check_writable(text, folder=folder)
     except OSError as err:

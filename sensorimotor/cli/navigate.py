@@ -12,11 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
+from sensorimotor.cli._maps import add_map_options, load
 from sensorimotor.cli._parser import Parser, output_file, output_folder, within
-from sensorimotor.cli.plan import add_map_options, load
-from sensorimotor.io import atomic_write, write_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,12 +38,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args) -> int:
+    import numpy as np
     import torch
     from matplotlib.figure import Figure
 
     from pda.checkpoint import load_trained
     from pda.controller import PDAController
     from pda.defaults import default_dtype
+    from sensorimotor.io import atomic_write, write_json
     from sensorimotor.navigation import navigate
 
     try:

@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from pda import Status
+from sensorimotor.cli._maps import add_map_options, is_procedural, load
 from sensorimotor.cli._parser import Parser, output_file, output_folder
 from sensorimotor.io import atomic_write, write_json
-from sensorimotor.maps.files import read_map, read_scen
+from sensorimotor.maps.files import read_scen
 from sensorimotor.maps.grid import GridMap
 from sensorimotor.maps.planning import GridPath, GridPlanner, require_memory, summarise
-from sensorimotor.maps.procedural import MAPS, make_map
+from sensorimotor.maps.procedural import MAPS
 
 #: maps with more cells than this report each phase of the work (progress on)
 LARGE = 250_000
@@ -27,26 +28,6 @@ LARGE = 250_000
 def _phase(args, cells: int, text: str) -> None:
     if not args.no_progress and cells > LARGE:
         print(f"pda plan: {text}", file=sys.stderr, flush=True)
-
-
-def add_map_options(p: Parser) -> None:
-    """The options that name a map: ``--map`` and, for procedural maps and images, their settings."""
-    p.add_argument("--map", required=True, help="a Moving AI .map, an image (dark = obstacle) or rooms|maze|blocks")
-    p.add_argument("--size", type=int, default=64, help="size of a procedural map (default 64)")
-    p.add_argument("--seed", type=int, default=0, help="seed of a procedural map (default 0)")
-    p.add_argument("--threshold", type=int, default=128, help="images: gray value >= this is free (default 128)")
-
-
-def load(spec: str, size: int, seed: int, threshold: int) -> GridMap:
-    """A map file (``.map`` or an image), or a built-in procedural map by name (``rooms``, ``maze``, ``blocks``)."""
-    if is_procedural(spec):
-        return make_map(spec, size, seed)
-    return read_map(spec, threshold=threshold)
-
-
-def is_procedural(spec: str) -> bool:
-    """Whether ``--map spec`` names a built-in procedural map (a file of that name wins)."""
-    return spec in MAPS and not Path(spec).exists()
 
 
 def _picture(out: Path, grid: GridMap, planner: GridPlanner, path, title: str) -> Path:

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 import torch
 from scipy.sparse import csgraph
 
-from pda.graph import LateralGraph
+from pda.graph import LateralGraph, lattice_pairs
 
 SQRT2 = math.sqrt(2.0)
 
@@ -105,18 +105,23 @@ class GridMap:
 
     # ------------------------------------------------------------------ graph
     def graph(self, dtype: torch.dtype = torch.float64) -> LateralGraph:
-        """The free cells as a :class:`~pda.graph.LateralGraph`.
+        """The free cells as a :class:`~pda.graph.LateralGraph` (built anew at every call).
 
         Node ``n`` is the ``n``-th free cell in row-major order at position ``(x, y)`` (cell
         units); 8 neighbours without corner cutting; conductance ``1/ℓ`` (1 for axis moves,
         1/√2 for diagonals), which makes the leaky map's descent follow octile-short paths.
         """
-        lattice = LateralGraph.lattice(self.free.shape, free=self.free, corner_cutting=False)
-        pairs = lattice.edges[: lattice.num_edges // 2]
-        ys, xs = np.nonzero(self.free)
-        positions = torch.tensor(np.stack([xs, ys], 1), dtype=dtype)
-        length = (positions[pairs[:, 0]] - positions[pairs[:, 1]]).norm(dim=1)
-        return LateralGraph(positions, pairs, conductance=1.0 / length)
+        pairs, moves = self._connections()
+        return LateralGraph(
+            torch.as_tensor(self._cells, dtype=dtype), torch.from_numpy(pairs), torch.from_numpy(1 / moves)
+        )
+
+    def _connections(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(U, 2)`` the 8-neighbour connections of the free cells (no corner cutting) and ``(U,)``
+        their octile lengths, 1 or √2."""
+        pairs = lattice_pairs(self.free, corner_cutting=False)
+        a, b = self._cells[pairs[:, 0]], self._cells[pairs[:, 1]]
+        return pairs, np.where((a != b).all(1), SQRT2, 1.0)
 
     def lengths_matrix(self) -> sp.csr_matrix:
         """``(K, K)`` sparse matrix of octile move lengths between adjacent free cells (cached)."""
@@ -124,10 +129,10 @@ class GridMap:
 
     @functools.cached_property
     def _lengths(self) -> sp.csr_matrix:
-        g = self.graph()
-        k = g.num_nodes
-        src, dst = g.source.numpy(), g.target.numpy()
-        return sp.csr_matrix((g.lengths().numpy(), (src, dst)), shape=(k, k))
+        pairs, moves = self._connections()
+        tails, heads = np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]  # both directions
+        k = len(self._cells)
+        return sp.csr_matrix((np.r_[moves, moves], (tails, heads)), shape=(k, k))
 
     def distances(self, goal) -> np.ndarray:
         """``(H, W)`` octile shortest-path distance of every cell to ``goal (x, y)`` (Dijkstra).

@@ -147,6 +147,10 @@ class Arm(Plant):
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
         """``q̇ = (θ̇, M⁻¹(u − V(θ, θ̇) − k θ̇)) (B, 6)`` for ``q (B, 6)``, torques ``u (B, 3)``."""
         self._check(q, u, "torques u")
+        return self.rates(t, q, u, params)
+
+    def rates(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
+        """:meth:`dynamics` for inputs already checked."""
         p = self._constants(params, q)
         theta, omega = q[:, :3], q[:, 3:]
         rhs = u - self.bias(theta, omega, p) - _per_row(p.k) * omega

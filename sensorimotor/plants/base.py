@@ -76,6 +76,11 @@ class Plant(ABC):
     def inverse(self, q: Tensor, qdot: Tensor, params: Any = None) -> Tensor:
         """The exact inverse model: controls ``u (B, m)`` that give velocities ``qdot (B, n)`` at ``q (B, n)``."""
 
+    def rates(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
+        """:meth:`dynamics` for inputs already checked (the integrator's later stages); a plant may
+        make it cheaper than :meth:`dynamics`, never different."""
+        return self.dynamics(t, q, u, params)
+
     def _constants(self, params: Any, like: Tensor) -> Any:
         """``params`` (default: the plant's own) with per-plant constants checked against and moved to ``like``."""
         return constants_like(self.params if params is None else params, like)
@@ -112,16 +117,28 @@ class Plant(ABC):
     def step(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None) -> Tensor:
         """One integration step of length ``dt`` with ``u (B, m)`` held (zero-order hold):
         classical Runge–Kutta (``"rk4"``, or None) or forward Euler (``"euler"``, the chapter's chapter §3)."""
-        f = self.dynamics
-        k1 = f(t, q, u, params)
+        if method not in (None, "rk4", "euler"):
+            raise ValueError(f"unknown integration method {method!r}; choose 'rk4' or 'euler'")
+        return self._integrate(t, q, u, dt, params, method, self.dynamics(t, q, u, params))  # checks the inputs
+
+    def advance(
+        self, t: float, q: Tensor, u: Tensor, dt: float, params: Any = None, method: str | None = None
+    ) -> Tensor:
+        """:meth:`step` for inputs already checked (a closed loop's substeps): the same result, without
+        checking ``q`` and ``u`` again. A plant with an integrator of its own (its own ``step``) uses that."""
+        if type(self).step is not Plant.step:
+            return self.step(t, q, u, dt, params, method)
+        return self._integrate(t, q, u, dt, params, method, self.rates(t, q, u, params))
+
+    def _integrate(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any, method: str | None, k1: Tensor):
+        """The step from ``q`` whose first stage ``k1 = q̇(t, q, u)`` is known; the later stages use :meth:`rates`."""
         if method == "euler":
             return q + dt * k1
-        if method not in (None, "rk4"):
-            raise ValueError(f"unknown integration method {method!r}; choose 'rk4' or 'euler'")
-        k2 = f(t + dt / 2, q + dt / 2 * k1, u, params)
-        k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
-        k4 = f(t + dt, q + dt * k3, u, params)
-        return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        f = self.rates
+        k2 = f(t + dt / 2, q.add(k1, alpha=dt / 2), u, params)
+        k3 = f(t + dt / 2, q.add(k2, alpha=dt / 2), u, params)
+        k4 = f(t + dt, q.add(k3, alpha=dt), u, params)
+        return q.add(k1.add(k2 + k3, alpha=2).add_(k4), alpha=dt / 6)  # q + dt/6 (k1 + 2 k2 + 2 k3 + k4)
 
 
 @runtime_checkable

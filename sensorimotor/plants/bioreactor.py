@@ -93,6 +93,10 @@ class Bioreactor(Plant):
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``ċ (B, 2)`` for states ``q = c (B, 2)`` and controls ``u = (u, v) (B, 2)``."""
         self._check(q, u, "controls u")
+        return self.rates(t, q, u, params)
+
+    def rates(self, t: float, q: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
+        """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``."""
         return self.drift(q, params) + (self.control_matrix(q, params) @ u[:, :, None])[..., 0]
 
     def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
@@ -108,11 +112,15 @@ class Bioreactor(Plant):
     def jacobian(self, c: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``∂ċ/∂c (B, 2, 2)`` at states ``c`` and controls ``u (B, 2)``."""
         self._check(c, u, "controls u")
-
-        def one(ci: Tensor, ui: Tensor) -> Tensor:
-            return self.drift(ci[None], params)[0] + (self.control_matrix(ci[None], params)[0] @ ui)
-
-        return torch.func.vmap(torch.func.jacrev(one))(c, u)
+        p = self._constants(params, c)
+        c1, c2 = c[:, 0], c[:, 1]
+        # ċ₁ = g − c₁ (u + v),  ċ₂ = g h − c₂ u + (S − c₂) v  with  g = c₁ (1 − c₂) e^{c₂/γ},  h = (1 + β)/(1 + β − c₂)
+        e = torch.exp(c2 / p.gamma)
+        g, g1, g2 = c1 * (1 - c2) * e, (1 - c2) * e, c1 * e * ((1 - c2) / p.gamma - 1)  # g, ∂g/∂c₁, ∂g/∂c₂
+        h = (1 + p.beta) / (1 + p.beta - c2)
+        flow = u[:, 0] + u[:, 1]
+        rows = [torch.stack([g1 - flow, g2], 1), torch.stack([h * g1, h * g2 + g * h / (1 + p.beta - c2) - flow], 1)]
+        return torch.stack(rows, dim=1)
 
     def branch(self, c2: Tensor, v: float = 0.0, params: BioreactorParams | None = None) -> tuple[Tensor, Tensor]:
         """The equilibria with cells at substrate conversions ``c2 (N,)`` for feed ``v``: states

@@ -33,8 +33,8 @@ from sensorimotor.plants.base import Plant
 def rotate(v: Tensor, alpha: Tensor | float) -> Tensor:
     """``F(α) v`` for vectors ``v (B, 2)`` and angles ``alpha`` (scalar or ``(B,)``)."""
     alpha = torch.as_tensor(alpha, dtype=v.dtype, device=v.device)
-    c, s = alpha.cos(), alpha.sin()
-    return torch.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], dim=1)
+    turn = torch.polar(torch.ones_like(alpha), alpha)  # cos α + i sin α
+    return torch.view_as_real(torch.view_as_complex(v.contiguous()) * turn)  # (x + i y)(cos α + i sin α)
 
 
 class _PerPlant:
@@ -119,11 +119,19 @@ class RadialRotation(_PerPlant):
                 f"got {self.peak}, {self.radius}, {self.centre}"
             )
         object.__setattr__(self, "peak", peak)
+        object.__setattr__(self, "_shared", float(peak) if peak.ndim == 0 else math.nan)  # a number: no tensor op
+        object.__setattr__(self, "_constants", {})
 
     def angle(self, q: Tensor) -> Tensor:
         """``α(q)``, ``(B,)`` radians."""
-        d = (q - torch.tensor(self.centre, dtype=q.dtype, device=q.device)).norm(dim=1)
-        return torch.as_tensor(self.peak).to(q) * (1 - d / self.radius).clamp_min(0)
+        constants = self.__dict__["_constants"]  # the centre (and a per-plant peak) per dtype and device
+        key = (q.dtype, q.device)
+        peak = torch.as_tensor(self.peak)  # a tensor since __post_init__
+        if key not in constants:
+            constants[key] = torch.tensor(self.centre, dtype=q.dtype, device=q.device), peak.to(q)
+        centre, per_plant = constants[key]
+        d = (q - centre).norm(dim=1)
+        return (1 - d / self.radius).clamp_min(0) * (self.__dict__["_shared"] if peak.ndim == 0 else per_plant)
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         """``F(α(q)) v``, ``(B, 2)``."""
@@ -177,8 +185,12 @@ class PointPlant(Plant):
 
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
         """``q̇ (B, 2)`` for states ``q (B, 2)`` and controls ``u (B, 2)``."""
+        return self.rates(t, q, u, self._params(params, q, u, "control u"))
+
+    def rates(self, t: float, q: Tensor, u: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
+        """:meth:`dynamics` for inputs already checked."""
         v = u
-        for p in self._params(params, q, u, "control u"):
+        for p in self.params if params is None else params:
             v = p.apply(q, v)
         return v
 

@@ -1,0 +1,142 @@
+"""The local pathway (``pda.local``) against the full pathway: whole maps, all ``E`` interneurons."""
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pda import DiffusionPlanner, GeometryLayer, PDAController, Status, default_dtype
+
+pytestmark = pytest.mark.usefixtures("float64")
+
+
+def full_command(net: PDAController, plant, goal, speed, obstacles=None, clearance=0, planner=None):
+    """The oracle: the whole map ``φ`` and the firing of every interneuron, read out and scaled."""
+    plan = net.plan(plant, goal, obstacles, clearance=clearance, planner=planner)
+    gate = net.gate(plant)
+    firing = net.interneurons.from_potential(plan.potential, gate)  # (B, E): no local indices
+    encoded = net.interneurons.readout(firing).norm(dim=1, keepdim=True)
+    scale = torch.where(encoded > 0, speed / encoded.clamp_min(1e-300), 0.0)
+    return net.control(firing * scale), plan.status
+
+
+def random_positions(g: torch.Generator, n: int, dim: int = 2) -> torch.Tensor:
+    return torch.rand(n, dim, generator=g, dtype=torch.float64) * 2 - 1
+
+
+@pytest.fixture(scope="module")
+def net():
+    with default_dtype(torch.float64):
+        return PDAController.prewired(12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), leak=st.sampled_from([0.0, 0.05]))
+def test_steer_matches_the_full_pathway_around_random_walls(net, seed, leak):
+    g = torch.Generator().manual_seed(seed)
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    for _ in range(3):  # a few walls, some cutting the space in two
+        r, c = torch.randint(0, 12, (2,), generator=g).tolist()
+        if bool(torch.rand(1, generator=g) < 0.5):
+            image[0, r, max(0, c - 4) : c + 4] = 1
+        else:
+            image[0, max(0, r - 4) : r + 4, c] = 1
+    planner = DiffusionPlanner(net.geometry.graph, leak=leak)
+    local = PDAController(net.retina, net.geometry, planner, net.interneurons, net.control)
+    solid = local.blocked(image)[0]
+    free = local.geometry.graph.positions[~solid]
+    pick = torch.randint(len(free), (2, 16), generator=g)
+    jitter = (torch.rand(2, 16, 2, generator=g, dtype=torch.float64) - 0.5) * 0.1
+    plant, goal = (free[pick] + jitter).clamp(-1, 1)
+    keep = ~solid[local.geometry.graph.nearest_node(plant)] & ~solid[local.geometry.graph.nearest_node(goal)]
+    plant, goal = plant[keep], goal[keep]
+    if len(plant) == 0:
+        return
+    speed = torch.rand(len(plant), 1, generator=g, dtype=torch.float64) + 0.1
+    expected, expected_status = full_command(local, plant, goal, speed, image)
+    for b in range(len(plant)):  # one prepared goal each
+        prepared = local.prepare(goal[b], image)
+        u, status = local.steer(plant[b : b + 1], speed[b : b + 1], prepared)
+        torch.testing.assert_close(u[0], expected[b], atol=1e-12, rtol=1e-9)
+        assert int(status) == int(expected_status[b])
+
+
+def test_unreachable_goal_gives_no_command_and_its_status(net):
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    image[0, :, 6] = 1  # a wall from top to bottom
+    prepared = net.prepare(torch.tensor([0.8, 0.0]), image)
+    u, status = net.steer(torch.tensor([[-0.8, 0.0]]), torch.ones(1, 1), prepared)
+    assert Status.decode(status) == [Status.UNREACHABLE] and bool((u == 0).all())
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_displacement_and_direction_commands_match_the_full_pathway(net, seed):
+    g = torch.Generator().manual_seed(seed)
+    plant = random_positions(g, 32)
+    velocity = torch.randn(32, 2, generator=g, dtype=torch.float64)
+    goal = (plant + velocity * 0.1).clamp(-1, 1)
+    expected, _ = full_command(net, plant, goal, velocity.norm(dim=1, keepdim=True))
+    torch.testing.assert_close(net.displacement_command(plant, velocity, 0.1), expected, atol=1e-12, rtol=1e-9)
+    oracle = net.control(net.interneurons.from_direction(velocity, net.gate(plant)))  # all E interneurons
+    torch.testing.assert_close(net.direction_command(plant, velocity), oracle, atol=1e-12, rtol=1e-9)
+
+
+def test_sparse_filters_and_three_dimensions_match_the_full_pathway():
+    g = torch.Generator().manual_seed(3)
+    with default_dtype(torch.float64):
+        dense = PDAController.prewired(10)
+        geometry = GeometryLayer(dense.geometry.filters.to_sparse(), dense.geometry.graph)
+        sparse = PDAController(dense.retina, geometry, dense.planner, dense.interneurons, dense.control)
+        cube = PDAController.prewired(5, dim=3)
+    for net, dim in ((sparse, 2), (cube, 3)):
+        plant, velocity = random_positions(g, 20, dim), torch.randn(20, dim, generator=g, dtype=torch.float64)
+        oracle = net.control(net.interneurons.from_direction(velocity, net.gate(plant)))
+        torch.testing.assert_close(net.direction_command(plant, velocity), oracle, atol=1e-12, rtol=1e-9)
+        goal = (plant + 0.2 * velocity).clamp(-1, 1)
+        u, _ = net.steer(plant, torch.ones(20, 1, dtype=torch.float64), net.prepare(goal[0]))
+        expected0, _ = full_command(net, plant, goal[:1].expand(20, dim), torch.ones(20, 1, dtype=torch.float64))
+        torch.testing.assert_close(u, expected0, atol=1e-12, rtol=1e-9)
+
+
+def test_tables_follow_learnt_filters_and_commands(net):
+    with default_dtype(torch.float64):
+        copy = PDAController.prewired(12)
+    plant, v = torch.tensor([[0.1, -0.3]]), torch.tensor([[1.0, 0.5]])
+    before = copy.direction_command(plant, v)
+    copy.control.commands.mul_(2)  # commands are read at every call
+    torch.testing.assert_close(copy.direction_command(plant, v), 2 * before)
+    copy.geometry.filters.mul_(torch.rand(copy.geometry.filters.shape, generator=torch.Generator().manual_seed(0)))
+    oracle = copy.control(copy.interneurons.from_direction(v, copy.gate(plant)))  # new filters: new tables
+    torch.testing.assert_close(copy.direction_command(plant, v), oracle, atol=1e-12, rtol=1e-9)
+
+
+def test_prepare_and_steer_refuse_bad_input(net):
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    image[0, 4:8, 4:8] = 1
+    with pytest.raises(ValueError, match="goal position .* inside an obstacle"):
+        net.prepare(torch.tensor([0.0, 0.0]), image)
+    with pytest.raises(ValueError, match="outside the state space"):
+        net.prepare(torch.tensor([1.5, 0.0]))
+    with pytest.raises(ValueError, match="one obstacle image"):
+        net.prepare(torch.tensor([0.5, 0.5]), image[0])
+    prepared = net.prepare(torch.tensor([0.9, 0.9]), image)
+    with pytest.raises(ValueError, match="plant position .* inside an obstacle"):
+        net.steer(torch.tensor([[0.0, 0.0]]), torch.ones(1, 1), prepared)
+    with pytest.raises(ValueError, match="NaN"):
+        net.steer(torch.tensor([[float("nan"), 0.0]]), torch.ones(1, 1), prepared)
+    with pytest.raises(ValueError, match="needs a goal"):
+        net.steer(torch.tensor([[0.5, 0.5]]), torch.ones(1, 1), net.prepare())
+    assert PDAController.prewired(6, method="spreading").prepare(torch.tensor([0.5, 0.5])) is None
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_local_pathway_runs_on_cuda(net):
+    gpu = PDAController.prewired(12).double().to("cuda")
+    plant, v = torch.tensor([[0.1, -0.3], [-0.6, 0.7]]), torch.tensor([[1.0, 0.5], [0.0, -1.0]])
+    cpu_u, cpu_status = net.steer(plant, torch.ones(2, 1), net.prepare(torch.tensor([0.8, 0.8])))
+    u, status = gpu.steer(plant.cuda(), torch.ones(2, 1, device="cuda"), gpu.prepare(torch.tensor([0.8, 0.8]).cuda()))
+    assert u.device.type == "cuda"
+    torch.testing.assert_close(u.cpu(), cpu_u)
+    assert torch.equal(status.cpu(), cpu_status)
+    torch.testing.assert_close(gpu.direction_command(plant.cuda(), v.cuda()).cpu(), net.direction_command(plant, v))
