@@ -345,7 +345,7 @@ class PDAController(nn.Module):
             code = self.pathway.code(goal)
         factorisation = self.planner.factor(blocked)
         assert isinstance(factorisation.solver, DenseInverse)  # a direct, dense planner
-        unblocked = not bool(blocked.any())
+        unblocked = obstacles is None or not bool(blocked.any())
         return Prepared(obstacles, clearance, solid, factorisation, unblocked=unblocked, goal=code)
 
     def steer(self, plant: Tensor, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:

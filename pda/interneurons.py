@@ -116,11 +116,14 @@ class Interneurons(nn.Module):
             firing: ``(B, E)``, or ``(B, S)`` at the interneurons ``edges (B, S)``.
             edges: local interneuron indices, or None for all.
         """
-        g = self.graph
-        basis = (self.readout_matrix[g.source] @ self.directions[:, :, None])[:, :, 0]  # (E, d)
+        g, basis = self.graph, self.basis()
         if edges is None:
             return firing @ basis
         return (firing[:, None, :] @ g.at_edges(basis, edges))[:, 0]
+
+    def basis(self) -> Tensor:
+        """``(E, d)`` what each interneuron adds to the readout per unit of firing: ``B_a ê_ab``."""
+        return (self.readout_matrix[self.graph.source] @ self.directions[:, :, None])[:, :, 0]
 
     def extra_repr(self) -> str:
         """The sizes shown in the module's ``repr``."""

@@ -103,7 +103,6 @@ class LocalTables:
             filters[rows] = (match * weights[pixels[rows]][:, None]).sum(-1)
         cells = net.interneurons
         graph = cells.graph
-        basis = (cells.readout_matrix[graph.source] @ cells.directions[:, :, None])[:, :, 0]
         return cls(
             centres=retina.centres[pixels],
             near=(values > 0).to(retina.centres.dtype),
@@ -112,7 +111,7 @@ class LocalTables:
             heads=torch.cat([graph.target, graph.target.new_zeros(1)]),
             inverse_lengths=_padded(cells.inverse_lengths),
             directions=_padded(cells.directions),
-            basis=_padded(basis),
+            basis=_padded(cells.basis()),
             key=_key(net),
         )
 

@@ -59,7 +59,6 @@ class Retina(nn.Module):
     _flipped: tuple[bool, ...]
     _pixel_axes: Tensor
     _strides: Tensor
-    _pixel_frame: tuple[list[float], list[float]]
 
     def __init__(
         self,
@@ -97,11 +96,7 @@ class Retina(nn.Module):
         # pixel axis j: index ⌊sign_j (x[axes_j] − origin_j) / h⌋ (derived, not saved)
         self.register_buffer("_pixel_axes", torch.tensor(self._axes), persistent=False)
         self.register_buffer("_strides", self.size ** torch.arange(dim - 1, -1, -1), persistent=False)
-        self._frames: dict[tuple, Tensor] = {}  # the frame below as a tensor, per dtype and device
-        self._pixel_frame = (
-            [self.high if flipped else self.low for flipped in self._flipped],
-            [-1.0 if flipped else 1.0 for flipped in self._flipped],
-        )
+        self._frames: dict[tuple, Tensor] = {}  # (origin, sign) (2, n) per dtype and device, made when first used
 
     @property
     def num_pixels(self) -> int:
@@ -113,7 +108,8 @@ class Retina(nn.Module):
         # (x − low) / h, or (high − x) / h = −(x − high) / h on a flipped axis: the same rounding either way
         key = (positions.dtype, positions.device)
         if key not in self._frames:
-            self._frames[key] = torch.tensor(self._pixel_frame, dtype=positions.dtype, device=positions.device)
+            frame = [[self.high if f else self.low for f in self._flipped], [-1.0 if f else 1.0 for f in self._flipped]]
+            self._frames[key] = torch.tensor(frame, dtype=positions.dtype, device=positions.device)
         origin, sign = self._frames[key]
         x = (positions.index_select(1, self._pixel_axes) - origin) * sign
         return (x / self.spacing).floor().long().clamp(0, self.size - 1)

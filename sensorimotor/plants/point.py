@@ -119,19 +119,21 @@ class RadialRotation(_PerPlant):
                 f"got {self.peak}, {self.radius}, {self.centre}"
             )
         object.__setattr__(self, "peak", peak)
-        object.__setattr__(self, "_shared", float(peak) if peak.ndim == 0 else math.nan)  # a number: no tensor op
         object.__setattr__(self, "_constants", {})
 
     def angle(self, q: Tensor) -> Tensor:
         """``α(q)``, ``(B,)`` radians."""
-        constants = self.__dict__["_constants"]  # the centre (and a per-plant peak) per dtype and device
+        constants = self.__dict__["_constants"]  # the centre and the peak per dtype and device
         key = (q.dtype, q.device)
-        peak = torch.as_tensor(self.peak)  # a tensor since __post_init__
         if key not in constants:
-            constants[key] = torch.tensor(self.centre, dtype=q.dtype, device=q.device), peak.to(q)
-        centre, per_plant = constants[key]
-        d = (q - centre).norm(dim=1)
-        return (1 - d / self.radius).clamp_min(0) * (self.__dict__["_shared"] if peak.ndim == 0 else per_plant)
+            peak = torch.as_tensor(self.peak)  # a tensor since __post_init__
+            shared = peak.ndim == 0  # a number: no tensor op per call
+            constants[key] = (
+                torch.tensor(self.centre, dtype=q.dtype, device=q.device),
+                float(peak) if shared else peak.to(q),
+            )
+        centre, peak = constants[key]
+        return (1 - (q - centre).norm(dim=1) / self.radius).clamp_min(0) * peak
 
     def apply(self, q: Tensor, v: Tensor) -> Tensor:
         """``F(α(q)) v``, ``(B, 2)``."""
