@@ -20,7 +20,7 @@ from pda import Status, checks
 from pda.threads import threads_for
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
-from sensorimotor.sds import SDS, SDSState
+from sensorimotor.sds import Controller, SDSState
 from sensorimotor.tasks import Reach, Schedule, Task
 
 _RUNNING, _REACHED, _LEFT, _COLLISION, _OUT_OF_TIME, _UNREACHABLE, _NOT_CONVERGED = (
@@ -47,7 +47,7 @@ class Run:
     Attributes:
         t: ``(S,)`` control instants ``k T``.
         q: ``(S, B, n)`` true plant states at the samples.
-        u: ``(S, B, m)`` controls applied from each sample on.
+        u: ``(S, B, m)`` the controller's controls from each sample on (before any actuator noise).
         w: ``(S, B, m)`` compensation signal at each sample.
         plan_status: ``(S, B)`` planner status (:attr:`pda.Status.code`) at each sample.
         status: ``B`` termination statuses: ``REACHED``, ``LEFT``, ``COLLISION``, ``OUT_OF_TIME``,
@@ -151,7 +151,7 @@ class Run:
 
 def simulate(
     plant: Plant,
-    controller: SDS,
+    controller: Controller,
     task: Task | Schedule,
     q0: Tensor,
     *,
@@ -159,6 +159,8 @@ def simulate(
     period: float = 0.02,
     substeps: int = 4,
     sensor_noise: float = 0.0,
+    actuator_noise: float = 0.0,
+    integrator_noise: float = 0.0,
     seed: int = 0,
     progress: bool = False,
     desc: str = "closed loop",
@@ -168,8 +170,8 @@ def simulate(
 
     Args:
         plant: the plant (its true dynamics, perturbations included).
-        controller: the SDS controller; its state starts afresh (:meth:`SDS.start`) and is threaded
-            through the run.
+        controller: the SDS controller (or another :class:`~sensorimotor.sds.Controller`); its state
+            starts afresh (``controller.start``) and is threaded through the run.
         task: the task, or a schedule of tasks.
         q0: ``(B, n)`` initial states, inside the state space and outside obstacles.
         duration: the run's length in seconds.
@@ -180,7 +182,13 @@ def simulate(
         sensor_noise: standard deviation of Gaussian noise on the sensed positions (state units),
             drawn from a generator seeded with ``seed``. A reading outside the state space is
             clipped to it; a reading inside an obstacle is rejected and the last one kept.
-        seed: the seed of the sensor-noise generator.
+        actuator_noise: standard deviation of Gaussian noise added to the controls at the
+            controller's output, one draw per control period held over it (control units; the
+            plant gets ``u + n``, the run records the controller's ``u``).
+        integrator_noise: standard deviation of Gaussian noise ``n`` entering just before SDS's
+            integrator, ``ẇ = λ (D + n)`` (control units, one draw per control period).
+        seed: the seed of the noise generator (the three noises are drawn from it in this order:
+            sensing, integrator, actuator; a noise that is 0 draws nothing).
         progress: show a progress bar.
         desc: the progress bar's label.
 
@@ -196,12 +204,16 @@ def simulate(
     """
     if not (
         math.isfinite(duration) and duration > 0 and math.isfinite(period) and period > 0
-        and isinstance(substeps, int) and substeps >= 1 and math.isfinite(sensor_noise) and sensor_noise >= 0
+        and isinstance(substeps, int) and substeps >= 1
     ):  # fmt: skip
         raise ValueError(
-            "need a finite duration > 0 and period > 0, an integer substeps >= 1 and a finite sensor_noise >= 0; "
-            f"got {duration}, {period}, {substeps}, {sensor_noise}"
+            "need a finite duration > 0 and period > 0 and an integer substeps >= 1; "
+            f"got {duration}, {period}, {substeps}"
         )
+    noises = {"sensor_noise": sensor_noise, "actuator_noise": actuator_noise, "integrator_noise": integrator_noise}
+    for name, std in noises.items():
+        if not (math.isfinite(std) and std >= 0):
+            raise ValueError(f"{name} must be a finite standard deviation >= 0, got {std}")
     if integrator not in (None, "rk4", "euler"):
         raise ValueError(f"unknown integrator {integrator!r}; choose 'rk4', 'euler' or None (the plant's own)")
     q = _initial_state(plant, task, q0)
@@ -214,7 +226,7 @@ def simulate(
             duration=duration,
             period=period,
             substeps=substeps,
-            sensor_noise=sensor_noise,
+            noise=_Noise(sensor_noise, integrator_noise, actuator_noise),
             seed=seed,
             progress=progress,
             desc=desc,
@@ -222,9 +234,18 @@ def simulate(
         )
 
 
+@dataclass(frozen=True)
+class _Noise:
+    """The standard deviations of the loop's three noises (sensing, before the integrator, actuator)."""
+
+    sensor: float
+    integrator: float
+    actuator: float
+
+
 def _run(
-    plant: Plant, controller: SDS, task: Task | Schedule, q: Tensor, *, duration: float, period: float,
-    substeps: int, sensor_noise: float, seed: int, progress: bool, desc: str, integrator: str | None,
+    plant: Plant, controller: Controller, task: Task | Schedule, q: Tensor, *, duration: float, period: float,
+    substeps: int, noise: _Noise, seed: int, progress: bool, desc: str, integrator: str | None,
 ) -> Run:  # fmt: skip
     """:func:`simulate` from the checked initial states ``q (B, n)``."""
     low, high = plant.low.to(q), plant.high.to(q)
@@ -238,6 +259,10 @@ def _run(
     plan_status = torch.full_like(status, Status.OK.code)
     reading = q  # the last accepted reading of each plant
     rows: list[tuple[Tensor, ...]] = []
+
+    def draw(std: float, width: int) -> Tensor:
+        return std * torch.randn((q.shape[0], width), generator=generator, device=q.device, dtype=q.dtype)
+
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
         t = k * period
         active = task.at(t)
@@ -245,12 +270,12 @@ def _run(
         running = status == _RUNNING
         if bool(running.any()):
             sensed = q
-            if sensor_noise:
-                noise = torch.randn(q.shape, generator=generator, device=q.device, dtype=q.dtype)
-                sensed = torch.minimum(torch.maximum(q + sensor_noise * noise, low), high)
+            if noise.sensor:
+                sensed = torch.minimum(torch.maximum(q + draw(noise.sensor, q.shape[1]), low), high)
             accept = running & ~active.collides(sensed, low, high)
             reading = torch.where(accept[:, None], sensed, reading)
-            out = controller(reading, period, active, state)
+            disturbance = draw(noise.integrator, plant.control_dim) if noise.integrator else None
+            out = controller(reading, period, active, state, disturbance=disturbance)
             state = out.state
             # the planner's UNREACHABLE or NOT_CONVERGED end a plant; the others go on, or run out of time
             failed = running & ((out.status == _UNREACHABLE) | (out.status == _NOT_CONVERGED))
@@ -269,8 +294,9 @@ def _run(
         rows.append((q, u, w, plan_status))
         if not bool(running.any()):
             break
+        applied = u + draw(noise.actuator, plant.control_dim) if noise.actuator else u
         q, running, status, end = _period(
-            plant, active, q, u, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator
+            plant, active, q, applied, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator
         )
     q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
     return Run(

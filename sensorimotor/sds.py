@@ -46,7 +46,7 @@ per control step, as the chapter's integrator did, so faster sampling means a st
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 from torch import Tensor
@@ -92,6 +92,22 @@ class SDSOutput:
     feedforward: Tensor
     status: Tensor
     state: SDSState
+
+
+class Controller(Protocol):
+    """What a closed loop (:func:`sensorimotor.loop.simulate`) needs of a controller: SDS, or a
+    baseline such as PID, with its run-time state explicit."""
+
+    def start(self, batch: int) -> SDSState:
+        """The state at the start of a run of ``batch`` plants."""
+        ...
+
+    def __call__(
+        self, q: Tensor, period: float, task: Task, state: SDSState | None = None, *, disturbance: Tensor | None = None
+    ) -> SDSOutput:
+        """The control for sensed states ``q (B, n)``, held for ``period`` seconds; ``disturbance (B, m)``
+        is noise entering just before the controller's integrator (ignored by one without)."""
+        ...
 
 
 class SDS:
@@ -145,7 +161,9 @@ class SDS:
             raise ValueError(f"{len(self.gain)} gains were given for a batch of {batch} plants")
         return SDSState(batch, memory=self.model.start(batch))
 
-    def __call__(self, q: Tensor, period: float, task: Task, state: SDSState | None = None) -> SDSOutput:
+    def __call__(
+        self, q: Tensor, period: float, task: Task, state: SDSState | None = None, *, disturbance: Tensor | None = None
+    ) -> SDSOutput:
         """The control for sensed states ``q (B, n)``, held for ``period`` seconds.
 
         Args:
@@ -153,6 +171,8 @@ class SDS:
             period: the control period ``T`` in seconds.
             task: the task in force.
             state: the state returned by the last step (None: :meth:`start` a run of ``B`` plants).
+            disturbance: ``n (B, m)``, noise entering just before the integrator, ``ẇ = λ (D + n)``
+                (1997 paper §6.2: amplified by ``λ``); None: none.
         """
         state = self.start(len(q)) if state is None else state
         if state.batch != len(q):
@@ -172,7 +192,8 @@ class SDS:
             # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
             difference = previous.planned - self.model.experienced(previous.q, q, period)
             gain = self.gain.to(q).reshape(-1, 1)
-            w = w + step * gain * difference - period * self.leak * w
+            driven = difference if disturbance is None else difference + disturbance
+            w = w + step * gain * driven - period * self.leak * w
             if self.bound is not None:
                 norm = w.norm(dim=1, keepdim=True)
                 w = w * (self.bound / norm.clamp_min(self.bound))

@@ -36,7 +36,7 @@ COMMANDS = {
     ),
     "reproduce": (
         "sensorimotor.cli.reproduce",
-        "Reproduce a figure of the papers: ``pda reproduce fig4|bioreactor|arm --out DIR``.",
+        "Reproduce a figure of the papers: ``pda reproduce fig4|bioreactor|arm|claims --out DIR``.",
     ),
     "sign-proper": (
         "sensorimotor.cli.sign_proper",

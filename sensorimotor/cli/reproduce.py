@@ -1,4 +1,4 @@
-"""Reproduce a figure of the papers: ``pda reproduce fig4|bioreactor|arm --out DIR``."""
+"""Reproduce a figure of the papers: ``pda reproduce fig4|bioreactor|arm|claims --out DIR``."""
 
 from __future__ import annotations
 
@@ -10,12 +10,13 @@ from pathlib import Path
 from typing import Any
 
 from sensorimotor.cli._parser import Parser, output_folder
-from sensorimotor.experiments import Result, arm, bioreactor, fig4
+from sensorimotor.experiments import Result, arm, bioreactor, claims, fig4
 
 FIGURES = {
     "fig4": "Fig. 4 of the 1997 paper: SDS on the point plant with the PDA network",
     "bioreactor": "the chapter's Figs. 5–6: first-order SDS on the bioreactor with a wrong model",
     "arm": "the chapter's Figs. 7–8: SDS against computed torque on the 3-joint arm",
+    "claims": "the papers' further claims, each with a verdict: changing perturbations, noise, adaptation, …",
 }
 
 
@@ -70,6 +71,13 @@ def _parser() -> Parser:
         "--plant", choices=arm.PLANTS, default=a.plant,
         help="the Lagrangian arm, or the same arm as an MJCF model stepped by MuJoCo (default lagrangian)",
     )  # fmt: skip
+
+    f = sub.add_parser("claims", help=FIGURES["claims"], description=FIGURES["claims"])
+    _common(f, "claims")
+    f.add_argument(
+        "keys", nargs="*", metavar="CLAIM",
+        help="the claims to run (default: all): " + ", ".join(claims.CLAIMS),
+    )  # fmt: skip
     return p
 
 
@@ -113,7 +121,19 @@ def _arm(args, p: Parser) -> arm.ArmResult:
     return arm.run_arm(config, progress=not args.no_progress)
 
 
-_RUNNERS: dict[str, Callable[[Any, Parser], Result]] = {"fig4": _fig4, "bioreactor": _bioreactor, "arm": _arm}
+def _claims(args, p: Parser) -> claims.ClaimsResult:
+    unknown = [k for k in args.keys if k not in claims.CLAIMS]
+    if unknown:
+        p.error(f"unknown claim {', '.join(map(repr, unknown))}; choose from {', '.join(claims.CLAIMS)}")
+    return claims.run_claims(args.keys or None, progress=not args.no_progress)
+
+
+_RUNNERS: dict[str, Callable[[Any, Parser], Result]] = {
+    "fig4": _fig4,
+    "bioreactor": _bioreactor,
+    "arm": _arm,
+    "claims": _claims,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
