@@ -1,7 +1,8 @@
 """Plants: dynamics ``q̇ = f(t, q, u, params)``, state-space bounds, and an exact inverse model.
 
-The point plant (1997 paper §5), the bioreactor (chapter §3.1), the 3-joint arm (chapter §3.2), and any MuJoCo
-model (:class:`MujocoPlant`, with the arm shipped as an MJCF file, :data:`ARM_XML`).
+The point plant (1997 paper §5), the linear plant with any number of controls (§3.2), the
+bioreactor (chapter §3.1), the 3-joint arm (chapter §3.2), and any MuJoCo model (:class:`MujocoPlant`,
+with the arm shipped as an MJCF file, :data:`ARM_XML`).
 """
 
 import math
@@ -11,6 +12,7 @@ from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams, absolute
 from sensorimotor.plants.base import Plant, Scheduled, SupportsSimplifiedInverse
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 from sensorimotor.plants.coordinates import LinearCoordinates
+from sensorimotor.plants.linear import LinearParams, LinearPlant
 from sensorimotor.plants.mujoco import ARM_XML, MujocoPlant, in_chapter_angles, mujoco_arm
 from sensorimotor.plants.point import Additive, PointPlant, RadialRotation, Rotation, rotate
 
@@ -40,6 +42,8 @@ __all__ = [
     "Bioreactor",
     "BioreactorParams",
     "LinearCoordinates",
+    "LinearParams",
+    "LinearPlant",
     "MujocoPlant",
     "Plant",
     "PointPlant",
