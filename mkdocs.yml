@@ -11,6 +11,7 @@ nav:
   - Self-organising layer: geometry.md
   - Fig. 4 reproduced: reproduce.md
   - Bioreactor and arm: plants.md
+  - The papers' further claims: claims.md
   - Path planning: planning.md
   - Reaching among obstacles: reach.md
   - MuJoCo plants: mujoco.md

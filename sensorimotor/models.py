@@ -172,12 +172,42 @@ class JointMapModel(Stateless):
     measured from the sensed speeds, ``(θ̇_k − θ̇_{k−1}) / T``. Gravity, Coriolis forces and friction
     are not in the map: SDS's integrator and differencing absorb them.
 
+    With ``bias=True`` every node ``a`` also carries a torque ``b_a (m,)``, read out through the
+    plant's gate, ``Φ(θ, a) = Σ_e x_e c_e + Σ_a g_a(θ) b_a``: a learnt gravity term ``≈ G(θ)``
+    (0 until :meth:`learn` sets it; it cancels in SDS's difference ``D``).
+
+    **Learning while controlling** (1997 paper §4: the *total* control with the actual movement;
+    chapter Corollary 2.5: any adaptation mechanism). :meth:`learn` takes one step of the delta rule
+    (error-correcting Hebbian learning, whose fixed point :class:`pda.least_squares.CommandFit` solves
+    for babbling) on the network's own preset firing ``x_e = g_a [⟨θ̈, ê_e⟩]₊`` of the measured
+    acceleration, normalised so that ``rate`` is the fraction of the error one sample removes::
+
+        ε = u − Φ(θ, θ̈),    c_e ← c_e + s η x_e ε / Σ_f x_f²,    b_a ← b_a + η g_a ε / Σ_c g_c²
+
+    Each part is normalised by its own features, so the bias is not starved where ``‖θ̈‖`` is large;
+    ``s`` (``map_share``) scales the commands' rate, and ``s = 0`` learns the gravity term alone,
+    which leaves ``D`` (where the bias cancels) and so SDS's feedback as they were. On-line the
+    error holds the Coriolis and friction torques too, which the map cannot hold and the delta rule
+    then spreads over the commands.
+
     Args:
         net: a configuration-space network (``net.dim = n`` joints, ``m`` torques).
+        bias: learn a torque per node as well (a gravity term).
+        period: the control period ``T`` of the runs it learns from (s), to measure ``θ̈`` in
+            :meth:`learn` (None: the model does not learn).
+        map_share: ``s``, the commands' rate relative to the bias's (0: only the bias learns).
     """
 
-    def __init__(self, net: PDAController):
-        self.net = net
+    def __init__(self, net: PDAController, *, bias: bool = False, period: float | None = None, map_share: float = 1.0):
+        if period is not None and not 0 < period < float("inf"):
+            raise ValueError(f"the control period must be positive and finite (or None), got {period}")
+        if not 0 <= map_share < float("inf"):
+            raise ValueError(f"map_share must be a finite number >= 0, got {map_share}")
+        if map_share == 0 and not bias:
+            raise ValueError("with map_share=0 and no bias nothing would learn: set bias=True or map_share > 0")
+        self.net, self.period, self.map_share = net, period, map_share
+        commands = net.control.commands
+        self.bias = commands.new_zeros(net.geometry.num_nodes, commands.shape[1]) if bias else None
 
     def planned(self, q: Tensor, task: Task, memory: None = None) -> tuple[Tensor, Tensor, None]:
         """The map's torques for the acceleration part ``a`` of the task's field, ``(B, m)``."""
@@ -186,10 +216,56 @@ class JointMapModel(Stateless):
             raise ValueError(
                 "the configuration-space map drives second-order tasks (Task.reach with acceleration_gain)"
             )
-        return self.net.direction_command(q[:, :n], task.velocity(q)[:, n:]).to(q.dtype), _ok(q), None
+        return self.torque(q[:, :n], task.velocity(q)[:, n:]), _ok(q), None
 
     def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
         """The map's torques for the acceleration measured from the sensed speeds, ``(B, m)``."""
         n = self.net.dim
         acceleration = (after[:, n:] - before[:, n:]) / period  # θ̈ = (θ̇_k − θ̇_{k−1}) / T
-        return self.net.direction_command(before[:, :n], acceleration).to(before.dtype)
+        return self.torque(before[:, :n], acceleration)
+
+    def torque(self, theta: Tensor, acceleration: Tensor) -> Tensor:
+        """``Φ(θ, a) (B, m)`` at configurations ``theta (B, n)`` for accelerations ``(B, n)``, the bias included."""
+        u = self.net.direction_command(theta, acceleration).to(theta.dtype)
+        if self.bias is not None:
+            u = u + self.net.gate(theta).to(self.bias.dtype) @ self.bias
+        return u
+
+    def firing(self, theta: Tensor, acceleration: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The preset pathway's activity at ``theta (B, n)`` for ``acceleration (B, n)``: the nodes
+        ``(B, k)`` the plant can occupy and their gate ``(B, k)``, the interneurons leaving them
+        ``(B, S)`` (``E`` pads) and their firing ``x_e = g_a [⟨a, ê_e⟩]₊ (B, S)`` (0 at the padding)."""
+        graph = self.net.geometry.graph
+        nodes = self.net.support_nodes(theta)
+        gate = self.net.gate(theta).gather(1, nodes)
+        edges = self.net.interneurons.leaving(nodes)
+        directions = torch.cat([graph.directions(), graph.directions().new_zeros(1, self.net.dim)])  # E: padding
+        along = (directions[edges] * acceleration[:, None, :].to(directions.dtype)).sum(2).clamp_min(0)
+        fan = edges.shape[1] // nodes.shape[1]  # interneurons per node (out_edges' width)
+        return nodes, gate, edges, gate.repeat_interleave(fan, dim=1).to(along.dtype) * along
+
+    @torch.no_grad()
+    def learn(self, before: Tensor, after: Tensor, command: Tensor, rate: float) -> None:
+        """One delta-rule step (class docstring): the total torques ``command (B, m)`` applied over the
+        period ``before → after (B, 2n)`` with the acceleration it produced.
+
+        Raises:
+            ValueError: the model has no control period, or a rate outside ``(0, 2)`` (unstable).
+        """
+        if self.period is None:
+            raise ValueError("this JointMapModel has no control period: build it with period=T to learn")
+        if not 0 < rate < 2:
+            raise ValueError(f"the delta rule's normalised rate must lie in (0, 2), got {rate}")
+        n = self.net.dim
+        theta, acceleration = before[:, :n], (after[:, n:] - before[:, n:]) / self.period
+        nodes, gate, edges, x = self.firing(theta, acceleration)
+        commands = self.net.control.commands
+        error = command.to(commands.dtype) - self.torque(theta, acceleration).to(commands.dtype)  # ε = u − Φ(θ, θ̈)
+        tiny = torch.finfo(commands.dtype).tiny
+        step = self.map_share * rate * error / (x * x).sum(1, keepdim=True).clamp_min(tiny)  # (B, m): η ε / Σ x²
+        live = edges < commands.shape[0]
+        update = (x * live)[:, :, None].to(commands.dtype) * step[:, None, :]  # (B, S, m)
+        commands.index_add_(0, edges.clamp_max(commands.shape[0] - 1).reshape(-1), update.reshape(-1, update.shape[2]))
+        if self.bias is not None:
+            step = rate * error / (gate * gate).sum(1, keepdim=True).clamp_min(tiny)  # η ε / Σ g²
+            self.bias.index_add_(0, nodes.reshape(-1), (gate[:, :, None] * step[:, None, :]).reshape(-1, step.shape[1]))

@@ -41,6 +41,10 @@ warm-start map, a follower's node) are an explicit :class:`SDSState`, passed in 
 Two conventions for the gain: a continuous-time ``λ`` (1/s) adds ``λ T D`` per control
 period, so the controller does not change with the sampling rate; ``per_step=True`` adds ``λ D``
 per control step, as the chapter's integrator did, so faster sampling means a stronger controller.
+
+The gain may also depend on the error (:class:`ErrorGain`, the 1997 paper §6's "state dependent
+gain"): high while the difference ``D`` is large, low once it is small, so that a large error is
+absorbed fast while small noise is not amplified by the high gain.
 """
 
 from __future__ import annotations
@@ -85,13 +89,79 @@ class SDSState:
 @dataclass
 class SDSOutput:
     """One control step: control ``u (B, m)``, compensation ``w (B, m)``, feedforward ``(B, m)``,
-    planner status ``(B,)`` (:attr:`pda.Status.code`) and the state to pass to the next step."""
+    planner status ``(B,)`` (:attr:`pda.Status.code`), the state to pass to the next step and the
+    gains ``λ (B,)`` the integrator used in this step (None where it did not run: the first step, or
+    the feedback off)."""
 
     u: Tensor
     w: Tensor
     feedforward: Tensor
     status: Tensor
     state: SDSState
+    gain: Tensor | None = None
+
+
+def _gains(name: str, value: float | Tensor, *, positive: bool = False) -> Tensor:
+    """``value`` as a tensor of gains: a finite number >= 0 (> 0 if ``positive``) or ``(B,)`` of them."""
+    gain = torch.as_tensor(value, dtype=torch.get_default_dtype())
+    low_ok = bool((gain > 0).all()) if positive else bool((gain >= 0).all())
+    if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or not low_ok:
+        allowed = "> 0" if positive else ">= 0"
+        raise ValueError(f"{name} must be a finite number {allowed} or a (B,) tensor of them, got {value}")
+    return gain
+
+
+@dataclass(frozen=True)
+class ErrorGain:
+    """A gain that rises while the error is large (1997 paper §6: "a state dependent gain would
+    reduce sensitivity to noise"), from the current difference ``D (B, m)`` of each plant::
+
+        λ = low + (high − low) · ‖D‖² / (‖D‖² + scale²)
+
+    ``λ ≈ low`` while ``‖D‖ ≪ scale`` (noise is integrated at the low gain), ``λ → high`` while
+    ``‖D‖ ≫ scale`` (a large error is absorbed at the high gain). No hidden state: the gain is a
+    function of this step's ``D``. ``low = high`` is the fixed gain.
+
+    Attributes:
+        low: the gain at ``D = 0``: a number >= 0, or ``(B,)`` one per plant.
+        high: the gain as ``‖D‖ → ∞``: ``>= low``, a number or ``(B,)``.
+        scale: ``‖D‖`` (control units) at which the gain is half way: a number > 0, or ``(B,)``.
+    """
+
+    low: float | Tensor
+    high: float | Tensor
+    scale: float | Tensor
+
+    def __post_init__(self):
+        values = {
+            "low": _gains("the low gain", self.low),
+            "high": _gains("the high gain", self.high),
+            "scale": _gains("the error scale", self.scale, positive=True),
+        }
+        sizes = {name: len(v) for name, v in values.items() if v.ndim}
+        if len(set(sizes.values())) > 1:
+            raise ValueError(f"low, high and scale are given for different numbers of plants: {sizes}")
+        if bool((values["high"] < values["low"]).any()):
+            raise ValueError(f"the high gain must be >= the low gain, got low = {self.low}, high = {self.high}")
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    @property
+    def batch(self) -> int | None:
+        """The number of plants the gains are given for (None: shared by all)."""
+        sizes = [len(v) for v in map(torch.as_tensor, (self.low, self.high, self.scale)) if v.ndim]
+        return sizes[0] if sizes else None
+
+    @property
+    def peak(self) -> float:
+        """The largest gain it can give, ``max high``."""
+        return float(torch.as_tensor(self.high).max())
+
+    def __call__(self, difference: Tensor) -> Tensor:
+        """The gains ``λ (B,)`` for the differences ``D (B, m)``."""
+        low, high, scale = (torch.as_tensor(x).to(difference) for x in (self.low, self.high, self.scale))
+        energy = difference.square().sum(dim=1)
+        return low + (high - low) * (energy / (energy + scale.square()))
 
 
 class Controller(Protocol):
@@ -116,7 +186,8 @@ class SDS:
     Args:
         model: the inverse model ``Φ`` (see :class:`sensorimotor.models.InverseModel`).
         gain: ``λ ≥ 0``, the gain of the dynamic feedback: a number, or ``(B,)`` one per plant;
-            0 switches the feedback off (the feedforward controller alone, ``w = 0``).
+            0 switches the feedback off (the feedforward controller alone, ``w = 0``); or an
+            :class:`ErrorGain`, a gain that rises while the error is large.
         leak: ``σ ≥ 0``, the leak of the integrator.
         bound: ``w_max``; ``w`` is projected onto the ball of this radius (None: unbounded).
         learning_rate: ``η`` of on-line Hebbian learning (None: the model does not learn); the
@@ -128,7 +199,7 @@ class SDS:
     def __init__(
         self,
         model: InverseModel,
-        gain: float | Tensor = 1.0,
+        gain: float | Tensor | ErrorGain = 1.0,
         *,
         leak: float = 0.0,
         bound: float | None = None,
@@ -136,9 +207,7 @@ class SDS:
         differencing: float | None = None,
         per_step: bool = False,
     ):
-        gain = torch.as_tensor(gain, dtype=torch.get_default_dtype())
-        if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or bool((gain < 0).any()):
-            raise ValueError(f"the gain λ must be a finite number >= 0 or a (B,) tensor of them, got {gain}")
+        gain = gain if isinstance(gain, ErrorGain) else _gains("the gain λ", gain)
         if not leak >= 0:
             raise ValueError(f"the leak σ must be non-negative, got {leak}")
         if bound is not None and not bound > 0:
@@ -153,12 +222,14 @@ class SDS:
         self.model, self.gain, self.leak, self.bound = model, gain, leak, bound
         self.differencing, self.per_step = differencing, per_step
         self.learning_rate = learning_rate
-        self.feedback = bool((gain > 0).any()) or differencing is not None  # False: Φ(q, q̇) not needed
+        self.peak = gain.peak if isinstance(gain, ErrorGain) else float(gain.max())  # the largest λ it may use
+        self.feedback = self.peak > 0 or differencing is not None  # False: Φ(q, q̇) not needed
 
     def start(self, batch: int) -> SDSState:
         """The state at the start of a run of ``batch`` plants: ``w = 0``, no previous sample."""
-        if self.gain.ndim == 1 and len(self.gain) != batch:
-            raise ValueError(f"{len(self.gain)} gains were given for a batch of {batch} plants")
+        given = self.gain.batch if isinstance(self.gain, ErrorGain) else len(self.gain) if self.gain.ndim else None
+        if given is not None and given != batch:
+            raise ValueError(f"{given} gains were given for a batch of {batch} plants")
         return SDSState(batch, memory=self.model.start(batch))
 
     def __call__(
@@ -172,7 +243,10 @@ class SDS:
             task: the task in force.
             state: the state returned by the last step (None: :meth:`start` a run of ``B`` plants).
             disturbance: ``n (B, m)``, noise entering just before the integrator, ``ẇ = λ (D + n)``
-                (1997 paper §6.2: amplified by ``λ``); None: none.
+                (1997 paper §6.2: amplified by ``λ``); None: none. An :class:`ErrorGain` sees ``D`` alone.
+
+        Raises:
+            ValueError: a state made for another batch, a disturbance not ``(B, m)``, an unstable gain.
         """
         state = self.start(len(q)) if state is None else state
         if state.batch != len(q):
@@ -186,28 +260,36 @@ class SDS:
             assert isinstance(self.model, LearningModel)  # checked in __init__
             self.model.learn(previous.q, q, previous.applied, self.learning_rate)  # the total control, its movement
         planned_here, status, memory = self.model.planned(q, task, state.memory)
+        if disturbance is not None and disturbance.shape != planned_here.shape:
+            raise ValueError(
+                f"the disturbance before the integrator must be (B, m) = {tuple(planned_here.shape)}, like the "
+                f"controls; got {tuple(disturbance.shape)}"
+            )
         w = torch.zeros_like(planned_here) if state.w is None else state.w
         difference = torch.zeros_like(planned_here)  # D is 0 before the first period was sensed
+        gain = None
         if self.feedback and previous is not None:
             # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
             difference = previous.planned - self.model.experienced(previous.q, q, period)
-            gain = self.gain.to(q).reshape(-1, 1)
+            gain = self.gain(difference) if isinstance(self.gain, ErrorGain) else self.gain.to(q).expand(len(q))
             driven = difference if disturbance is None else difference + disturbance
-            w = w + step * gain * driven - period * self.leak * w
+            w = w + step * gain[:, None] * driven - period * self.leak * w
             if self.bound is not None:
                 norm = w.norm(dim=1, keepdim=True)
                 w = w * (self.bound / norm.clamp_min(self.bound))
         feedforward = planned_here if self.differencing is None else self.differencing * difference
         u = feedforward + w
-        return SDSOutput(u, w, feedforward, status, SDSState(state.batch, w, Sample(q, planned_here, u), memory))
+        state = SDSState(state.batch, w, Sample(q, planned_here, u), memory)
+        return SDSOutput(u, w, feedforward, status, state, gain)
 
     def _step(self, period: float) -> float:
-        """What the integrator multiplies ``λ D`` by: 1 per step or ``period``; refuses unstable gains."""
+        """What the integrator multiplies ``λ D`` by: 1 per step or ``period``; refuses unstable gains
+        (the largest an :class:`ErrorGain` may give, its ``high``)."""
         if not period > 0:
             raise ValueError(f"the control period must be positive, got {period}")
         step = 1.0 if self.per_step else period
-        if float(self.gain.max()) * step >= 2:
-            unit = "λ" if self.per_step else f"λ·T = {float(self.gain.max()):g} · {period:g}"
+        if self.peak * step >= 2:
+            unit = "λ" if self.per_step else f"λ·T = {self.peak:g} · {period:g}"
             raise ValueError(
                 f"{unit} >= 2: the sampled integrator is unstable (it needs 0 <= λT < 2, or λ < 2 per step); "
                 "lower the gain or the control period"

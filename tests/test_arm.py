@@ -1,4 +1,5 @@
-"""The 3-joint arm: dynamics against a symbolic Euler–Lagrange derivation, energy, structure, inverse."""
+"""The 3-joint arm: dynamics against a symbolic Euler–Lagrange derivation, energy, structure, inverse;
+the papers' printed inertia matrix against its own Euler–Lagrange derivation."""
 
 import math
 
@@ -152,3 +153,61 @@ def test_bad_parameters_and_shapes():
         Arm().dynamics(0.0, torch.zeros(2, 3), torch.zeros(2, 3))
     with pytest.raises(ValueError, match="3 rows"):
         Arm().dynamics(0.0, torch.zeros(2, 6), torch.zeros(3, 3))
+
+
+def printed_oracle(p: ArmParams):
+    """``(M(θ), V(θ, θ̇))`` of the papers' printed inertia matrix (002 Appendix a₁…a₄) as numpy functions:
+    sympy's Euler–Lagrange equations of ``T = ½ θ̇ᵀ M θ̇`` with the point masses' potential energy."""
+    th, w, acc = sp.symbols("t1 t2 t3"), sp.symbols("w1 w2 w3"), sp.symbols("a1 a2 a3")
+    t = sp.Symbol("t")
+    q = [sp.Function(f"q{i}")(t) for i in range(3)]
+    c2, c3 = sp.cos(q[1]), sp.cos(q[2])
+    a1 = (p.M1 + p.M2) * p.L1**2 * c2**2 + p.M2 * p.L1 * p.L2 * c2 * c3 + p.M2 * p.L2**2 * c3**2 + p.J
+    a3 = p.M2 * p.L1 * p.L2 * sp.sin(q[1] + q[2])
+    m = sp.Matrix([[a1, 0, 0], [0, (p.M1 + p.M2) * p.L1**2, a3], [0, a3, p.M2 * p.L2**2]])
+    qd = sp.Matrix([sp.diff(x, t) for x in q])
+    lagrangian = (qd.T * m * qd)[0] / 2 - p.g * ((p.M1 + p.M2) * p.L1 * sp.sin(q[1]) + p.M2 * p.L2 * sp.sin(q[2]))
+    eqs = [sp.diff(sp.diff(lagrangian, sp.diff(qi, t)), t) - sp.diff(lagrangian, qi) for qi in q]
+    subs = {sp.diff(q[i], t, 2): acc[i] for i in range(3)}
+    eqs = [e.subs(subs).subs({sp.diff(q[i], t): w[i] for i in range(3)}).subs(dict(zip(q, th))) for e in eqs]
+    eqs = [sp.expand(e) for e in eqs]
+    inertia = sp.Matrix([[sp.diff(e, a) for a in acc] for e in eqs])
+    bias = sp.Matrix([e.subs(dict.fromkeys(acc, 0)) for e in eqs])
+    return sp.lambdify([th], inertia, "numpy"), sp.lambdify([th, w], bias, "numpy")
+
+
+@pytest.fixture(scope="module")
+def printed():
+    return printed_oracle(PERTURBED)
+
+
+@settings(max_examples=30, deadline=None)
+@given(q=states)
+def test_the_printed_inertia_and_its_coriolis_terms_match_their_euler_lagrange_equations(printed, q):
+    arm = Arm(PERTURBED, inertia_form="printed")
+    x = torch.tensor([q], dtype=torch.float64)
+    inertia, bias = printed
+    np.testing.assert_allclose(arm.inertia(x[:, :3])[0].numpy(), np.array(inertia(q[:3]), dtype=float), atol=1e-10)
+    np.testing.assert_allclose(
+        arm.bias(x[:, :3], x[:, 3:])[0].numpy(), np.array(bias(q[:3], q[3:]), float)[:, 0], atol=1e-9
+    )
+    m = arm.inertia(x[:, :3])[0]
+    assert torch.equal(m, m.T) and float(torch.linalg.eigvalsh(m).min()) > 0  # SPD: det ≥ M₁ M₂ L₁² L₂² > 0
+    torch.testing.assert_close(
+        arm.inverse(x, arm.dynamics(0.0, x, torch.ones(1, 3, dtype=torch.float64))),
+        torch.ones(1, 3, dtype=torch.float64),
+    )
+
+
+def test_the_printed_arm_conserves_energy_and_differs_from_the_lagrangian():
+    arm = Arm(ArmParams(k=0.0), inertia_form="printed")
+    q = torch.tensor([[0.3, 0.9, -0.4, 2.0, -1.5, 3.0]], dtype=torch.float64)
+    e0 = arm.energy(q)
+    for i in range(1000):  # 1 s of RK4 at 1 ms; the forearm whips through 15 rad/s on the way
+        q = arm.step(i * 1e-3, q, torch.zeros(1, 3, dtype=torch.float64), 1e-3)
+    assert float(((arm.energy(q) - e0) / e0.abs()).abs().max()) < 1e-7
+    theta = torch.tensor([[0.1, 0.5, 1.0]], dtype=torch.float64)
+    assert not torch.allclose(arm.inertia(theta), Arm().inertia(theta))
+    assert "printed" in repr(arm) and "printed" not in repr(Arm())
+    with pytest.raises(ValueError, match="unknown inertia_form"):
+        Arm(inertia_form="scanned")

@@ -197,7 +197,7 @@ def test_bioreactor_pictures():
     from sensorimotor.experiments.bioreactor import BioreactorConfig, run_bioreactor
 
     figures = run_bioreactor(BioreactorConfig(phase=3.0, sweep=[0.3, 3.0], sweep_hold=0.1)).figures()
-    assert list(figures) == ["bioreactor.png", "bioreactor_lambda.png"]
+    assert list(figures) == ["bioreactor.png", "bioreactor_lambda.png", "bioreactor_open_loop.png"]
     for name, fig in figures.items():
         assert_readable(fig, name, dpi=110)
 

@@ -56,7 +56,7 @@ def test_the_command_writes_and_prints_the_results_record(name, request):
     data = json.loads((out / f"{name}.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert data == result.to_dict()  # the record round-trips through JSON unchanged
     figures = result.figures()
-    assert all(isinstance(fig, Figure) for fig in figures.values()) and len(figures) == 2 + (name == "arm")
+    assert all(isinstance(fig, Figure) for fig in figures.values()) and len(figures) == 3
     assert sorted(figures) == sorted(path.name for path in out.glob("*.png"))
     for path in out.glob("*.png"):
         assert path.stat().st_size > 20_000
@@ -104,6 +104,35 @@ def test_bioreactor_error_shrinks_as_the_gain_grows(bioreactor_result):
     assert r.hopf.u == pytest.approx(0.829, abs=1e-3)
 
 
+def test_bioreactor_open_loop_in_the_record(bioreactor_result):
+    out, r, summary = bioreactor_result
+    stable, oscillating = r.open_loop
+    assert stable.stable and stable.settles and not oscillating.stable and oscillating.limit_cycle
+    assert summary["open_loop"][1]["period"] == oscillating.oscillation.period
+    assert summary["open_loop"][1]["amplitude"] == oscillating.oscillation.amplitude
+    assert (out / "bioreactor_open_loop.png").exists() and "limit cycle" in r.table()
+    # the held controls are the set points' equilibrium controls, the phase-1 runs' ideal controls
+    np.testing.assert_allclose(stable.controls, r.perfect_feedback.ideal_controls[1], rtol=1e-12)
+
+
+def test_the_readings_options_reach_the_configs(monkeypatch):
+    seen = []
+
+    def stop(config, **kwargs):
+        seen.append(config)
+        raise ValueError("stopped before running")
+
+    monkeypatch.setattr(bioreactor, "run_bioreactor", stop)
+    monkeypatch.setattr(arm, "run_arm", stop)
+    assert main(["reproduce", "bioreactor", "--per-step", "--no-progress"]) == 2
+    assert main(["reproduce", "arm", "--inertia", "printed", "--literal-gains", "--no-progress"]) == 2
+    assert main(["reproduce", "arm", "--no-progress"]) == 2
+    per_step, literal, default = seen
+    assert per_step.per_step and per_step.effective_gain == pytest.approx(1 / 0.3)
+    assert (literal.inertia, literal.position_gain, literal.acceleration_gain) == ("printed", 8.0, 1.0)
+    assert (default.inertia, default.position_gain, default.acceleration_gain) == ("lagrangian", 2.0, 8.0)
+
+
 def test_arm_structure_and_table(arm_result):
     _, r, _ = arm_result
     assert r.config.theta_d == pytest.approx([0.1044, 1.1156, 0.6828])
@@ -147,3 +176,5 @@ def test_bad_options(capsys):
     assert "multiple of the step" in capsys.readouterr().err
     assert main(["reproduce", "bioreactor", "--gamma-error", "-2"]) == 2
     assert main(["reproduce", "bioreactor", "--integrator", "leapfrog"]) == 2
+    assert main(["reproduce", "arm", "--inertia", "printed", "--plant", "mujoco"]) == 2
+    assert "printed inertia needs plant='lagrangian'" in capsys.readouterr().err

@@ -11,6 +11,7 @@ from typing import Any
 
 from sensorimotor.cli._parser import Parser, output_folder
 from sensorimotor.experiments import Result, arm, bioreactor, claims, fig4
+from sensorimotor.plants.arm import INERTIA_FORMS
 
 FIGURES = {
     "fig4": "Fig. 4 of the 1997 paper: SDS on the point plant with the PDA network",
@@ -54,6 +55,10 @@ def _parser() -> Parser:
     f.add_argument(
         "--integrator", choices=("euler", "rk4"), default=b.integrator, help="plant integrator (default euler)"
     )
+    f.add_argument(
+        "--per-step", action="store_true",
+        help="read λ per control step (w += λ D, as the chapter's integrator) instead of per second (w += λ T D)",
+    )  # fmt: skip
 
     a = arm.ArmConfig()
     f = sub.add_parser("arm", help=FIGURES["arm"], description=FIGURES["arm"])
@@ -70,6 +75,15 @@ def _parser() -> Parser:
     f.add_argument(
         "--plant", choices=arm.PLANTS, default=a.plant,
         help="the Lagrangian arm, or the same arm as an MJCF model stepped by MuJoCo (default lagrangian)",
+    )  # fmt: skip
+    f.add_argument(
+        "--inertia", choices=INERTIA_FORMS, default=a.inertia,
+        help="the inertia matrix derived from the Lagrangian, or as the papers print it (default lagrangian)",
+    )  # fmt: skip
+    f.add_argument(
+        "--literal-gains", action="store_true",
+        help=f"the scan's literal gains, a = s − θ̇ with Λ_p = {arm.literal_gains(a).position_gain:g} "
+        f"(default Λ_p = {a.position_gain:g}, Λ_a = {a.acceleration_gain:g})",
     )  # fmt: skip
 
     f = sub.add_parser("claims", help=FIGURES["claims"], description=FIGURES["claims"])
@@ -109,6 +123,7 @@ def _bioreactor(args, p: Parser) -> bioreactor.BioreactorResult:
         hold=args.hold,
         field_gain=args.field_gain,
         integrator=args.integrator,
+        per_step=args.per_step,
     )
     return bioreactor.run_bioreactor(config, progress=not args.no_progress)
 
@@ -116,8 +131,10 @@ def _bioreactor(args, p: Parser) -> bioreactor.BioreactorResult:
 def _arm(args, p: Parser) -> arm.ArmResult:
     config = arm.ArmConfig(
         gain=args.gain, model_scale=args.model_scale, fast=args.fast, slow=args.slow, integrator=args.integrator,
-        plant=args.plant,
+        plant=args.plant, inertia=args.inertia,
     )  # fmt: skip
+    if args.literal_gains:
+        config = arm.literal_gains(config)
     return arm.run_arm(config, progress=not args.no_progress)
 
 

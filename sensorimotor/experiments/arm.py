@@ -21,17 +21,21 @@ task, the stopping test and the state space are the same as the Lagrangian arm's
 ``"euler"`` is semi-implicit (the speed first, then the angle with the new speed; damping
 implicit), not the chapter's explicit Euler; with ``"rk4"`` both plants take the same steps.
 
-Reading the gains: ``Λ_p = 2, Λ_a = 8`` (with ``a = s − θ̇`` and ``Λ_p = 8`` the arm
-oscillates for tens of seconds); ``Λ_f = 0.3``; ``λ = 30 /s``, which adds ``0.3 D`` per 10 ms step
+Reading the gains: ``Λ_p = 2, Λ_a = 8``; the scan's literal ``a = s − θ̇`` with ``Λ_p = 8`` (``Λ_a = 1``,
+:func:`literal_gains`, ``pda reproduce arm --literal-gains``) leaves the arm oscillating for tens of
+seconds. ``Λ_f = 0.3``; ``λ = 30 /s``, which adds ``0.3 D`` per 10 ms step
 like the chapter's integrator but does not weaken at slow sampling. The chapter's per-step
 convention (``0.3 D`` per control step, whatever its length) is run too, as ``sds_per_step``.
+Reading the inertia matrix: the Lagrangian one; the papers' printed one runs with
+``inertia="printed"`` (``--inertia printed``; :class:`~sensorimotor.plants.arm.Arm`), for the plant and
+the model alike.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -42,7 +46,7 @@ from sensorimotor.experiments import Result
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
 from sensorimotor.plants import Plant, in_chapter_angles, mujoco_arm
-from sensorimotor.plants.arm import NOMINAL, PERTURBED, Arm, ArmParams
+from sensorimotor.plants.arm import INERTIA_FORMS, NOMINAL, PERTURBED, Arm, ArmParams
 from sensorimotor.sds import SDS, computed_torque
 from sensorimotor.tasks import Task
 
@@ -74,6 +78,8 @@ class ArmConfig:
         duration: the longest run, s.
         tolerance: the run stops when ``‖(θ − θ_d, θ̇)‖`` falls below it.
         plant: ``"lagrangian"`` (:class:`~sensorimotor.plants.arm.Arm`) or ``"mujoco"`` (the MJCF arm).
+        inertia: the Lagrangian arm's inertia matrix, ``"lagrangian"`` or ``"printed"`` (the papers'),
+            for the plant and the model.
     """
 
     theta0: list[float] = field(default_factory=lambda: [0.0332, 0.0125, 1.0529])
@@ -91,10 +97,15 @@ class ArmConfig:
     duration: float = 10.0
     tolerance: float = 0.05
     plant: str = "lagrangian"
+    inertia: str = "lagrangian"
 
     def __post_init__(self):
         if self.plant not in PLANTS:
             raise ValueError(f"unknown arm plant {self.plant!r}; choose one of {', '.join(PLANTS)}")
+        if self.inertia not in INERTIA_FORMS:
+            raise ValueError(f"unknown inertia {self.inertia!r}; choose one of {', '.join(INERTIA_FORMS)}")
+        if self.plant == "mujoco" and self.inertia != "lagrangian":
+            raise ValueError("the MuJoCo arm has its own inertia; the printed inertia needs plant='lagrangian'")
         for period in (self.fast, self.slow):
             if not (0 < self.dt <= period and abs(period / self.dt - round(period / self.dt)) < 1e-9):
                 raise ValueError(f"the control period {period} must be a positive multiple of the step dt {self.dt}")
@@ -103,13 +114,26 @@ class ArmConfig:
 
     def arm(self, params: ArmParams) -> Plant:
         """The plant with constants ``params``: the Lagrangian arm, or the MJCF arm in the chapter's angles."""
-        return in_chapter_angles(mujoco_arm(params)) if self.plant == "mujoco" else Arm(params)
+        if self.plant == "mujoco":
+            return in_chapter_angles(mujoco_arm(params))
+        return Arm(params, inertia_form=self.inertia)
 
     def task(self) -> Task:
         """The second-order point-to-point task."""
         return Task.reach(
             self.theta_d, tolerance=self.tolerance, gain=self.position_gain, acceleration_gain=self.acceleration_gain
         )
+
+
+def literal_gains(config: ArmConfig) -> ArmConfig:
+    """``config`` with the scan's literal gains (chapter §3.2): ``s(θ) = Λ_p (θ_d − θ)`` with ``Λ_p = 8``
+    and ``a = s − θ̇`` (``Λ_a = 1``).
+
+    >>> c = literal_gains(ArmConfig())
+    >>> c.position_gain, c.acceleration_gain
+    (8.0, 1.0)
+    """
+    return replace(config, position_gain=8.0, acceleration_gain=1.0)
 
 
 def controller(config: ArmConfig, name: str, gain: float | torch.Tensor | None = None) -> SDS:
@@ -152,7 +176,7 @@ def arm_run(
     gain = None if gains is None else torch.tensor(gains, dtype=torch.float64)
     if config.plant == "mujoco" and len(set(arms)) != 1:
         raise ValueError(f"a batch of MuJoCo arms holds one kind of arm, got {arms}")
-    plant = config.arm(ARMS[arms[0]]) if config.plant == "mujoco" else Arm(ArmParams.stack([ARMS[a] for a in arms]))
+    plant = config.arm(ARMS[arms[0]] if config.plant == "mujoco" else ArmParams.stack([ARMS[a] for a in arms]))
     return simulate(
         plant,
         controller(config, name, gain),

@@ -1,4 +1,4 @@
-"""The bioreactor experiment of chapter §3.1 (the chapter's Figs. 5 and 6).
+"""The bioreactor experiment of chapter §3.1 (the chapter's Figs. 4, 5 and 6).
 
 The reactor starts at rest at ``(0.0737, 0.8760)``, is driven for 50 s towards the stable set point
 ``(0.1287, 0.8688)``, then for 50 s towards ``(0.1737, 0.7978)``, which lies beyond the Hopf point
@@ -12,6 +12,16 @@ the sampled integrator's ``λT < 2``) and measures how far the wrong model's tra
 the perfect model's, ``max_t ‖c(t) − c_perfect(t)‖``, and how well the speed field is tracked,
 RMS ``‖v(c) − ċ‖`` with ``ċ`` the sensed mean velocity over each control period (the
 ultimate bound shrinks as ``O(1/λ)``).
+
+The open loop (the chapter's Fig. 4): the controls are held at each set point's equilibrium controls
+from a ``10⁻⁴`` neighbourhood of it (``c* + 10⁻⁴ (1, 1)``), integrated like the closed loop. The
+first set point is stable and the reactor settles there; the second lies past the Hopf point
+(:meth:`~sensorimotor.plants.bioreactor.Bioreactor.hopf`, ``u ≈ 0.829``) and the reactor spirals
+out onto a limit cycle, whose period and amplitude are measured (:func:`run_open_loop`).
+
+Reading the gain: ``λ`` is per second (``w += λ T D``); ``per_step=True`` (``pda reproduce
+bioreactor --per-step``) reads it per control step as the arm's integrator did (``w += λ D``, so
+``λ = 1`` at a 0.3 s hold is ``3.3 /s``). The λ sweep is per second either way.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from sensorimotor.experiments import Result
 from sensorimotor.loop import Run, simulate
@@ -53,6 +64,9 @@ class BioreactorConfig:
         integrator: ``"euler"`` (the chapter's) or ``"rk4"``.
         sweep: the gains of the λ sweep.
         sweep_hold: the control period of the λ sweep, s.
+        per_step: ``gain`` is per control step (``w += λ D``), not per second (``w += λ T D``).
+        open_loop_duration: how long the controls are held in the open-loop runs, s.
+        open_loop_offset: the open-loop runs start at ``c* + offset (1, 1)``.
     """
 
     start: list[float] = field(default_factory=lambda: [0.0737, 0.8760])
@@ -66,6 +80,9 @@ class BioreactorConfig:
     integrator: str = "euler"
     sweep: list[float] = field(default_factory=lambda: [0.1, 0.3, 1.0, 3.0, 10.0])
     sweep_hold: float = 0.05
+    per_step: bool = False
+    open_loop_duration: float = 150.0
+    open_loop_offset: float = 1e-4
 
     def __post_init__(self):
         if not -1 < self.gamma_error < 10:
@@ -75,9 +92,25 @@ class BioreactorConfig:
                 raise ValueError(f"the hold {hold} must be a positive multiple of the step dt {self.dt}")
         if not self.sweep or min(self.sweep) <= 0:
             raise ValueError(f"the sweep needs positive gains, got {self.sweep}")
-        for name in ("gain", "field_gain", "phase"):
+        for name in ("gain", "field_gain", "phase", "open_loop_duration"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.effective_gain * self.hold >= 2:
+            raise ValueError(
+                f"λ = {self.gain} per {'step' if self.per_step else 'second'} at the hold {self.hold} s adds "
+                f"{self.effective_gain * self.hold:g} D per period: the sampled integrator needs less than 2"
+            )
+        if not 0 < self.open_loop_offset <= 0.01:
+            raise ValueError(f"open_loop_offset must lie in (0, 0.01], got {self.open_loop_offset}")
+
+    @property
+    def effective_gain(self) -> float:
+        """``λ`` per second: ``gain``, or ``gain / hold`` when it is per step.
+
+        >>> round(BioreactorConfig(per_step=True).effective_gain, 3)  # λ = 1 per 0.3 s step
+        3.333
+        """
+        return self.gain / self.hold if self.per_step else self.gain
 
     @property
     def gamma_model(self) -> float:
@@ -94,15 +127,17 @@ def schedule(config: BioreactorConfig) -> Schedule:
     return Schedule(tuple((i * config.phase, Task.hold(c, config.field_gain)) for i, c in enumerate(config.setpoints)))
 
 
-def _simulate(
-    config: BioreactorConfig, *, gammas: list[float], gains: list[float], hold: float, progress: bool, desc: str
-) -> Run:
-    """One batch: plant ``b`` runs SDS with gain ``gains[b]`` around a model with ``γ̂ = gammas[b]``."""
+def simulate_batch(
+    config: BioreactorConfig, *, gammas: list[float], gains: list[float], hold: float, per_step: bool, progress: bool,
+    desc: str,
+) -> Run:  # fmt: skip
+    """One batch: plant ``b`` runs SDS with gain ``gains[b]`` (per step if ``per_step``) around a model
+    with ``γ̂ = gammas[b]``."""
     q0 = torch.tensor([config.start], dtype=torch.float64).expand(len(gains), 2).contiguous()
     model = AnalyticModel(Bioreactor(BioreactorParams(gamma=torch.tensor(gammas, dtype=torch.float64))))
     return simulate(
         Bioreactor(),
-        SDS(model, gain=torch.tensor(gains, dtype=torch.float64)),
+        SDS(model, gain=torch.tensor(gains, dtype=torch.float64), per_step=per_step),
         schedule(config),
         q0,
         duration=config.phase * len(config.setpoints),
@@ -228,6 +263,210 @@ class BioreactorSweep:
     rms_tracking_error: list[float]
 
 
+def hold_controls(
+    c0: torch.Tensor, controls: torch.Tensor, *, duration: float, dt: float, integrator: str, progress: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """The open loop: the reactor integrated from ``c0 (B, 2)`` with the controls ``(B, 2)`` held.
+
+    Args:
+        c0: ``(B, 2)`` the starting states.
+        controls: ``(B, 2)`` the controls ``(u, v)``, held throughout.
+        duration: how long, s.
+        dt: the integration step, s.
+        integrator: ``"euler"`` or ``"rk4"``.
+        progress: show a progress bar.
+
+    Returns:
+        The times ``(S,)`` and the states ``(S, B, 2)``, one per step, the first at ``c0``.
+    """
+    plant, steps = Bioreactor(), round(duration / dt)
+    q = plant.check_state("open-loop start c0", c0)
+    plant.dynamics(0.0, q, controls)  # checks the controls
+    states = [q]
+    for _ in tqdm(range(steps), desc="open loop", disable=not progress, leave=False):
+        q = plant.advance(0.0, q, controls, dt, method=integrator)
+        states.append(q)
+    return dt * np.arange(steps + 1), torch.stack(states).numpy()
+
+
+def sampled_rate(eigenvalue: complex, dt: float, integrator: str) -> float:
+    """How fast the integrator's linearised motion near an equilibrium grows, 1/s: ``ln|R(dt λ)| / dt``
+    for the Jacobian's eigenvalue ``λ``, with ``R(z) = 1 + z`` (Euler) or ``1 + z + z²/2 + z³/6 + z⁴/24``
+    (RK4); ``Re λ`` as ``dt → 0``.
+
+    >>> round(sampled_rate(-0.0267 + 1.7578j, 0.01, "euler"), 4)  # Euler adds dt |λ|² / 2 ≈ 0.015 /s
+    -0.0112
+    """
+    z = dt * eigenvalue
+    amplification = 1 + z if integrator == "euler" else 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+    return float(np.log(abs(amplification)) / dt)
+
+
+@dataclass
+class Oscillation:
+    """An oscillation measured from samples (:func:`oscillation`).
+
+    Attributes:
+        period: the mean time between upward crossings of ``c₁`` through the middle of its range, s
+            (None: fewer than two crossings).
+        period_spread: ``(max − min) / mean`` of those times (None: fewer than three crossings); near 0
+            on a limit cycle.
+        amplitude: half the range ``(max − min) / 2`` of ``(c₁, c₂)``.
+    """
+
+    period: float | None
+    period_spread: float | None
+    amplitude: list[float]
+
+
+def oscillation(t: np.ndarray, c: np.ndarray) -> Oscillation:
+    """The period (crossing times interpolated linearly) and the amplitude of samples ``c (S, 2)``
+    at times ``t (S,)``."""
+    x = c[:, 0]
+    middle = (x.max() + x.min()) / 2
+    i = np.nonzero((x[:-1] < middle) & (x[1:] >= middle))[0]
+    crossings = t[i] + (middle - x[i]) / (x[i + 1] - x[i]) * (t[i + 1] - t[i])
+    gaps = np.diff(crossings)
+    period = float(gaps.mean()) if len(gaps) else None
+    spread = float(np.ptp(gaps) / gaps.mean()) if len(gaps) >= 2 else None
+    return Oscillation(period, spread, (np.ptp(c, axis=0) / 2).tolist())
+
+
+@dataclass
+class OpenLoopRun:
+    """The reactor held at a set point's equilibrium controls (the chapter's Fig. 4).
+
+    Attributes:
+        setpoint: ``c*``, the set point.
+        controls: ``(u*, v*)``, its equilibrium controls (held).
+        eigenvalues: ``(2,)`` complex, the Jacobian's at ``c*``.
+        t: ``(S,)`` the stored sample times (every 0.1 s), s.
+        c: ``(S, 2)`` the states there.
+        initial_deviation: ``‖c(0) − c*‖``.
+        final_deviation: ``‖c(end) − c*‖``.
+        linear_rate: the least-squares slope of ``ln ‖c − c*‖`` while it is within 100× its start, 1/s.
+        predicted_rate: that slope for the integrator's linearised motion (:func:`sampled_rate`), 1/s.
+        oscillation: the oscillation over the run's second half (every step).
+        cycle: ``(K, 2)`` the states of every step over the last period (empty without a period).
+    """
+
+    setpoint: list[float]
+    controls: list[float]
+    eigenvalues: np.ndarray
+    t: np.ndarray
+    c: np.ndarray
+    initial_deviation: float
+    final_deviation: float
+    linear_rate: float
+    predicted_rate: float
+    oscillation: Oscillation
+    cycle: np.ndarray
+
+    @classmethod
+    def measure(
+        cls, config: BioreactorConfig, *, setpoint: np.ndarray, controls: np.ndarray, eigenvalues: np.ndarray,
+        t: np.ndarray, c: np.ndarray,
+    ) -> OpenLoopRun:  # fmt: skip
+        """Measure one open-loop run.
+
+        Args:
+            config: the settings it ran with.
+            setpoint: ``(2,)`` the set point.
+            controls: ``(2,)`` the held controls.
+            eigenvalues: ``(2,)`` the Jacobian's eigenvalues there.
+            t: ``(S,)`` the times of every step, s.
+            c: ``(S, 2)`` the states.
+        """
+        deviation = np.linalg.norm(c - setpoint, axis=1)
+        far = np.nonzero(deviation > 100 * deviation[0])[0]
+        linear = slice(0, far[0] if len(far) else len(t))
+        rate = float(np.polyfit(t[linear], np.log(deviation[linear]), 1)[0])
+        growing = eigenvalues[np.argmax(eigenvalues.real)]
+        every = max(1, round(0.1 / config.dt))
+        late = oscillation(t[t >= t[-1] / 2], c[t >= t[-1] / 2])
+        last = t >= t[-1] - (late.period if late.period is not None else np.inf)
+        return cls(
+            setpoint=setpoint.tolist(),
+            controls=controls.tolist(),
+            eigenvalues=eigenvalues,
+            t=t[::every],
+            c=c[::every],
+            initial_deviation=float(deviation[0]),
+            final_deviation=float(deviation[-1]),
+            linear_rate=rate,
+            predicted_rate=sampled_rate(complex(growing), config.dt, config.integrator),
+            oscillation=late,
+            cycle=c[last],
+        )
+
+    @property
+    def stable(self) -> bool:
+        """Every eigenvalue of the Jacobian has a negative real part."""
+        return bool((self.eigenvalues.real < 0).all())
+
+    @property
+    def settles(self) -> bool:
+        """The reactor ends nearer the set point than it started."""
+        return self.final_deviation < self.initial_deviation
+
+    @property
+    def limit_cycle(self) -> bool:
+        """It ends on a limit cycle: an amplitude over 100× the starting offset, periods equal to 1 %."""
+        o = self.oscillation
+        return (
+            min(o.amplitude) > 100 * self.initial_deviation and o.period_spread is not None and o.period_spread < 0.01
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The measures, as saved in ``bioreactor.json``."""
+        return {
+            "setpoint": self.setpoint,
+            "controls": self.controls,
+            "eigenvalues": [[z.real, z.imag] for z in self.eigenvalues.tolist()],
+            "stable": self.stable,
+            "initial_deviation": self.initial_deviation,
+            "final_deviation": self.final_deviation,
+            "linear_rate": self.linear_rate,
+            "predicted_rate": self.predicted_rate,
+            "limit_cycle": self.limit_cycle,
+            **asdict(self.oscillation),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """The samples and the measures, as saved in ``bioreactor.json``."""
+        return {"t": self.t.tolist(), "c": self.c.tolist(), "cycle": self.cycle.tolist(), **self.summary()}
+
+
+def run_open_loop(config: BioreactorConfig, *, progress: bool = False) -> list[OpenLoopRun]:
+    """The chapter's Fig. 4: the reactor held at each set point's equilibrium controls from
+    ``c* + open_loop_offset (1, 1)`` for ``open_loop_duration`` (one batch), with ``dt`` and the integrator
+    of the closed loop.
+
+    Args:
+        config: the settings.
+        progress: show a progress bar.
+    """
+    plant = Bioreactor()
+    setpoints = torch.tensor(config.setpoints, dtype=torch.float64)
+    controls = plant.equilibrium_controls(setpoints)
+    eigenvalues = torch.linalg.eigvals(plant.jacobian(setpoints, controls)).numpy()
+    t, c = hold_controls(
+        setpoints + config.open_loop_offset, controls, duration=config.open_loop_duration, dt=config.dt,
+        integrator=config.integrator, progress=progress,
+    )  # fmt: skip
+    return [
+        OpenLoopRun.measure(
+            config,
+            setpoint=setpoints[b].numpy(),
+            controls=controls[b].numpy(),
+            eigenvalues=eigenvalues[b],
+            t=t,
+            c=c[:, b],
+        )  # fmt: skip
+        for b in range(len(setpoints))
+    ]
+
+
 @dataclass
 class BioreactorResult(Result):
     """The runs of Figs. 5–6, the λ sweep and the Hopf point (see :class:`sensorimotor.experiments.Result`).
@@ -239,6 +478,7 @@ class BioreactorResult(Result):
         approx_feedforward: the wrong model without feedback.
         sweep: the λ sweep.
         hopf: the plant's Hopf point at ``v = 0``.
+        open_loop: the open-loop runs of Fig. 4, one per set point.
     """
 
     name: ClassVar[str] = "bioreactor"
@@ -248,6 +488,7 @@ class BioreactorResult(Result):
     approx_feedforward: BioreactorRun
     sweep: BioreactorSweep
     hopf: Hopf
+    open_loop: list[OpenLoopRun]
 
     @property
     def gamma(self) -> float:
@@ -263,25 +504,32 @@ class BioreactorResult(Result):
         return {"u": h.u, "v": h.v, "c": list(h.c), "frequency": h.frequency}
 
     def to_dict(self) -> dict[str, Any]:
-        """``bioreactor.json``: the parameters, each run, the λ sweep and the Hopf point."""
+        """``bioreactor.json``: the parameters, each run, the λ sweep, the Hopf point and the open loop."""
         return {
             "parameters": {**asdict(self.config), "gamma": self.gamma, "gamma_model": self.config.gamma_model},
             **{run.name: run.to_dict() for run in self.runs()},
             "lambda_sweep": asdict(self.sweep),
             "hopf": self._hopf(),
+            "open_loop": [run.to_dict() for run in self.open_loop],
         }
 
     def summary(self) -> dict[str, Any]:
-        """Each run's summary, the λ sweep and the Hopf point."""
+        """Each run's summary, the λ sweep, the Hopf point and the open loop's measures."""
         return {
             **{run.name: run.summary() for run in self.runs()},
             "lambda_sweep": asdict(self.sweep),
             "hopf": self._hopf(),
+            "open_loop": [run.summary() for run in self.open_loop],
         }
 
     def figures(self) -> dict[str, Figure]:
-        """``bioreactor.png`` (:func:`plot_bioreactor`) and ``bioreactor_lambda.png`` (:func:`plot_sweep`)."""
-        return {"bioreactor.png": plot_bioreactor(self), "bioreactor_lambda.png": plot_sweep(self)}
+        """``bioreactor.png`` (:func:`plot_bioreactor`), ``bioreactor_lambda.png`` (:func:`plot_sweep`) and
+        ``bioreactor_open_loop.png`` (:func:`plot_open_loop`)."""
+        return {
+            "bioreactor.png": plot_bioreactor(self),
+            "bioreactor_lambda.png": plot_sweep(self),
+            "bioreactor_open_loop.png": plot_open_loop(self.open_loop, hopf=self.hopf),
+        }
 
     def table(self) -> str:
         """Each run's error per phase, the λ sweep's deviations and the Hopf point."""
@@ -297,15 +545,16 @@ class BioreactorResult(Result):
         )
         h = self.hopf
         rows.append(f"Hopf point (v = 0): u = {h.u:.4f} at c = ({h.c[0]:.4f}, {h.c[1]:.4f})")
+        rows.append(open_loop_table(self.open_loop))
         return "\n".join(rows)
 
 
-def run_bioreactor(config: BioreactorConfig, *, progress: bool = False) -> BioreactorResult:
-    """The three runs of Figs. 5–6 (one batch) and the λ sweep (another).
+def feedback_runs(config: BioreactorConfig, *, progress: bool = False) -> list[BioreactorRun]:
+    """The three runs of Figs. 5–6 (one batch), in the order of ``RUNS``.
 
     Args:
         config: the settings.
-        progress: show a progress bar per batch.
+        progress: show a progress bar.
     """
     gamma = float(BioreactorParams().gamma)
     settings = {
@@ -314,18 +563,35 @@ def run_bioreactor(config: BioreactorConfig, *, progress: bool = False) -> Biore
         "approx_feedforward": (config.gamma_model, 0.0),
     }
     gammas, gains = [g for g, _ in settings.values()], [lam for _, lam in settings.values()]
-    batch = _simulate(config, gammas=gammas, gains=gains, hold=config.hold, progress=progress, desc="runs")
-    runs = [BioreactorRun.measure(config, name, batch[b]) for b, name in enumerate(settings)]
-    n = len(config.sweep)
+    batch = simulate_batch(
+        config, gammas=gammas, gains=gains, hold=config.hold, per_step=config.per_step, progress=progress, desc="runs"
+    )
+    return [BioreactorRun.measure(config, name, batch[b]) for b, name in enumerate(settings)]
+
+
+def run_bioreactor(config: BioreactorConfig, *, progress: bool = False) -> BioreactorResult:
+    """The three runs of Figs. 5–6 (one batch), the λ sweep (another) and the open loop of Fig. 4 (a third).
+
+    Args:
+        config: the settings.
+        progress: show a progress bar per batch.
+    """
+    runs = feedback_runs(config, progress=progress)
+    gamma, n = float(BioreactorParams().gamma), len(config.sweep)
     gammas, gains = [config.gamma_model] * n + [gamma] * n, config.sweep * 2
-    both = _simulate(config, gammas=gammas, gains=gains, hold=config.sweep_hold, progress=progress, desc="λ sweep")
+    both = simulate_batch(
+        config, gammas=gammas, gains=gains, hold=config.sweep_hold, per_step=False, progress=progress, desc="λ sweep"
+    )
     sweep = BioreactorSweep(
         gain=config.sweep,
         hold=config.sweep_hold,
         max_deviation=(both.q[:, :n] - both.q[:, n:]).norm(dim=2).max(0).values.tolist(),
         rms_tracking_error=np.sqrt((tracking_error(config, both)[:, :n] ** 2).mean(0)).tolist(),
     )
-    return BioreactorResult(config, runs[0], runs[1], runs[2], sweep=sweep, hopf=Bioreactor().hopf(v=0.0))
+    hopf = Bioreactor().hopf(v=0.0)
+    return BioreactorResult(
+        config, runs[0], runs[1], runs[2], sweep=sweep, hopf=hopf, open_loop=run_open_loop(config, progress=progress)
+    )
 
 
 def plot_bioreactor(result: BioreactorResult) -> Figure:
@@ -386,4 +652,69 @@ def plot_sweep(result: BioreactorResult) -> Figure:
         ax.set(xlabel="λ (1/s)", ylabel=label)
         ax.legend()
     fig.suptitle(f"Bioreactor: the error shrinks as the gain grows (hold {s.hold} s)")
+    return fig
+
+
+def open_loop_table(runs: list[OpenLoopRun]) -> str:
+    """The open-loop runs' measures, a row each."""
+    rows = ["open loop, controls held   max Re λ   start → end ‖c − c*‖   period, s  amplitude (c1, c2)  limit cycle"]
+    for r in runs:
+        o = r.oscillation
+        period = "—" if o.period is None else f"{o.period:.3f}"
+        rows.append(
+            f"u = ({r.controls[0]:.4f}, {r.controls[1]:.5f})  {r.eigenvalues.real.max():+8.4f}   "
+            f"{r.initial_deviation:.1e} → {r.final_deviation:.1e}   {period:>9s}  "
+            f"{o.amplitude[0]:.4f} {o.amplitude[1]:.4f}     {'yes' if r.limit_cycle else 'no'}"
+        )
+    return "\n".join(rows)
+
+
+def plot_open_loop(runs: list[OpenLoopRun], *, hopf: Hopf) -> Figure:
+    """The chapter's Fig. 4: the reactor with its controls held at each set point's equilibrium controls;
+    the states against time, the distance from the set point (log, with the linearised rate dashed), and
+    the phase plane ``(c₁, c₂)`` with the equilibria, the trajectories and the limit cycle.
+
+    Args:
+        runs: the open-loop runs.
+        hopf: the Hopf point, marked in the phase plane.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(17, 4.8), layout="constrained")
+    axes = fig.subplots(1, 3)
+    for i, r in enumerate(runs):
+        color, kind = f"C{i}", "stable" if r.stable else "unstable"
+        label = f"u = {r.controls[0]:.4f} ({kind})"
+        axes[0].plot(r.t, r.c[:, 0], color=color, label=f"c₁, {label}")
+        axes[0].plot(r.t, r.c[:, 1], color=color, ls="--", label=f"c₂, {label}")
+        deviation = np.linalg.norm(r.c - np.array(r.setpoint), axis=1)
+        axes[1].semilogy(r.t, deviation, color=color, label=label)
+        axes[1].semilogy(r.t, r.initial_deviation * np.exp(r.predicted_rate * r.t), color=color, ls=":", lw=1)
+        axes[2].plot(r.c[:, 0], r.c[:, 1], color=color, lw=0.6, alpha=0.6)
+        if r.limit_cycle:
+            axes[2].plot(
+                r.cycle[:, 0],
+                r.cycle[:, 1],
+                color=color,
+                lw=2.5,
+                label=f"limit cycle, period {r.oscillation.period:.2f} s",
+            )
+        axes[2].plot(
+            *r.setpoint,
+            "o",
+            color=color,
+            mec="k",
+            ms=8,
+            label=f"equilibrium ({r.setpoint[0]}, {r.setpoint[1]}), {kind}",
+        )
+    axes[2].plot(*hopf.c, "kx", ms=8, label=f"Hopf point (u = {hopf.u:.3f}, v = 0)")
+    reached = np.concatenate([np.linalg.norm(r.c - np.array(r.setpoint), axis=1) for r in runs])
+    axes[1].set_ylim(reached.min() / 2, reached.max() * 5)  # the linearised rates grow past the cycle
+    axes[0].set(xlabel="time (s)", ylabel="c₁, c₂", title="the states")
+    axes[1].set(xlabel="time (s)", ylabel="‖c − c*‖", title="distance from the set point (dotted: linearised)")
+    axes[2].set(xlabel="c₁ (cell mass)", ylabel="c₂ (substrate conversion)", title="phase plane")
+    axes[0].legend(fontsize=8)
+    axes[1].legend(fontsize=8)
+    axes[2].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.suptitle("Bioreactor, the chapter's Fig. 4: the controls held at each set point's equilibrium controls")
     return fig

@@ -10,7 +10,17 @@ at the end (payload included); the base has inertia ``J``. With the horizontal r
     P = g ((M₁ + M₂) L₁ sin θ₂ + M₂ L₂ sin θ₃)
 
 so the inertia matrix is block diagonal, ``M₁₁ = J + M₁ r₁² + M₂ r₂²`` and the elevation block
-``[(M₁+M₂) L₁², M₂ L₁ L₂ cos(θ₂ − θ₃); ·, M₂ L₂²]``. The equation of motion is::
+``[(M₁+M₂) L₁², M₂ L₁ L₂ cos(θ₂ − θ₃); ·, M₂ L₂²]``.
+
+The papers print another matrix (``Arm(inertia_form="printed")``; 002 Appendix, ``a₁ … a₄``, and
+000 Appendix C, whose ``det = (M₁ + M₂) M₂ L₁² L₂² − (M₂ L₁ L₂ sin(q₂ + q₃))²`` agrees)::
+
+    M₁₁ = J + (M₁+M₂) L₁² cos²θ₂ + M₂ L₁ L₂ cos θ₂ cos θ₃ + M₂ L₂² cos²θ₃    (a₁: cross term once, not twice)
+    M₂₃ = M₃₂ = M₂ L₁ L₂ sin(θ₂ + θ₃)                                       (a₃: as if θ₃ were from the vertical)
+
+with ``M₂₂ = (M₁+M₂) L₁²``, ``M₃₃ = M₂ L₂²`` as above; it is symmetric positive definite too. Its
+Coriolis and centripetal terms are the Christoffel terms of that matrix (the printed ``b₁ … b₅`` are
+too garbled to use), so energy is still conserved without friction. The equation of motion is::
 
     u = M(θ) θ̈ + V(θ, θ̇) + k θ̇        V = C(θ, θ̇) θ̇ + G(θ)  (Coriolis, centripetal, gravity)
 
@@ -67,6 +77,9 @@ class ArmParams:
         return replace(self, J=self.J * factor, M1=self.M1 * factor, M2=self.M2 * factor)
 
 
+#: The inertia matrices :class:`Arm` offers: derived from the Lagrangian, or as the papers print it.
+INERTIA_FORMS = ("lagrangian", "printed")
+
 #: The chapter's nominal arm and its perturbation (doubled masses, heavier base, more friction).
 NOMINAL = ArmParams()
 PERTURBED = ArmParams(J=0.75, M1=20.0, M2=20.0, k=30.0)
@@ -83,18 +96,22 @@ class Arm(Plant):
     Args:
         params: the physical constants (default :data:`NOMINAL`).
         max_speed: the state space's bound on every joint speed, rad/s (angles lie in ``[−π, π]``).
+        inertia_form: ``"lagrangian"`` (derived from the Lagrangian, the default) or ``"printed"`` (the
+            papers' appendices; see the module docstring), one of :data:`INERTIA_FORMS`.
     """
 
     state_dim = 6
     control_dim = 3
     actuated = slice(3, 6)  # the torques act on the accelerations
 
-    def __init__(self, params: ArmParams = NOMINAL, max_speed: float = 20.0):
+    def __init__(self, params: ArmParams = NOMINAL, max_speed: float = 20.0, *, inertia_form: str = "lagrangian"):
         if not isinstance(params, ArmParams):
             raise TypeError(f"params must be ArmParams, got {type(params).__name__}")
         if not 0 < max_speed < math.inf:
             raise ValueError(f"max_speed must be positive and finite, got {max_speed}")
-        self.params = params
+        if inertia_form not in INERTIA_FORMS:
+            raise ValueError(f"unknown inertia_form {inertia_form!r}; choose one of {', '.join(INERTIA_FORMS)}")
+        self.params, self.inertia_form = params, inertia_form
         self.low = torch.tensor([-math.pi] * 3 + [-max_speed] * 3)
         self.high = -self.low
 
@@ -102,13 +119,33 @@ class Arm(Plant):
         """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
         p = self._constants(params, theta)
         c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
-        reach = p.L1 * c2 + p.L2 * c3
         m = theta.new_zeros(theta.shape[0], 3, 3)
-        m[:, 0, 0] = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
+        if self.inertia_form == "printed":  # 002 Appendix a₁, a₃ (000 Appendix C's d₁₁ and det)
+            m[:, 0, 0] = p.J + (p.M1 + p.M2) * p.L1**2 * c2**2 + p.M2 * p.L1 * p.L2 * c2 * c3 + p.M2 * p.L2**2 * c3**2
+            m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] + theta[:, 2]).sin()
+        else:
+            reach = p.L1 * c2 + p.L2 * c3
+            m[:, 0, 0] = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
+            m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
         m[:, 1, 1] = (p.M1 + p.M2) * p.L1**2
-        m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
         m[:, 2, 2] = p.M2 * p.L2**2
         return m
+
+    def inertia_slopes(self, theta: Tensor, params: ArmParams | None = None) -> tuple[Tensor, ...]:
+        """The inertia matrix's non-zero slopes ``(∂M₁₁/∂θ₂, ∂M₁₁/∂θ₃, ∂M₂₃/∂θ₂, ∂M₂₃/∂θ₃)``, each ``(B,)``."""
+        p = self._constants(params, theta)
+        s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
+        if self.inertia_form == "printed":
+            cross = p.M2 * p.L1 * p.L2
+            dm11_2 = -s2 * (2 * (p.M1 + p.M2) * p.L1**2 * c2 + cross * c3)
+            dm11_3 = -s3 * (cross * c2 + 2 * p.M2 * p.L2**2 * c3)
+            dm23 = cross * (theta[:, 1] + theta[:, 2]).cos()
+            return dm11_2, dm11_3, dm23, dm23
+        reach = p.L1 * c2 + p.L2 * c3
+        dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)
+        dm11_3 = -2 * p.M2 * p.L2 * s3 * reach
+        h = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
+        return dm11_2, dm11_3, -h, h
 
     def gravity(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``G(θ) = ∂P/∂θ (B, 3)``."""
@@ -118,20 +155,16 @@ class Arm(Plant):
         return torch.stack([torch.zeros_like(g2), g2, g3], dim=1)
 
     def bias(self, theta: Tensor, omega: Tensor, params: ArmParams | None = None) -> Tensor:
-        """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``,
-        and gravity."""
+        """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``
+        (of the matrix :meth:`inertia` gives), and gravity."""
         p = self._constants(params, theta)
-        s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
-        reach = p.L1 * c2 + p.L2 * c3
-        dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)  # ∂M₁₁/∂θ₂
-        dm11_3 = -2 * p.M2 * p.L2 * s3 * reach  # ∂M₁₁/∂θ₃
-        h = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
+        dm11_2, dm11_3, dm23_2, dm23_3 = self.inertia_slopes(theta, p)
         w1, w2, w3 = omega.unbind(dim=1)
         coriolis = torch.stack(
             [
                 (dm11_2 * w2 + dm11_3 * w3) * w1,
-                h * w3**2 - dm11_2 * w1**2 / 2,
-                -h * w2**2 - dm11_3 * w1**2 / 2,
+                dm23_3 * w3**2 - dm11_2 * w1**2 / 2,
+                dm23_2 * w2**2 - dm11_3 * w1**2 / 2,
             ],
             dim=1,
         )
@@ -191,7 +224,8 @@ class Arm(Plant):
             raise ValueError(f"{name} has {x.shape[0]} rows, the states {q.shape[0]}")
 
     def __repr__(self) -> str:
-        return f"Arm({self.params})"
+        form = "" if self.inertia_form == "lagrangian" else f", inertia_form={self.inertia_form!r}"
+        return f"Arm({self.params}{form})"
 
 
 def relative(q: Tensor) -> Tensor:

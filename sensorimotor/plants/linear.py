@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import torch
 from torch import Tensor
@@ -56,9 +57,9 @@ class LinearParams:
         for name, value in (("A", a), ("B", b), ("c", c)):
             object.__setattr__(self, name, value)
 
-    @property
+    @cached_property
     def pinv(self) -> Tensor:
-        """``A⁺ (m, n)``, the Moore–Penrose inverse of ``A``."""
+        """``A⁺ (m, n)``, the Moore–Penrose inverse of ``A`` (computed once)."""
         return torch.linalg.pinv(self.A)
 
 

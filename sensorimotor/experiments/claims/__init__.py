@@ -15,6 +15,7 @@ from __future__ import annotations
 import abc
 import enum
 import importlib
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -113,8 +114,9 @@ class ClaimsResult(Result):
         }
 
     def to_dict(self) -> dict[str, Any]:
-        """``claims.json``: per claim its statement, source, verdict, outcome and numbers."""
-        return {c.key: {**self._entry(c), "measured": c.to_dict()} for c in self.claims}
+        """``claims.json``: per claim its statement, source, verdict, outcome and numbers (a number
+        that was not measured, NaN, as null)."""
+        return {c.key: {**self._entry(c), "measured": finite(c.to_dict())} for c in self.claims}
 
     def summary(self) -> dict[str, Any]:
         """Per claim its statement, source, verdict and outcome."""
@@ -130,6 +132,17 @@ class ClaimsResult(Result):
         for c in self.claims:
             blocks.append(f"[{c.key}] {c.source}: {c.statement}\n  → {c.verdict.value}: {c.outcome}\n{c.table()}")
         return "\n\n".join(blocks)
+
+
+def finite(record: Any) -> Any:
+    """``record`` (JSON-ready lists, dicts and numbers) with every NaN or infinite float as None."""
+    if isinstance(record, dict):
+        return {k: finite(v) for k, v in record.items()}
+    if isinstance(record, list | tuple):
+        return [finite(v) for v in record]
+    if isinstance(record, float) and not math.isfinite(record):
+        return None
+    return record
 
 
 def run_claims(keys: Sequence[str] | None = None, *, progress: bool = False) -> ClaimsResult:
