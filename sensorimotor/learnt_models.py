@@ -16,6 +16,10 @@ features ``f = g ⊗ (q̇, 1)``::
 
 It starts from a given inverse model (:meth:`BasisModel.from_inverse`: that model's linear part at
 every centre, exact there for a control-affine plant) or from zero.
+
+The model computes in float64 on the device of its centres, and follows the states it is given:
+a call with ``q`` on another device first moves the centres, widths and weights there
+(:meth:`BasisModel.to`), and its controls come back in ``q``'s dtype.
 """
 
 from __future__ import annotations
@@ -55,8 +59,23 @@ class BasisModel(Stateless):
             raise ValueError(f"controls must be a positive integer, got {controls}")
         if not 0 < period < float("inf"):
             raise ValueError(f"the control period must be positive and finite, got {period}")
-        self.centres, self.width, self.period = centres, width_t, period
-        self.weights = torch.zeros(len(centres), centres.shape[1] + 1, controls, dtype=torch.float64)
+        self.centres, self.width, self.period = centres, width_t.to(centres.device), period
+        self.weights = torch.zeros(
+            len(centres), centres.shape[1] + 1, controls, dtype=torch.float64, device=centres.device
+        )
+
+    @property
+    def device(self) -> torch.device:
+        """Where the centres, widths and weights are (and the model computes)."""
+        return self.centres.device
+
+    def to(self, device: torch.device | str) -> BasisModel:
+        """Move the centres, widths and weights to ``device`` (a no-op when they are there). Returns the model."""
+        device = torch.device(device)
+        if self.centres.device != device:
+            self.centres, self.width = self.centres.to(device), self.width.to(device)
+            self.weights = self.weights.to(device)
+        return self
 
     @classmethod
     def grid(
@@ -77,25 +96,28 @@ class BasisModel(Stateless):
         """Set every centre's local inverse to the linear part of ``inverse(q, q̇) (B, m)`` there:
         ``u0_i = Φ(q_i, 0)``, ``P_i e_j = Φ(q_i, e_j) − Φ(q_i, 0)``. Returns the model itself."""
         k, n = self.centres.shape
-        zero = inverse(self.centres, torch.zeros_like(self.centres)).to(torch.float64)  # (K, m)
+        zero = inverse(self.centres, torch.zeros_like(self.centres)).to(self.weights)  # (K, m)
         for j in range(n):
             e = torch.zeros_like(self.centres)
             e[:, j] = 1.0
-            self.weights[:, j] = inverse(self.centres, e).to(torch.float64) - zero
+            self.weights[:, j] = inverse(self.centres, e).to(self.weights) - zero
         self.weights[:, n] = zero
         return self
 
     def basis(self, q: Tensor) -> Tensor:
         """``g (B, K)``, the normalised Gaussians at states ``q (B, n)`` (each row sums to 1)."""
         checks.as_batch("state q", q, self.centres.shape[1])
+        self.to(q.device)
         z = (q.to(torch.float64)[:, None, :] - self.centres) / self.width  # (B, K, n)
         return torch.softmax(-0.5 * (z * z).sum(2), dim=1)
 
     def features(self, q: Tensor, qdot: Tensor) -> Tensor:
         """``f = g ⊗ (q̇, 1)``, ``(B, K, n + 1)``."""
         checks.as_batch("velocity", qdot, self.centres.shape[1])
-        extended = torch.cat([qdot.to(torch.float64), qdot.new_ones(len(qdot), 1, dtype=torch.float64)], 1)
-        return self.basis(q)[:, :, None] * extended[:, None, :]
+        g = self.basis(q)  # moves the model to q's device
+        qdot = qdot.to(self.device, torch.float64)
+        extended = torch.cat([qdot, qdot.new_ones(len(qdot), 1)], 1)
+        return g[:, :, None] * extended[:, None, :]
 
     def inverse(self, q: Tensor, qdot: Tensor) -> Tensor:
         """``Φ(q, q̇) = Σ_i g_i (P_i q̇ + u0_i)``, ``(B, m)``."""
@@ -121,6 +143,6 @@ class BasisModel(Stateless):
         if not 0 < rate < 2:
             raise ValueError(f"the delta rule's normalised rate must lie in (0, 2), got {rate}")
         f = self.features(before, (after - before) / self.period)  # (B, K, n + 1)
-        error = command.to(torch.float64) - torch.einsum("bki,kim->bm", f, self.weights)  # ε = u − Φ(q, q̇)
+        error = command.to(self.weights) - torch.einsum("bki,kim->bm", f, self.weights)  # ε = u − Φ(q, q̇)
         norm = (f * f).sum((1, 2)).clamp_min(torch.finfo(torch.float64).tiny)  # ‖f‖²
         self.weights += torch.einsum("bki,bm->kim", f, rate * error / norm[:, None])

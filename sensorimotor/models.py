@@ -180,11 +180,12 @@ class JointMapModel(Stateless):
     chapter Corollary 2.5: any adaptation mechanism). :meth:`learn` takes one step of the delta rule
     (error-correcting Hebbian learning, whose fixed point :class:`pda.least_squares.CommandFit` solves
     for babbling) on the network's own preset firing ``x_e = g_a [⟨θ̈, ê_e⟩]₊`` of the measured
-    acceleration, normalised so that ``rate`` is the fraction of the error one sample removes::
+    acceleration, each part normalised by its own features::
 
         ε = u − Φ(θ, θ̈),    c_e ← c_e + s η x_e ε / Σ_f x_f²,    b_a ← b_a + η g_a ε / Σ_c g_c²
 
-    Each part is normalised by its own features, so the bias is not starved where ``‖θ̈‖`` is large;
+    so one sample removes the fraction ``(s + 1) η`` of its error (``s η`` without the bias), which
+    must lie in ``(0, 2)`` for the rule to be stable. The bias is thus not starved where ``‖θ̈‖`` is large;
     ``s`` (``map_share``) scales the commands' rate, and ``s = 0`` learns the gravity term alone,
     which leaves ``D`` (where the bias cancels) and so SDS's feedback as they were. On-line the
     error holds the Coriolis and friction torques too, which the map cannot hold and the delta rule
@@ -250,12 +251,17 @@ class JointMapModel(Stateless):
         period ``before → after (B, 2n)`` with the acceleration it produced.
 
         Raises:
-            ValueError: the model has no control period, or a rate outside ``(0, 2)`` (unstable).
+            ValueError: the model has no control period, or a step ``(s + 1) η`` (``s η`` without the
+                bias) outside ``(0, 2)`` (unstable).
         """
         if self.period is None:
             raise ValueError("this JointMapModel has no control period: build it with period=T to learn")
-        if not 0 < rate < 2:
-            raise ValueError(f"the delta rule's normalised rate must lie in (0, 2), got {rate}")
+        removed = rate * (self.map_share + (self.bias is not None))  # the fraction of ε one sample removes
+        if not (rate > 0 and 0 < removed < 2):
+            raise ValueError(
+                f"the delta rule removes (map_share + bias) · rate = {removed:g} of a sample's error; it must lie in "
+                f"(0, 2) for the rule to be stable, with rate > 0 (got rate {rate}, map_share {self.map_share})"
+            )
         n = self.net.dim
         theta, acceleration = before[:, :n], (after[:, n:] - before[:, n:]) / self.period
         nodes, gate, edges, x = self.firing(theta, acceleration)

@@ -26,9 +26,10 @@ rest where it starts (a bumpless start). The controller implements
 :class:`sensorimotor.sds.Controller`, so :func:`sensorimotor.loop.simulate` runs it as it runs SDS:
 the integral is the state's ``w``, the last sample its ``previous`` (``planned`` holds the
 proportional and derivative part ``K (k_p e − k_d ẏ)``). It has no feedforward (the output's
-``feedforward`` is 0) and no integrator input for the loop's ``integrator_noise``: ``disturbance``
-is ignored. It knows only the task's goal, not its speed field nor its obstacles: a task with
-obstacles, or a :class:`~sensorimotor.tasks.Track` task (no set point), is refused.
+``feedforward`` is 0) and no integrator input for the loop's ``integrator_noise``: a
+``disturbance`` is refused (use the loop's ``actuator_noise`` or ``sensor_noise``). It knows only
+the task's goal, not its speed field nor its obstacles: a task with obstacles, or a
+:class:`~sensorimotor.tasks.Track` task (no set point), is refused.
 
 Example:
     >>> import torch
@@ -122,12 +123,17 @@ class PID:
             period: the control period ``T`` in seconds.
             task: a :class:`~sensorimotor.tasks.Reach` task (its goal is the set point).
             state: the state returned by the last step (None: :meth:`start` a run of ``B`` plants).
-            disturbance: ignored (PID has no SDS integrator input for the loop's integrator noise).
+            disturbance: must be None: PID has no SDS integrator input for the loop's ``integrator_noise``.
 
         Raises:
-            ValueError: a task without a set point or with obstacles, a goal or ``K`` of the wrong
-                size, a state made for another batch, a period that is not positive.
+            ValueError: a disturbance (the loop's ``integrator_noise``), a task without a set point or
+                with obstacles, a goal or ``K`` of the wrong size, a state made for another batch, a
+                period that is not positive.
         """
+        if disturbance is not None:
+            raise ValueError(
+                "PID has no SDS integrator: integrator_noise does not apply; use actuator_noise or sensor_noise"
+            )
         if not period > 0:
             raise ValueError(f"the control period must be positive, got {period}")
         state = self.start(len(q)) if state is None else state

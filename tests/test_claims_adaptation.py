@@ -11,7 +11,10 @@ from sensorimotor.experiments.claims.adaptation import (
     bioreactor_runs,
     episode,
 )
+from sensorimotor.joint_space import ideal_joint_commands, joint_network, train_joint_map
 from sensorimotor.learnt_models import BasisModel
+from sensorimotor.plants import NOMINAL, Arm
+from sensorimotor.tasks import Task
 
 SMALL = AdaptationConfig(episodes=3, bio_hold=0.3, bio_dt=0.1, lattice=4)
 
@@ -44,10 +47,51 @@ def test_basis_model_from_inverse_is_exact_at_the_centres_for_an_affine_inverse(
     assert torch.allclose(model.weights[:, :2], a.T.expand(9, 2, 2))
 
 
+def _random_basis_model() -> tuple[BasisModel, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A basis model with random weights, and float32 states, after-states and commands ``(4, 2)``."""
+    gen = torch.Generator().manual_seed(1)
+    model = BasisModel.grid([0.0, 0.0], [1.0, 1.0], 3, 2, period=0.5)
+    model.weights.normal_(generator=gen)
+    before = torch.rand(4, 2, generator=gen)
+    return model, before, before + 0.1 * torch.randn(4, 2, generator=gen), torch.randn(4, 2, generator=gen)
+
+
+def test_basis_model_answers_in_the_states_dtype():
+    model, before, after, u = _random_basis_model()
+    out = model.inverse(before, after - before)
+    assert out.dtype == torch.float32 and model.weights.dtype == torch.float64
+    expected = model.inverse(before.double(), (after - before).double())
+    torch.testing.assert_close(out, expected.float())
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_basis_model_follows_the_states_to_the_gpu():
+    """On CUDA states the model moves there, answers there in their dtype, and learns as on the CPU."""
+    cpu, before, after, u = _random_basis_model()
+    gpu, *_ = _random_basis_model()
+    cuda = torch.device("cuda")
+    g = gpu.basis(before.to(cuda))
+    assert g.device.type == "cuda" and gpu.centres.device.type == gpu.width.device.type == "cuda"
+    torch.testing.assert_close(g.cpu(), cpu.basis(before), rtol=1e-12, atol=1e-14)
+    out = gpu.inverse(before.to(cuda), (after - before).to(cuda))
+    assert out.device.type == "cuda" and out.dtype == torch.float32
+    torch.testing.assert_close(out.cpu(), cpu.inverse(before, after - before))
+    gpu.learn(before.to(cuda), after.to(cuda), u.to(cuda), 0.3)
+    cpu.learn(before, after, u, 0.3)
+    assert gpu.weights.device.type == "cuda"
+    torch.testing.assert_close(gpu.weights.cpu(), cpu.weights, rtol=1e-10, atol=1e-12)
+    a = torch.tensor([[2.0, 1.0], [0.0, 3.0]], dtype=torch.float64, device=cuda)
+    gpu.from_inverse(lambda q, qdot: qdot @ a.T + q.sum(1, keepdim=True))
+    assert torch.allclose(gpu.weights[:, :2], a.T.expand(9, 2, 2))
+    planned, status, _ = gpu.planned(before.to(cuda), Task.hold([0.5, 0.5], gain=1.0))
+    assert planned.device.type == status.device.type == "cuda"
+    assert gpu.to("cpu").weights.device.type == "cpu"  # and back
+
+
 def test_joint_map_learn_removes_its_share_of_the_error():
     """One sample: the commands remove s η of the error and the bias η, so the map's new error at
     that sample is (1 − (1 + s) η) times the old."""
-    model = arm_model(AdaptationConfig(lattice=4, map_share=0.5), period=0.01)
+    model = arm_model(AdaptationConfig(lattice=4, map_share=0.5, babbling=0), period=0.01)
     before = torch.tensor([[0.1, 0.5, 0.4, 0.0, 0.0, 0.0]], dtype=torch.float64)
     after = before + torch.tensor([[0.0, 0.0, 0.0, 0.03, -0.02, 0.01]], dtype=torch.float64)
     u = torch.tensor([[5.0, 80.0, 40.0]], dtype=torch.float64)
@@ -55,6 +99,30 @@ def test_joint_map_learn_removes_its_share_of_the_error():
     error = u - model.torque(theta, a)
     model.learn(before, after, u, 0.2)
     torch.testing.assert_close(u - model.torque(theta, a), (1 - 1.5 * 0.2) * error, rtol=1e-9, atol=1e-9)
+
+
+def test_the_arms_map_is_learnt_by_babbling_on_the_lighter_arm():
+    config = AdaptationConfig(lattice=4, babbling=3000, seed=5)
+    model = arm_model(config, period=0.01)
+    net = joint_network(Arm(), 4)
+    train_joint_map(net, Arm(NOMINAL.scaled(config.map_scale)), 3000, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(model.net.control.commands, net.control.commands, rtol=0, atol=0)
+    preset = arm_model(AdaptationConfig(lattice=4, babbling=0), period=0.01)
+    ideal = ideal_joint_commands(net, Arm(NOMINAL.scaled(config.map_scale)))
+    torch.testing.assert_close(preset.net.control.commands, ideal, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="babbling must be an integer >= 0"):
+        AdaptationConfig(babbling=-1)
+
+
+def test_joint_map_learn_refuses_a_step_that_removes_more_than_twice_the_error():
+    """With the bias, one sample removes (1 + s) η of its error: stable only below 2."""
+    model = arm_model(AdaptationConfig(lattice=4, map_share=1.0, babbling=0), period=0.01)
+    before = torch.zeros(1, 6, dtype=torch.float64)
+    after = before + torch.tensor([[0.0, 0.0, 0.0, 0.03, -0.02, 0.01]], dtype=torch.float64)
+    u = torch.tensor([[5.0, 80.0, 40.0]], dtype=torch.float64)
+    model.learn(before, after, u, 0.99)  # removes 1.98: accepted
+    with pytest.raises(ValueError, match=r"removes \(map_share \+ bias\) · rate = 2.4"):
+        model.learn(before, after, u, 1.2)
 
 
 def test_w_falls_run_after_run_and_nothing_changes_without_learning():

@@ -7,10 +7,16 @@ import pytest
 import torch
 
 from sensorimotor.experiments.bioreactor import BioreactorConfig, schedule
+from sensorimotor.experiments.claims import Verdict
 from sensorimotor.experiments.claims.changing import (
     BioreactorChange,
+    ChangingChecks,
     ChangingConfig,
+    ChangingResult,
     PointChange,
+    PointSwitched,
+    Response,
+    Switched,
     bioreactor_plant,
     bioreactor_run,
     point_batch,
@@ -94,6 +100,29 @@ def test_respond_reads_peak_recovery_and_settled():
     r = respond(t, error, start=2, stop=10, tolerance=1.0, settle=2)
     assert (r.peak, r.recovery, r.settled) == (5.0, 3.0, pytest.approx(0.1))
     assert respond(t, error, start=2, stop=5, tolerance=1.0, settle=1).recovery is None
+
+
+def switched(plant, peaks):
+    """A hand-made batch: λ = 0, 1, 2, 4 with these peaks, recovering faster and settling lower with λ."""
+    responses = [[Response(p, r, x)] for p, r, x in zip(peaks, [None, 3.0, 2.0, 1.0], [1.0, 0.1, 0.05, 0.01])]
+    return Switched(plant, "error", [1.0], [0.0, 1.0, 2.0, 4.0], np.zeros(1), np.zeros((1, 4)), responses)
+
+
+def test_the_checks_read_the_slopes_and_an_unmeasured_one_fails():
+    """A peak ∝ 1/λ passes; peaks that are 0 at every λ > 0 have no slope (not measured, null in the
+    JSON, said in the outcome) and fail their plant's check: partly reproduced."""
+    good, flat = [1.0, 0.5, 0.25, 0.125], [1.0, 0.0, 0.0, 0.0]
+    assert switched("arm", good).slope() == pytest.approx(-1.0) and switched("arm", flat).slope() is None
+    point = PointSwitched(switched("point", good), switched("point", good), 1.0, [None, 1.0, 0.5, 0.25])
+    result = ChangingResult(ChangingConfig(), switched("arm", good), switched("bioreactor", flat), point)
+    assert result.checks() == ChangingChecks(arm=True, bioreactor=False, point=True)
+    assert result.verdict is Verdict.PARTLY
+    assert (
+        "bioreactor: peak's slope against λ not measured" in result.outcome and "fails on bioreactor" in result.outcome
+    )
+    assert result.to_dict()["bioreactor"]["peak_slope"] == [None]
+    steep = ChangingResult(ChangingConfig(), switched("arm", [1.0, 0.25, 1 / 16, 1 / 64]), point.deviation, point)
+    assert not steep.checks().arm  # peak ∝ λ⁻²: outside [−1.5, −0.5]
 
 
 def test_bad_config_is_refused():

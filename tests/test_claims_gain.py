@@ -108,10 +108,18 @@ def test_a_small_run_shows_the_trade_off():
         # the speed error under integrator noise alone is y_k = (1 − λT) y_{k−1} + λT n_k: var = σ² λT / (2 − λT)
         lt = gain * config.period
         assert entry.noise == pytest.approx(config.noise * math.sqrt(2 * lt / (2 - lt)), rel=0.12)
+        # under sensing noise e_k: z_k = −(Λ + λ) e_k + …, E‖z‖² = 2σ² [2λ²/(2 − λT) + 2λΛ + Λ²]
+        big = config.field_gain
+        sensing = config.sensing * math.sqrt(2 * (2 * gain**2 / (2 - lt) + 2 * gain * big + big**2))
+        assert entry.sensing == pytest.approx(sensing, rel=0.12)
     adaptive, low, high = result.entry(scale=0.05), result.entry(0.5), result.entry(10.0)
     assert adaptive.bound < 1.2 * high.bound and adaptive.bound < 0.5 * low.bound
     assert adaptive.noise < 1.2 * low.noise and adaptive.noise < 0.5 * high.noise
     assert result.verdict is Verdict.REPRODUCED
+    # sensing noise reaches D as ‖D‖ ≈ 2σ/T = 0.2 > scale: it holds the adaptive gain near high
+    assert 2 * config.sensing / config.period > 2 * config.scale
+    assert adaptive.sensing > 0.8 * high.sensing and result.sensing_fraction() < 0.25
+    assert "noise before the integrator only" in result.outcome
     assert np.nanmax(result.adaptive_gain) > 0.9 * config.high and np.nanmin(result.adaptive_gain) < 1.1 * config.low
     assert set(result.figures()) == {"gain_jump.png", "gain_tradeoff.png"}
 

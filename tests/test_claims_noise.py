@@ -1,15 +1,29 @@
 """Claim 2 (noise): the point plant's measured noise effects against the stationary covariance of the
 sampled closed loop (a discrete Lyapunov equation), and the verdict's shapes in a small run."""
 
+import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_lyapunov
 
 from sensorimotor.experiments.bioreactor import BioreactorConfig
-from sensorimotor.experiments.claims import Verdict
-from sensorimotor.experiments.claims.noise import NOISES, NoiseConfig, measure, reproduce, run_setting, setting
+from sensorimotor.experiments.claims import Verdict, finite
+from sensorimotor.experiments.claims.noise import (
+    NOISES,
+    PLANTS,
+    NoiseConfig,
+    NoiseParts,
+    NoiseResult,
+    NoiseSweep,
+    measure,
+    reproduce,
+    run_setting,
+    setting,
+    slope,
+)
 
 pytestmark = pytest.mark.usefixtures("float64")
 
@@ -67,16 +81,79 @@ def test_a_small_run_has_the_claims_shapes():
         assert integrator.speed_error[-1] > 2 * integrator.speed_error[0]  # amplified by λ
         assert actuator.deviation[-1] < actuator.deviation[0]  # compensated
     parts = result.parts()
-    assert parts["integrator noise amplified"] and parts["actuator noise compensated"]
+    assert parts.integrator_amplified and parts.actuator_compensated
     # the sensing noise's speed error grows like λ, as the Lyapunov covariance says (SDS differences the readings)
     z = [stationary(g, period=config.period, field_gain=1.0, sensor=2e-3, integrator=0, actuator=0)[0] for g in (3, 10)]
     predicted = math.log(z[1] / z[0]) / (2 * math.log(10 / 3))
     sensor = result.sweep("point", "sensor")
     measured = math.log(sensor.speed_error[-1] / sensor.speed_error[-2]) / math.log(10 / 3)
     assert measured == pytest.approx(predicted, abs=0.1)
-    expected = Verdict.REPRODUCED if all(parts.values()) else Verdict.PARTLY
-    assert result.verdict is expected
+    # so the sensing noise's speed error grows (slope above bounded_slope): not compensated, partly reproduced
+    assert predicted > 2 * config.bounded_slope and not parts.sensing_compensated
+    assert result.verdict is Verdict.PARTLY
     assert set(result.figures()) == {"noise_lambda.png"} and "integrator" in result.table()
+
+
+def hand_set(speed, deviation):
+    """A result whose sweeps carry the slopes ``speed[noise]`` and ``deviation[noise]`` on both plants."""
+    sweeps = [
+        NoiseSweep(plant, noise, 1e-3, [1.0, 10.0], [1e-3, 1e-3], [1e-3, 1e-3], speed[noise], deviation[noise])
+        for plant in PLANTS
+        for noise in NOISES
+    ]
+    return NoiseResult(NoiseConfig(), sweeps)
+
+
+HOLDING = {"sensor": 0.0, "actuator": 0.1, "integrator": 0.5}  # bounded, bounded, amplified
+FALLING = {"sensor": -0.3, "actuator": -0.4, "integrator": 0.3}
+
+
+@pytest.mark.parametrize(
+    ("failing", "parts", "verdict"),
+    [
+        ({}, NoiseParts(True, True, True), Verdict.REPRODUCED),
+        ({"sensor": 0.8}, NoiseParts(False, True, True), Verdict.PARTLY),
+        ({"actuator": 0.3}, NoiseParts(True, False, True), Verdict.PARTLY),
+        ({"integrator": 0.1}, NoiseParts(True, True, False), Verdict.PARTLY),
+        ({"sensor": 0.8, "actuator": 0.3}, NoiseParts(False, False, True), Verdict.PARTLY),
+        ({"sensor": 0.8, "actuator": 0.3, "integrator": 0.1}, NoiseParts(False, False, False), Verdict.NOT),
+    ],
+)
+def test_the_verdict_from_hand_set_parts(failing, parts, verdict):
+    """All three parts: reproduced; one or two failing: partly; none holding: not. A compensated part
+    fails where the speed error's slope exceeds bounded_slope, the amplified one where it is below
+    amplified_slope."""
+    result = hand_set({**HOLDING, **failing}, FALLING)
+    assert result.parts() == parts
+    assert result.verdict is verdict is parts.verdict
+    assert ("all three parts hold" in result.outcome) is (verdict is Verdict.REPRODUCED)
+    # one plant alone failing a part fails it
+    one = replace(result, sweeps=[replace(s, speed_slope=0.8) if s.plant == "bioreactor" and s.noise == "sensor"
+                                  else s for s in result.sweeps])  # fmt: skip
+    assert not one.parts().sensing_compensated
+    # a distance from the noise-free path that grows fails a compensated part
+    grows = replace(result, sweeps=[replace(s, deviation_slope=0.1) if s.noise == "actuator" else s
+                                    for s in result.sweeps])  # fmt: skip
+    assert not grows.parts().actuator_compensated
+
+
+def test_a_slope_not_measured_holds_no_part_and_is_said():
+    """A reading that is 0 at all but one gain has no slope (not log 0): None, "not measured" in the
+    outcome, null in the JSON, and neither compensated nor amplified."""
+    assert slope([0.3, 1.0, 3.0], [5.0, 0.0, 0.0], start=1.0) is None
+    assert slope([0.3, 1.0, 3.0], [5.0, 1.0, 3.0], start=1.0) == pytest.approx(1.0)
+    unmeasured = {"sensor": None, "actuator": None, "integrator": None}
+    result = hand_set({**HOLDING, **unmeasured}, {**FALLING, **unmeasured})
+    assert result.parts() == NoiseParts(False, False, False) and result.verdict is Verdict.NOT
+    assert "not measured" in result.outcome and "nan" not in result.outcome
+    record = json.loads(json.dumps(finite(result.to_dict())))
+    assert record["sweeps"][0]["speed_slope"] is None
+    assert record["parts"] == {
+        "sensing_compensated": False,
+        "actuator_compensated": False,
+        "integrator_amplified": False,
+    }
+    assert "—" in result.table()
 
 
 @pytest.mark.parametrize(

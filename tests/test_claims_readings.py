@@ -4,6 +4,7 @@ dynamics and model, the literal gains' field."""
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,13 @@ from matplotlib.figure import Figure
 from pda import Status
 from sensorimotor.experiments import arm, bioreactor
 from sensorimotor.experiments.claims import Verdict
-from sensorimotor.experiments.claims.readings import ReadingsConfig, ReadingsResult, reproduce
+from sensorimotor.experiments.claims.readings import (
+    GainReading,
+    ReadingsConfig,
+    ReadingsResult,
+    ReadingVerdicts,
+    reproduce,
+)
 from sensorimotor.plants.arm import NOMINAL
 
 BETA, GAMMA, S = 0.02, 0.48, 1.0
@@ -65,8 +72,24 @@ def test_both_gain_readings_bring_the_wrong_model_close(small):
     assert per_step.effective_gain == pytest.approx(SMALL.gain / SMALL.hold)
     # the stronger per-step controller keeps the wrong model closer (the bound shrinks like 1/λ)
     assert per_step.settled_feedback_gap < per_second.settled_feedback_gap
-    closes = [g.settled_feedback_gap < 0.1 * g.settled_feedforward_gap for g in small.gains]
-    assert small.verdicts["gain"] == (Verdict.REPRODUCED if all(closes) else Verdict.NOT)
+    assert small.verdicts.gain is (Verdict.REPRODUCED if all(g.closes for g in small.gains) else Verdict.NOT)
+
+
+def test_a_gain_reading_closes_below_a_tenth_of_the_feedforward_gap(small):
+    g = small.gains[0]
+    assert replace(g, settled_feedback_gap=0.9, settled_feedforward_gap=10.0).closes
+    assert not replace(g, settled_feedback_gap=1.1, settled_feedforward_gap=10.0).closes
+    assert not replace(g, settled_feedback_gap=None).closes  # not measured: does not hold
+
+
+def test_a_gap_without_settled_samples_is_not_measured():
+    """No control instant lies 9.95 s into a 10 s phase (they are 0.3 s apart): None and "not measured", no NaN."""
+    config = ReadingsConfig(phase=10.0, settle=9.95)
+    reactor = config.bioreactor(per_step=False, sign=-1)
+    g = GainReading.measure(config, reactor, bioreactor.feedback_runs(reactor))
+    assert g.settled_feedback_gap is None and g.settled_feedforward_gap is None and not g.closes
+    assert g.max_feedback_gap is not None and g.max_feedback_gap > 0
+    json.dumps(g.summary(), allow_nan=False)
 
 
 def test_both_signs_run_and_the_label_follows_the_cell_mass_error(small):
@@ -81,9 +104,14 @@ def test_both_signs_run_and_the_label_follows_the_cell_mass_error(small):
         remaining[s.gamma_error] = max(ends)
     chosen = max(remaining, key=remaining.__getitem__)
     assert small.chapters_sign.gamma_error == chosen == -SMALL.gamma_error  # γ̂ = 0.9 γ keeps the error high
-    s = small.chapters_sign
-    want = Verdict.REPRODUCED if s.peak_cell_error > 60 else Verdict.PARTLY if remaining[chosen] > 30 else Verdict.NOT
-    assert small.verdicts["gamma_sign"] == want
+    assert small.verdicts.gamma_sign is small.chapters_sign.verdict
+
+
+def test_the_sign_verdict_is_against_the_chapters_60_percent(small):
+    s = small.signs[0]
+    assert replace(s, peak_cell_error=61.0, remaining_cell_error=5.0).verdict is Verdict.REPRODUCED
+    assert replace(s, peak_cell_error=59.0, remaining_cell_error=31.0).verdict is Verdict.PARTLY
+    assert replace(s, peak_cell_error=59.0, remaining_cell_error=29.0).verdict is Verdict.NOT
 
 
 def printed_inertia(theta, p=NOMINAL):
@@ -137,12 +165,56 @@ def test_the_arm_readings(small):
     assert not literal.reaches_within(SMALL.arm_duration) and min(literal.crossings) > max(default.crossings)
     assert literal.ideal_settling > 3 * default.ideal_settling
     assert printed.runs[1].end != default.runs[1].end  # the printed matrix changes the motion
-    assert small.verdicts["arm"] == Verdict.REPRODUCED
+    assert small.verdicts.arm is Verdict.REPRODUCED
+
+
+def hand_set(result: ReadingsResult, *, gain: bool, sign: Verdict, arm: bool) -> ReadingsResult:
+    """``result`` with its parts set by hand: (a) both gain readings close or not, (b) the chapter's sign
+    (the first, its error kept the larger) reproduced, partly or not, (c) the default arm reaches θ_d in 2 s
+    or in 6 s."""
+    gains = [replace(g, settled_feedback_gap=1.0 if gain else 20.0, settled_feedforward_gap=40.0) for g in result.gains]
+    peak, remaining = {Verdict.REPRODUCED: (70.0, 45.0), Verdict.PARTLY: (50.0, 40.0), Verdict.NOT: (20.0, 10.0)}[sign]
+    signs = [
+        replace(result.signs[0], peak_cell_error=peak, remaining_cell_error=remaining),
+        replace(result.signs[1], peak_cell_error=5.0, remaining_cell_error=3.0),
+    ]
+    end = 2.0 if arm else 6.0
+    arms = [
+        replace(r, runs=[replace(x, status=Status.REACHED, end=end) for x in r.runs]) if r.name == "default" else r
+        for r in result.arms
+    ]
+    return ReadingsResult(result.config, gains, signs, arms)
+
+
+def test_the_verdict_combines_the_three_readings(small):
+    """Reproduced when all three readings are, partly when one fails or falls short, not when none holds."""
+    every = hand_set(small, gain=True, sign=Verdict.REPRODUCED, arm=True)
+    assert every.verdicts == ReadingVerdicts(Verdict.REPRODUCED, Verdict.REPRODUCED, Verdict.REPRODUCED)
+    assert every.verdict is Verdict.REPRODUCED
+    one_fails = {
+        "gain": hand_set(small, gain=False, sign=Verdict.REPRODUCED, arm=True),
+        "sign short": hand_set(small, gain=True, sign=Verdict.PARTLY, arm=True),
+        "sign": hand_set(small, gain=True, sign=Verdict.NOT, arm=True),
+        "arm": hand_set(small, gain=True, sign=Verdict.REPRODUCED, arm=False),
+    }
+    assert one_fails["gain"].verdicts.gain is Verdict.NOT and one_fails["arm"].verdicts.arm is Verdict.NOT
+    assert one_fails["sign"].verdicts.gamma_sign is Verdict.NOT
+    assert one_fails["sign short"].verdicts.gamma_sign is Verdict.PARTLY
+    assert {name: r.verdict for name, r in one_fails.items()} == dict.fromkeys(one_fails, Verdict.PARTLY)
+    assert hand_set(small, gain=False, sign=Verdict.PARTLY, arm=False).verdict is Verdict.PARTLY
+    none = hand_set(small, gain=False, sign=Verdict.NOT, arm=False)
+    assert none.verdicts == ReadingVerdicts(Verdict.NOT, Verdict.NOT, Verdict.NOT) and none.verdict is Verdict.NOT
+    assert none.outcome.startswith("(a) not reproduced") and "(b) not reproduced" in none.outcome
+
+
+def test_a_gap_not_measured_reads_so(small):
+    result = replace(small, gains=[replace(g, settled_feedback_gap=None) for g in small.gains])
+    assert result.verdicts.gain is Verdict.NOT
+    assert "within not measured (λ per second)" in result.outcome and "not measured" in result.table()
+    json.dumps(result.to_dict(), allow_nan=False)
 
 
 def test_the_result_record_and_pictures(small):
-    v = set(small.verdicts.values())
-    assert small.verdict == (Verdict.REPRODUCED if v == {Verdict.REPRODUCED} else Verdict.PARTLY)
     data = json.loads(json.dumps(small.to_dict(), allow_nan=False))
     assert data["gamma_sign"]["chapters_figure"] == small.chapters_sign.gamma_error
     assert [r["name"] for r in data["arm"]["readings"]] == ["default", "printed inertia", "literal gains"]

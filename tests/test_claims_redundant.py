@@ -1,7 +1,9 @@
 """Claim 9: SDS on a redundant plant, and SDS against PD/PID (checked against numpy loops and closed forms)."""
 
+import itertools
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,10 +13,15 @@ import torch
 from sensorimotor.experiments.bioreactor import BioreactorConfig
 from sensorimotor.experiments.claims import Verdict
 from sensorimotor.experiments.claims.redundant import (
+    Comparison,
     GainGrid,
+    PIDGains,
     RedundantConfig,
+    RedundantResult,
+    SDSGains,
     redundant_plants,
     reproduce,
+    sweep_redundant,
     tracking_error,
 )
 from sensorimotor.loop import simulate
@@ -108,20 +115,22 @@ def test_the_point_comparisons_numbers_come_from_the_runs(result):
     ideal, goals = numpy_point(
         config, lambda q, g, s: (np.linalg.solve(_rotation(config), lam * (g - q) - config.additive), s)
     )
-    gains = c.pid.settings
+    gains, sds_gains = c.pid.settings, c.sds.settings
+    assert isinstance(gains, PIDGains) and isinstance(sds_gains, SDSGains)
+    assert sds_gains.field_gain == config.field_gain
 
     def pid(q, g, state):
         previous, w = (None, np.zeros(2)) if state is None else state
         rate = np.zeros(2) if previous is None else (q - previous) / t
-        w = w + t * gains["ki"] * (g - q)
-        return gains["kp"] * (g - q) - gains["kd"] * rate + w, (q, w)
+        w = w + t * gains.ki * (g - q)
+        return gains.kp * (g - q) - gains.kd * rate + w, (q, w)
 
     def sds(q, g, state):
         v = lam * (g - q)
         w = np.zeros(2)
         if state is not None:
             previous, planned, w = state
-            w = w + t * c.sds.settings["gain"] * (planned - (q - previous) / t)
+            w = w + t * sds_gains.gain * (planned - (q - previous) / t)
         return v + w, (q, v, w)
 
     for run, control in ((c.pid, pid), (c.sds, sds)):
@@ -135,19 +144,75 @@ def _rotation(config: RedundantConfig) -> np.ndarray:
     return np.array([[math.cos(alpha), -math.sin(alpha)], [math.sin(alpha), math.cos(alpha)]])
 
 
-def test_the_tuned_controllers_are_the_best_of_their_grids_and_the_verdict_follows(result):
+def test_the_tuned_controllers_are_the_best_of_their_grids(result):
     for c in (result.point, result.bioreactor):
-        kept = [r for r in c.pid_grid if r["status"] == "OUT_OF_TIME"]
-        assert c.pid.deviation == min(r["deviation"] for r in kept)
-        assert c.pid_closest.mean_distance == min(r["mean_distance"] for r in kept)
-        assert len(c.pid_grid) == math.prod(len(x) for x in (c_grid(c).kp, c_grid(c).ki, c_grid(c).kd))
+        kept = [r for r in c.pid_grid if r.status == "OUT_OF_TIME"]
+        assert c.pid.deviation == min(r.deviation for r in kept)
+        assert c.pid_closest.mean_distance == min(r.mean_distance for r in kept)
+        assert c.pid.settings in [r.settings for r in kept] and c.sds.settings in [r.settings for r in c.sds_grid]
+        grid = c_grid(c)
+        assert [r.settings for r in c.pid_grid] == [PIDGains(*k) for k in itertools.product(grid.kp, grid.ki, grid.kd)]
         assert c.ideal.deviation == 0.0
-    found = list(result.findings().values())
-    expected = Verdict.REPRODUCED if all(found) else Verdict.NOT if not any(found) else Verdict.PARTLY
-    assert result.verdict is expected
-    assert result.findings()["point: SDS follows the ideal response better"] == (
-        result.point.sds.settled and result.point.sds.deviation < result.point.pid.deviation
+        row = c.to_dict()["pid_grid"][0]
+        assert list(row) == ["kp", "ki", "kd", "deviation", "mean_distance", "status"]
+
+
+def hand_set(c: Comparison, *, follows: bool, regulates: bool) -> Comparison:
+    """``c`` with SDS set by hand to follow the ideal response better than the PID, or not (0.1 against 1),
+    and to come closer to the set points, or not."""
+    return replace(
+        c,
+        sds=replace(c.sds, settling=[0.5, 0.5], status="OUT_OF_TIME", deviation=0.1 if follows else 10.0),
+        pid=replace(c.pid, deviation=1.0),
+        sds_closest=replace(c.sds_closest, mean_distance=0.1 if regulates else 10.0),
+        pid_closest=replace(c.pid_closest, mean_distance=1.0),
     )
+
+
+def hand_set_result(result: RedundantResult, *, redundant=True, follows=(True, True), regulates=(True, True)):
+    """``result`` with each finding set by hand (per plant: point, bioreactor)."""
+    sweep = replace(result.redundant, sign_properness=0.5, mean_error=[0.3, 0.02], uncompensated_mean=1.0)
+    if not redundant:
+        sweep = replace(sweep, mean_error=[0.3, 0.4])  # the error grows with λ
+    point, bio = (
+        hand_set(c, follows=f, regulates=r) for c, f, r in zip((result.point, result.bioreactor), follows, regulates)
+    )
+    return replace(result, redundant=sweep, point=point, bioreactor=bio)
+
+
+def test_the_verdict_combines_the_findings(result):
+    """Reproduced when every finding holds, partly when one (any one) fails, not when none holds."""
+    every = hand_set_result(result)
+    assert all(every.findings().values()) and every.verdict is Verdict.REPRODUCED
+    assert "every finding holds" in every.outcome
+    one_fails = [
+        hand_set_result(result, redundant=False),
+        hand_set_result(result, follows=(False, True)),
+        hand_set_result(result, follows=(True, False)),
+        hand_set_result(result, regulates=(False, True)),
+        hand_set_result(result, regulates=(True, False)),
+    ]
+    for r in one_fails:
+        assert sum(not v for v in r.findings().values()) == 1 and r.verdict is Verdict.PARTLY
+    assert not one_fails[0].redundant_ok and "not: redundant plant controlled" in one_fails[0].outcome
+    assert not one_fails[1].point.follows_better and one_fails[1].bioreactor.follows_better
+    assert not one_fails[4].bioreactor.regulates_better
+    unsettled = replace(every, point=replace(every.point, sds=replace(every.point.sds, settling=[0.5, None])))
+    assert not unsettled.point.follows_better and unsettled.verdict is Verdict.PARTLY  # better but never settles
+    assert hand_set_result(result, redundant=False, follows=(False, False)).verdict is Verdict.PARTLY
+    none = hand_set_result(result, redundant=False, follows=(False, False), regulates=(False, False))
+    assert not any(none.findings().values()) and none.verdict is Verdict.NOT
+
+
+def test_a_ratio_of_nothing_is_not_measured(result):
+    """Without the drift c the controls at rest are 0 for both: the closed-form ratio is None, not NaN."""
+    sweep = sweep_redundant(replace(SMALL, drift=[0.0, 0.0]))
+    assert sweep.rest_ratio is None and all(x is not None and math.isfinite(x) for x in sweep.control_ratio)
+    undrifted = replace(result, redundant=sweep)
+    assert "closed form at rest not measured" in undrifted.outcome and "not measured" in undrifted.table()
+    json.dumps(undrifted.to_dict(), allow_nan=False)
+    ratios = replace(sweep, control_ratio=[None] * len(sweep.gains))
+    assert "‖u‖ against the least-norm not measured" in replace(result, redundant=ratios).outcome
 
 
 def c_grid(c) -> GainGrid:
@@ -155,7 +220,7 @@ def c_grid(c) -> GainGrid:
 
 
 def test_result_serialises_and_draws(result, tmp_path):
-    json.dumps(result.to_dict())
+    json.dumps(result.to_dict(), allow_nan=False)
     assert result.outcome and result.table()
     figures = result.figures()
     assert set(figures) == {"redundant_plant.png", "redundant_pid.png"}

@@ -6,12 +6,14 @@ import torch
 
 from pda import PDAController
 from sensorimotor.experiments.claims.refinement import (
+    FLOOR,
     RefinementConfig,
     map_error,
     measure_size,
     network,
     reproduce,
     sample_pairs,
+    slope,
 )
 from sensorimotor.plants import PointPlant
 from sensorimotor.training import BORDER
@@ -57,7 +59,11 @@ def test_learnt_cosine_against_a_plain_direction_field():
 def test_reproduce_small_table_and_pictures():
     result = reproduce(RefinementConfig(**{**SMALL, "sizes": (10, 20)}))
     assert [r.size for r in result.of("pre-wired")] == [10, 20]
-    assert result.trends()["planned map Φ(q, v): relative error"]
+    trends = result.trends()
+    assert trends.planned
+    assert not trends.fig4a and not trends.fig4c  # no Fig. 4 runs (closed_loop_sizes = ()): not falling
+    assert result.slopes("learnt").fig4a is None and result.to_dict()["slopes"]["learnt"]["fig4a"] is None
+    assert "not falling: " in result.outcome.lower()
     assert set(result.figures()) == {"refinement_errors.png"}
     assert "log–log slope" in result.table()
 
@@ -70,3 +76,10 @@ def test_reproduce_small_table_and_pictures():
 def test_bad_settings_are_refused(bad):
     with pytest.raises(ValueError):
         RefinementConfig(**bad)
+
+
+def test_the_slope_leaves_out_rounding_level_errors():
+    h = [0.2, 0.1, 0.05]
+    assert slope(h, [0.4, 0.2, 0.1]) == pytest.approx(1.0, rel=1e-12)
+    assert slope(h, [0.4, 0.2, FLOOR / 2]) == pytest.approx(1.0, rel=1e-12)  # the last one is rounding
+    assert slope(h, [0.4, 0.0, 0.0]) is None  # one error above the floor: not measured

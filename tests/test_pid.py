@@ -146,3 +146,17 @@ def test_refusals(make, call, match):
     with pytest.raises(ValueError, match=match):
         pid = make()
         call(pid)
+
+
+def test_integrator_noise_is_refused_not_dropped():
+    """PID has no SDS integrator: the loop's integrator_noise must not pass silently as a noise-free run."""
+    plant = LinearPlant(LinearParams(A=torch.eye(2, dtype=torch.float64)))
+    q0 = torch.zeros(1, 2, dtype=torch.float64)
+    task = Task.hold([0.5, 0.5], 1.0)
+    with pytest.raises(ValueError, match="PID has no SDS integrator: integrator_noise does not apply"):
+        simulate(plant, PID(2.0, 1.0), task, q0, duration=0.5, period=T, integrator_noise=0.1)
+    with pytest.raises(ValueError, match="use actuator_noise or sensor_noise"):
+        PID(2.0)(q0, T, task, disturbance=torch.zeros(1, 2, dtype=torch.float64))
+    noisy = simulate(plant, PID(2.0, 1.0), task, q0, duration=0.5, period=T, actuator_noise=0.1)
+    quiet = simulate(plant, PID(2.0, 1.0), task, q0, duration=0.5, period=T)
+    assert not torch.equal(noisy.q, quiet.q)  # the noises that do apply still reach the run

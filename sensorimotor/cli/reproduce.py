@@ -139,9 +139,6 @@ def _arm(args, p: Parser) -> arm.ArmResult:
 
 
 def _claims(args, p: Parser) -> claims.ClaimsResult:
-    unknown = [k for k in args.keys if k not in claims.CLAIMS]
-    if unknown:
-        p.error(f"unknown claim {', '.join(map(repr, unknown))}; choose from {', '.join(claims.CLAIMS)}")
     return claims.run_claims(args.keys or None, progress=not args.no_progress)
 
 

@@ -19,7 +19,7 @@ Example:
     >>> import torch
     >>> reactor = Bioreactor()
     >>> u = reactor.equilibrium_controls(torch.tensor([[0.1287, 0.8688]], dtype=torch.float64))
-    >>> [round(x, 4) for x in u[0].tolist()]  # the chapter's first set point: (0.8012, 0.0005)
+    >>> [round(x, 4) for x in u[0].tolist()]  # the first set point: u* = 0.8012, v* = 0.00047 (chapter: 0.0004)
     [0.8012, 0.0005]
 """
 

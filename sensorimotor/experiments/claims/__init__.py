@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
 from tqdm import tqdm
 
 from sensorimotor.experiments import Result
@@ -27,7 +28,7 @@ from sensorimotor.experiments import Result
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["CLAIMS", "ClaimResult", "ClaimsResult", "Verdict", "run_claims"]
+__all__ = ["CLAIMS", "ClaimResult", "ClaimsResult", "Verdict", "loglog_slope", "run_claims"]
 
 #: key → (module, what it reproduces), in the order of the docs' table.
 CLAIMS: dict[str, tuple[str, str]] = {
@@ -143,6 +144,29 @@ def finite(record: Any) -> Any:
     if isinstance(record, float) and not math.isfinite(record):
         return None
     return record
+
+
+def loglog_slope(x: Any, y: Any) -> float | None:
+    """The least-squares slope of ``log y`` against ``log x``: the ``p`` of the best fit ``y ∝ x^p``.
+
+    Only the pairs where both ``x`` and ``y`` are finite and positive are fitted (a zero, a NaN or
+    an infinite reading is left out, not turned into ``log 0``).
+
+    Args:
+        x: the abscissae, a sequence of numbers.
+        y: the readings, as many.
+
+    Returns:
+        The slope ``p``, or None ("not measured") where fewer than two such pairs remain (or they
+        all share one ``x``).
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.shape != y.shape:
+        raise ValueError(f"x and y must have the same shape, got {x.shape} and {y.shape}")
+    keep = np.isfinite(x) & (x > 0) & np.isfinite(y) & (y > 0)
+    if np.unique(x[keep]).size < 2:
+        return None
+    return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
 
 
 def run_claims(keys: Sequence[str] | None = None, *, progress: bool = False) -> ClaimsResult:

@@ -14,8 +14,9 @@ the compensation needed, the mean ``‖w‖`` over a run, is read off run after 
   inverse linearised at every centre) and learnt by the delta rule;
 * **arm** (the chapter's reach, :mod:`sensorimotor.experiments.arm`): first-order SDS
   ``u = Φ(θ, a) + w`` around the joint-space PDA map (:class:`sensorimotor.models.JointMapModel`),
-  its commands preset to the ideal commands of a lighter arm (masses × ``map_scale``, what babbling
-  converges to on that arm) and a gravity term per node learnt on-line. The map holds ``M(θ) a``
+  learnt by motor babbling (:func:`sensorimotor.joint_space.train_joint_map`) on a lighter arm
+  (masses × ``map_scale``), so that the map is both learnt and wrong, and a gravity term per node
+  learnt on-line. The map holds ``M(θ) a``
   and the learnt ``G(θ)``; the friction and Coriolis torques and the map's own mass error remain,
   so ``‖w‖`` falls to them, not to 0. The first-order form is used because with the differencing
   feedforward (``u = Λ_f D + w``, Theorem 2.4) ``w`` carries the whole torque however good the model.
@@ -35,7 +36,7 @@ from tqdm import tqdm
 from sensorimotor.experiments.arm import ArmConfig, ideal_trajectory
 from sensorimotor.experiments.bioreactor import BioreactorConfig, schedule, tracking_error
 from sensorimotor.experiments.claims import ClaimResult, Verdict
-from sensorimotor.joint_space import ideal_joint_commands, joint_network
+from sensorimotor.joint_space import ideal_joint_commands, joint_network, train_joint_map
 from sensorimotor.learnt_models import BasisModel
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import InverseModel, JointMapModel
@@ -67,7 +68,10 @@ class AdaptationConfig:
         arm_gain: ``λ`` of the arm's SDS, 1/s.
         arm_duration: the longest arm run, s (it ends at the goal).
         lattice: nodes per joint of the joint-space map (``lattice³`` in all).
-        map_scale: the masses of the arm whose ideal commands preset the map, relative to the nominal arm's.
+        map_scale: the masses of the arm the map is learnt on, relative to the nominal arm's.
+        babbling: torque pairs babbled on that arm to learn the map (0: the map is preset to that
+            arm's ideal commands instead, what babbling converges to).
+        seed: the seed of the babbling.
     """
 
     episodes: int = 6
@@ -84,6 +88,8 @@ class AdaptationConfig:
     arm_duration: float = 6.0
     lattice: int = 10
     map_scale: float = 0.5
+    babbling: int = 10000
+    seed: int = 0
 
     def __post_init__(self):
         if not (isinstance(self.episodes, int) and self.episodes >= 2):
@@ -103,6 +109,8 @@ class AdaptationConfig:
             raise ValueError(f"the hold {self.bio_hold} must be a positive multiple of the step {self.bio_dt}")
         if not (isinstance(self.lattice, int) and self.lattice >= 4):
             raise ValueError(f"lattice must be an integer >= 4, got {self.lattice}")
+        if not (isinstance(self.babbling, int) and self.babbling >= 0):
+            raise ValueError(f"babbling must be an integer >= 0 (0: a preset map), got {self.babbling}")
 
 
 @dataclass
@@ -204,9 +212,14 @@ def bioreactor_model(config: AdaptationConfig) -> BasisModel:
 
 
 def arm_model(config: AdaptationConfig, period: float) -> JointMapModel:
-    """The joint-space map preset to a lighter arm's ideal commands, with a gravity term (zero) to learn."""
+    """The joint-space map of a lighter arm, learnt by babbling on it (or preset to its ideal commands,
+    ``babbling=0``), with a gravity term (zero) to learn."""
     net = joint_network(Arm(), config.lattice)
-    net.control.commands.copy_(ideal_joint_commands(net, Arm(NOMINAL.scaled(config.map_scale))))
+    lighter = Arm(NOMINAL.scaled(config.map_scale))
+    if config.babbling:
+        train_joint_map(net, lighter, config.babbling, torch.Generator().manual_seed(config.seed))
+    else:
+        net.control.commands.copy_(ideal_joint_commands(net, lighter))
     return JointMapModel(net, bias=True, period=period, map_share=config.map_share)
 
 

@@ -23,8 +23,9 @@ from the first period after it (``z₀ = (E − F) v``)::
     z_{j+1} = (E − λT F) z_j     ‖z_j‖ = ρʲ · 2 sin(α/2) ‖v‖,   ρ = |1 − λT e^{iα}|
 
 The velocity error's peak does not depend on ``λ`` (the first period after the switch is flown
-open loop); it decays in ``log(tol/peak)/log ρ ≈ 1/(λ cos α)`` s, and the path deviation it leaves,
-``T Σ z_j → 2 sin(α/2) ‖v‖ / λ``, shrinks as ``1/λ``.
+open loop); it falls below a tolerance ``tol`` after ``ln(peak/tol) / −ln ρ ≈ ln(peak/tol) / (λT cos α)``
+periods (``−ln ρ ≈ λT cos α`` for ``λT ≪ 1``), i.e. ``ln(peak/tol) / (λ cos α)`` seconds, and the path
+deviation it leaves, ``T Σ z_j → 2 sin(α/2) ‖v‖ / λ``, shrinks as ``1/λ``.
 
 Each switch is read as a :class:`Response`: the error's peak in the window after it, the time until
 it is back (for good) within the plant's tolerance, and the mean over the window's last seconds.
@@ -33,18 +34,30 @@ it is back (for good) within the plant's tolerance, and the mean over the window
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from sensorimotor.experiments.arm import ArmConfig, controller, ideal_trajectory
 from sensorimotor.experiments.bioreactor import BioreactorConfig, error_percent, schedule, targets
-from sensorimotor.experiments.claims import ClaimResult, Verdict
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
-from sensorimotor.plants import NOMINAL, Arm, ArmParams, Bioreactor, BioreactorParams, PointPlant, Rotation, Scheduled
+from sensorimotor.plants import (
+    NOMINAL,
+    Arm,
+    ArmParams,
+    Bioreactor,
+    BioreactorParams,
+    Plant,
+    PointPlant,
+    Rotation,
+    Scheduled,
+)
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Task
 
@@ -171,11 +184,11 @@ class Switched:
         """The runs with ``λ > 0``, by increasing gain."""
         return sorted((r for r, g in enumerate(self.gains) if g > 0), key=lambda r: self.gains[r])
 
-    def slope(self, switch: int = 0) -> float:
-        """The log–log slope of the peak against ``λ`` over the SDS runs (−1: ``∝ 1/λ``)."""
+    def slope(self, switch: int = 0) -> float | None:
+        """The log–log slope of the peak against ``λ`` over the SDS runs (−1: ``∝ 1/λ``;
+        :func:`~sensorimotor.experiments.claims.loglog_slope`, None: fewer than two positive peaks)."""
         runs = self.compensated()
-        lam = np.log([self.gains[r] for r in runs])
-        return float(np.polyfit(lam, np.log([self.responses[r][switch].peak for r in runs]), 1)[0])
+        return loglog_slope([self.gains[r] for r in runs], [self.responses[r][switch].peak for r in runs])
 
     def recovery_falls(self, switch: int = 0) -> bool:
         """Whether the SDS runs' recovery time does not grow with ``λ`` (a run not back counts as ∞)."""
@@ -189,7 +202,7 @@ class Switched:
         return self.responses[self.compensated()[-1]][switch].settled < self.responses[zero][switch].settled
 
     def to_dict(self) -> dict[str, Any]:
-        """The responses per run and switch, the peak's slope against λ."""
+        """The responses per run and switch, the peak's slope against λ (None: not measured)."""
         return {
             "error": self.error_name,
             "switches": self.switches,
@@ -217,7 +230,7 @@ def arm_plant(change: ArmChange, batch: int) -> Scheduled:
     return Scheduled(Arm(), ((0.0, stack[0]), (change.grasp, stack[1]), (change.release, stack[2])))
 
 
-def arm_batch(change: ArmChange, plant_for: Any = arm_plant) -> Switched:
+def arm_batch(change: ArmChange, plant_for: Callable[[ArmChange, int], Plant] = arm_plant) -> Switched:
     """Computed torque (λ = 0) and SDS at each gain on the grasping arm, holding the goal."""
     config = ArmConfig()
     task = Task.reach(config.theta_d, tolerance=None, gain=config.position_gain,
@@ -244,7 +257,7 @@ def bioreactor_plant(change: BioreactorChange) -> Scheduled:
     return Scheduled(Bioreactor(), ((0.0, BioreactorParams()), (change.on, stepped), (change.off, BioreactorParams())))
 
 
-def bioreactor_run(change: BioreactorChange, plant: Any) -> Run:
+def bioreactor_run(change: BioreactorChange, plant: Plant) -> Run:
     """The feedforward model (λ = 0) and SDS at each gain around the exact model, one batch on ``plant``."""
     bio = BioreactorConfig()
     gains = [0.0] + change.gains
@@ -271,7 +284,7 @@ def point_plant(change: PointChange) -> Scheduled:
     return Scheduled(PointPlant(), ((0.0, ()), (change.on, (Rotation(change.alpha),))))
 
 
-def point_run(change: PointChange, plant: Any, start: Any, duration: float) -> Run:
+def point_run(change: PointChange, plant: Plant, start: Sequence[float] | Tensor, duration: float) -> Run:
     """SDS around the exact model of ``q̇ = u`` at ``λ = 0`` and each gain, tracking ``v``; one batch on ``plant``."""
     gains = [0.0] + change.gains
     q0 = torch.as_tensor(start, dtype=torch.float64).reshape(-1, 2).expand(len(gains), 2).contiguous()
@@ -333,6 +346,22 @@ def point_batch(change: PointChange) -> PointSwitched:
     return PointSwitched(dev, vel, peak, [None if g == 0 else peak / g for g in gains])
 
 
+@dataclass(frozen=True)
+class ChangingChecks:
+    """Whether each plant shows the claim (:meth:`ChangingResult.passes`).
+
+    Attributes:
+        arm: the grasping arm.
+        bioreactor: the stepped bioreactor.
+        point: the point plant with the rotation switched on (its path deviation's peak, its velocity
+            error's recovery).
+    """
+
+    arm: bool
+    bioreactor: bool
+    point: bool
+
+
 @dataclass
 class ChangingResult(ClaimResult):
     """Claim 1's three batches.
@@ -359,21 +388,28 @@ class ChangingResult(ClaimResult):
         """The batches read for the verdict: the arm, the bioreactor, the point plant's path deviation."""
         return [self.arm, self.bioreactor, self.point.deviation]
 
-    def checks(self) -> dict[str, bool]:
-        """Per plant: the peak shrinks about as ``1/λ`` (slope in ``[−1.5, −0.5]``), the recovery
-        time does not grow with λ, and the strongest SDS settles below the uncompensated controller."""
-        out = {}
-        for s in self.plants():
-            slope_ok = -1.5 <= s.slope(0) <= -0.5
-            # the point plant's deviation is an offset that stays (no position feedback): its velocity error recovers
-            recovery_ok = (self.point.velocity if s.plant == "point" else s).recovery_falls(0)
-            out[s.plant] = slope_ok and recovery_ok and s.beats_uncompensated(0)
-        return out
+    def passes(self, s: Switched) -> bool:
+        """Whether the batch ``s`` (one of :meth:`plants`) shows the claim: the peak shrinks about as
+        ``1/λ`` (slope measured and in ``[−1.5, −0.5]``), the recovery time does not grow with λ, and
+        the strongest SDS settles below the uncompensated controller."""
+        slope = s.slope(0)
+        slope_ok = slope is not None and -1.5 <= slope <= -0.5
+        # the point plant's deviation is an offset that stays (no position feedback): its velocity error recovers
+        recovery_ok = (self.point.velocity if s is self.point.deviation else s).recovery_falls(0)
+        return slope_ok and recovery_ok and s.beats_uncompensated(0)
+
+    def checks(self) -> ChangingChecks:
+        """Per plant whether it passes (:meth:`passes`)."""
+        return ChangingChecks(
+            arm=self.passes(self.arm),
+            bioreactor=self.passes(self.bioreactor),
+            point=self.passes(self.point.deviation),
+        )
 
     @property
     def verdict(self) -> Verdict:
         """Reproduced if every plant passes :meth:`checks`, partly if some do, otherwise not."""
-        passed = list(self.checks().values())
+        passed = list(asdict(self.checks()).values())
         return Verdict.REPRODUCED if all(passed) else Verdict.PARTLY if any(passed) else Verdict.NOT
 
     @property
@@ -386,11 +422,13 @@ class ChangingResult(ClaimResult):
         parts = []
         for s in self.plants():
             top = s.responses[s.compensated()[-1]][0]
+            slope = s.slope(0)
+            scaling = "peak's slope against λ not measured" if slope is None else f"peak ∝ λ^{slope:.2f}"
             parts.append(
-                f"{s.plant}: peak ∝ λ^{s.slope(0):.2f}, at λ = {s.gains[s.compensated()[-1]]:g} {top.peak:.3g} vs "
+                f"{s.plant}: {scaling}, at λ = {s.gains[s.compensated()[-1]]:g} {top.peak:.3g} vs "
                 f"{zero(s).peak:.3g} uncompensated"
             )
-        failed = [k for k, ok in self.checks().items() if not ok]
+        failed = [k for k, ok in asdict(self.checks()).items() if not ok]
         why = (
             "every plant's peak shrinks ~1/λ and it recovers faster" if not failed else f"fails on {', '.join(failed)}"
         )
@@ -403,7 +441,7 @@ class ChangingResult(ClaimResult):
             "arm": self.arm.to_dict(),
             "bioreactor": self.bioreactor.to_dict(),
             "point": self.point.to_dict(),
-            "checks": self.checks(),
+            "checks": asdict(self.checks()),
         }
 
     def figures(self) -> dict[str, Figure]:

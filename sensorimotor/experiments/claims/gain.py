@@ -16,7 +16,13 @@ on the point plant ``q̇ = u + b`` with the exact model of ``q̇ = u`` and the s
   set point after the jump, ``max ‖q − q*‖`` (noise-free);
 * **noise amplification**: the plant without the jump and with white noise before the integrator
   (``integrator_noise``); the reading is the RMS speed-field tracking error ``‖q̇ − v(q)‖`` after
-  ``settle`` seconds, over ``replicas`` plants per controller.
+  ``settle`` seconds, over ``replicas`` plants per controller;
+* **sensing noise** (not part of the verdict): the same batch with sensing noise instead
+  (``sensor_noise``), the same reading. SDS differences the sensed states, so sensing noise of
+  standard deviation ``σ`` reaches ``D`` as ``≈ σ √2 / T`` per coordinate (``‖D‖ ≈ 2σ/T``); where
+  that exceeds ``scale`` the noise alone holds :class:`~sensorimotor.sds.ErrorGain` near ``high``,
+  and the adaptive gain is about as noisy as the high fixed gain (the default ``σ = 0.005``:
+  ``2σ/T = 0.2``, four times ``scale``). The verdict's noise is the integrator's only.
 
 Where the adaptive gain lies between the fixed ``low`` and ``high`` is read on a log scale,
 ``f_bound = log(bound_low / bound) / log(bound_low / bound_high)`` (1: as good as ``high``) and
@@ -65,7 +71,8 @@ class GainConfig:
         switch: when it jumps, s.
         duration: the length of the jump's run, s.
         noise: the standard deviation of the noise before the integrator (control units).
-        noise_duration: the length of the noisy run, s.
+        sensing: the standard deviation of the sensing noise of the sensing batch (state units).
+        noise_duration: the length of the noisy runs, s.
         settle: the noise reading starts after this many seconds.
         replicas: plants per controller in the noisy run.
         seed: the noise generator's seed.
@@ -84,6 +91,7 @@ class GainConfig:
     switch: float = 5.0
     duration: float = 20.0
     noise: float = 0.03
+    sensing: float = 0.005
     noise_duration: float = 40.0
     settle: float = 10.0
     replicas: int = 16
@@ -110,6 +118,8 @@ class GainConfig:
             raise ValueError(
                 f"need noise > 0, field_gain > 0 and close in (0, 1]; got {self.noise}, {self.field_gain}, {self.close}"
             )
+        if not 0 < self.sensing < math.inf:
+            raise ValueError(f"the sensing noise must be a positive finite standard deviation, got {self.sensing}")
         if not (isinstance(self.replicas, int) and self.replicas >= 1):
             raise ValueError(f"replicas must be an integer >= 1, got {self.replicas}")
 
@@ -138,7 +148,7 @@ def _controller(config: GainConfig, repeat: int) -> SDS:
 def jump_run(config: GainConfig, *, progress: bool = False) -> Run:
     """The noise-free batch: at rest at the set point, the drift jumps at ``switch``."""
     b = len(config.fixed) + len(config.scales)
-    drift, jump = (Additive(torch.tensor(b)) for b in (config.drift, config.jump))
+    drift, jump = (Additive(torch.tensor(values)) for values in (config.drift, config.jump))
     plant = Scheduled(PointPlant(), ((0.0, (drift,)), (config.switch, (jump,))))
     return simulate(
         plant, _controller(config, 1), config.task(), torch.zeros(b, 2, dtype=torch.float64),
@@ -146,13 +156,15 @@ def jump_run(config: GainConfig, *, progress: bool = False) -> Run:
     )  # fmt: skip
 
 
-def noise_run(config: GainConfig, *, progress: bool = False) -> Run:
-    """The noisy batch: the drift before the jump, noise before the integrator, ``replicas`` plants each."""
+def noise_run(config: GainConfig, *, sensing: bool = False, progress: bool = False) -> Run:
+    """The noisy batch: the drift before the jump, noise before the integrator (``sensing``: sensing
+    noise instead), ``replicas`` plants each."""
     b = (len(config.fixed) + len(config.scales)) * config.replicas
     return simulate(
         PointPlant(Additive(torch.tensor(config.drift))), _controller(config, config.replicas), config.task(),
         torch.zeros(b, 2, dtype=torch.float64), duration=config.noise_duration, period=config.period, substeps=1,
-        integrator_noise=config.noise, seed=config.seed, progress=progress, desc="noise",
+        sensor_noise=config.sensing if sensing else 0.0, integrator_noise=0.0 if sensing else config.noise,
+        seed=config.seed, progress=progress, desc="sensing noise" if sensing else "noise",
     )  # fmt: skip
 
 
@@ -178,6 +190,7 @@ class GainEntry:
         scale: its error scale (None: a fixed gain).
         bound: ``max ‖q − q*‖`` after the jump.
         noise: RMS ``‖q̇ − v(q)‖`` under the noise before the integrator.
+        sensing: RMS ``‖q̇ − v(q)‖`` under the sensing noise (not part of the verdict).
     """
 
     low: float
@@ -185,6 +198,7 @@ class GainEntry:
     scale: float | None
     bound: float
     noise: float
+    sensing: float
 
     @property
     def label(self) -> str:
@@ -234,6 +248,13 @@ class GainResult(ClaimResult):
         f_noise = math.log(high.noise / a.noise) / math.log(high.noise / low.noise)
         return f_bound, f_noise
 
+    def sensing_fraction(self) -> float:
+        """``f_noise`` under the sensing noise instead (not part of the verdict): where ``‖D‖ ≈ 2σ/T``
+        exceeds ``scale`` the noise alone holds the adaptive gain near ``high``, and this is near 0."""
+        c = self.config
+        low, high, a = self.entry(c.low), self.entry(c.high), self.entry(scale=c.scale)
+        return math.log(high.sensing / a.sensing) / math.log(high.sensing / low.sensing)
+
     @property
     def verdict(self) -> Verdict:
         """Reproduced if the adaptive gain comes ``close`` to the high gain's bound and to the low gain's
@@ -253,7 +274,11 @@ class GainResult(ClaimResult):
             f"largest distance after the jump: fixed λ = {c.low:g} {low.bound:.3f}, λ = {c.high:g} {high.bound:.3f}, "
             f"adaptive {a.bound:.3f}; RMS speed error under integrator noise: {low.noise:.4f}, {high.noise:.4f}, "
             f"{a.noise:.4f}; the adaptive gain gets {f_bound:.0%} of the way to the high gain's bound and "
-            f"{f_noise:.0%} of the way to the low gain's noise (needed: {c.close:.0%} each)."
+            f"{f_noise:.0%} of the way to the low gain's noise (needed: {c.close:.0%} each). "
+            f"This holds for noise before the integrator only: ErrorGain reads D, which sensing noise σ reaches "
+            f"as ≈ σ√2/T per coordinate; with σ = {c.sensing:g} (‖D‖ ≈ 2σ/T = {2 * c.sensing / c.period:.2g}, "
+            f"scale {c.scale:g}) the RMS speed error is {low.sensing:.4f}, {high.sensing:.4f}, {a.sensing:.4f} "
+            f"(low, high, adaptive), the adaptive gain {self.sensing_fraction():.0%} of the way to the low gain's."
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -265,6 +290,7 @@ class GainResult(ClaimResult):
             "adaptive": [asdict(e) for e in self.adaptive],
             "f_bound": f_bound,
             "f_noise": f_noise,
+            "f_sensing": self.sensing_fraction(),
             "t": self.t,
             "distance": self.distance,
             "adaptive_gain": self.adaptive_gain,
@@ -276,11 +302,23 @@ class GainResult(ClaimResult):
 
     def table(self) -> str:
         """Each controller's bound and noise."""
-        rows = [f"{'controller':36s} {'max ‖q − q*‖ after jump':>24s} {'RMS ‖q̇ − v‖ (noise)':>22s}"]
+        c = self.config
+        rows = [
+            f"{'controller':36s} {'max ‖q − q*‖ after jump':>24s} {'RMS ‖q̇ − v‖ (noise)':>22s} "
+            f"{'RMS ‖q̇ − v‖ (sensing)':>24s}"
+        ]
         for e in self.fixed + self.adaptive:
-            rows.append(f"{e.label:36s} {e.bound:24.4f} {e.noise:22.5f}")
+            rows.append(f"{e.label:36s} {e.bound:24.4f} {e.noise:22.5f} {e.sensing:24.5f}")
         f_bound, f_noise = self.fractions()
-        rows.append(f"default adaptive (scale {self.config.scale:g}): f_bound = {f_bound:.2f}, f_noise = {f_noise:.2f}")
+        rows.append(
+            f"default adaptive (scale {c.scale:g}): f_bound = {f_bound:.2f}, f_noise = {f_noise:.2f}, "
+            f"under sensing noise {self.sensing_fraction():.2f}"
+        )
+        rows.append(
+            f"(noise: σ = {c.noise:g} before the integrator, the verdict's; sensing: σ = {c.sensing:g} on the sensed "
+            f"state, reaching D as ≈ σ√2/T per coordinate, ‖D‖ ≈ {2 * c.sensing / c.period:.2g} against scale "
+            f"{c.scale:g}: not part of the verdict)"
+        )
         return "\n".join(rows)
 
 
@@ -288,12 +326,18 @@ def reproduce(config: GainConfig | None = None, *, progress: bool = False) -> Ga
     """Run the gain claim: the jump batch and the noisy batch of every compared controller."""
     config = GainConfig() if config is None else config
     jump, noisy = jump_run(config, progress=progress), noise_run(config, progress=progress)
+    sensed = noise_run(config, sensing=True, progress=progress)
     after = jump.t >= config.switch
     bounds = jump.q[after].norm(dim=2).amax(dim=0).tolist()
-    noise = rms(field_error(config.task(), noisy), noisy.t[:-1], start=config.settle, replicas=config.replicas)
+    noise, sensing = (
+        rms(field_error(config.task(), run), run.t[:-1], start=config.settle, replicas=config.replicas)
+        for run in (noisy, sensed)
+    )
     n = len(config.fixed)
-    fixed = [GainEntry(g, g, None, b, r) for g, b, r in zip(config.fixed, bounds[:n], noise[:n])]
-    adaptive = [GainEntry(config.low, config.high, s, b, r) for s, b, r in zip(config.scales, bounds[n:], noise[n:])]
+    fixed = [GainEntry(g, g, None, *x) for g, *x in zip(config.fixed, bounds[:n], noise[:n], sensing[:n])]
+    adaptive = [
+        GainEntry(config.low, config.high, s, *x) for s, *x in zip(config.scales, bounds[n:], noise[n:], sensing[n:])
+    ]
     default = n + config.scales.index(config.scale)
     picks = {
         f"fixed λ = {config.low:g}": config.fixed.index(config.low),

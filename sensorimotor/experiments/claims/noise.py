@@ -22,17 +22,22 @@ A noise-free batch gives the reference path at each gain. The readings, over the
   velocity over each period): ``‖z − z_clean‖``;
 * the state: ``‖q − q_clean‖``, the distance from the noise-free path.
 
-Each is fitted by a power of ``λ`` over the gains ``≥ slope_from`` (log–log slope). Noise is
-*compensated* where the speed error does not grow (slope ``≤ bounded_slope``) and the distance
-from the noise-free path falls (slope ``< 0``); *amplified* where the speed error grows (slope
-``≥ amplified_slope``).
+Each is fitted by a power of ``λ`` over the gains ``≥ slope_from`` (log–log slope,
+:func:`~sensorimotor.experiments.claims.loglog_slope`; None, "not measured", where fewer than two of
+those readings are positive). Noise is *compensated* where the speed error does not grow (slope
+``≤ bounded_slope``) and the distance from the noise-free path falls (slope ``< 0``); *amplified*
+where the speed error grows (slope ``≥ amplified_slope``); a slope not measured makes neither.
 
 In sampled time SDS measures ``q̇`` by differencing sensed states, ``(q_k − q_{k−1}) / T``: sensing
 noise of standard deviation ``σ`` reaches ``D`` as velocity noise of about ``σ √2 / T``, i.e. it
-enters before the integrator. For the point plant the closed loop is linear, the speed error
-under sensing noise has variance ``2 λ² σ² · 2 / (2 − λT)`` (plus the field's ``Λ σ``) and under
-integrator noise ``2 σ² λT / (2 − λT)`` (``∝ λ`` for ``λT ≪ 1``: RMS ``∝ √λ``; white noise, so
-only the part of it below the loop's bandwidth ``λ`` reaches the plant).
+enters before the integrator. For the point plant the closed loop is linear. Under sensing noise
+``e_k`` the speed error is ``z_k = −(Λ + λ) e_k + λ (1 − a) Σ_{j≥1} a^{j−1} e_{k−j}`` (``a = 1 − λT``):
+the field's ``−Λ e_k`` and SDS's ``−λ e_k`` come from the same draw, so their variances do not
+add, and ``E‖z‖² = 2 σ² [(Λ + λ)² + λ³T / (2 − λT)] = 2 σ² [2 λ² / (2 − λT) + 2 λΛ + Λ²]`` over
+the two coordinates. Under integrator noise ``E‖z‖² = 2 σ² λT / (2 − λT)`` (``∝ λ`` for ``λT ≪ 1``:
+RMS ``∝ √λ``; white noise, so only the part of it below the loop's bandwidth ``λ`` reaches the
+plant). Both are the discrete Lyapunov solution that ``tests/test_claims_noise.py`` checks the
+runs against.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ import torch
 from torch import Tensor
 
 from sensorimotor.experiments.bioreactor import BioreactorConfig, schedule
-from sensorimotor.experiments.claims import ClaimResult, Verdict
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
 from sensorimotor.plants import Additive, Bioreactor, BioreactorParams, PointPlant
@@ -230,11 +235,16 @@ def rms(x: Tensor, t: Tensor, *, start: float, replicas: int) -> list[float]:
     return energy.reshape(len(energy), -1, replicas).mean(dim=(0, 2)).sqrt().tolist()
 
 
-def slope(gains: list[float], values: list[float], *, start: float) -> float:
-    """The log–log slope of ``values`` against ``gains`` (least squares) over the gains ``≥ start``."""
+def slope(gains: list[float], values: list[float], *, start: float) -> float | None:
+    """The log–log slope of ``values`` against ``gains`` over the gains ``≥ start``
+    (:func:`~sensorimotor.experiments.claims.loglog_slope`: None where fewer than two positive values)."""
     g, y = np.array(gains), np.array(values)
     keep = g >= start
-    return float(np.polyfit(np.log(g[keep]), np.log(y[keep]), 1)[0])
+    return loglog_slope(g[keep], y[keep])
+
+
+def _slope_text(value: float | None) -> str:
+    return "not measured" if value is None else f"{value:+.2f}"
 
 
 @dataclass
@@ -248,7 +258,8 @@ class NoiseSweep:
         gain: the gains ``λ``, 1/s.
         speed_error: RMS ``‖z − z_clean‖`` at each gain (state units / s).
         deviation: RMS ``‖q − q_clean‖``, the distance from the noise-free path, at each gain.
-        speed_slope: the log–log slope of ``speed_error`` over the gains ``≥ slope_from``.
+        speed_slope: the log–log slope of ``speed_error`` over the gains ``≥ slope_from`` (None: not
+            measured, fewer than two positive readings).
         deviation_slope: that of ``deviation``.
     """
 
@@ -258,8 +269,40 @@ class NoiseSweep:
     gain: list[float]
     speed_error: list[float]
     deviation: list[float]
-    speed_slope: float
-    deviation_slope: float
+    speed_slope: float | None
+    deviation_slope: float | None
+
+
+@dataclass(frozen=True)
+class NoiseParts:
+    """The claim's three parts and whether each came out on every plant.
+
+    Attributes:
+        sensing_compensated: the sensing noise is compensated (:meth:`NoiseResult.compensated`).
+        actuator_compensated: the actuator noise is compensated.
+        integrator_amplified: the noise before the integrator is amplified by λ (:meth:`NoiseResult.amplified`).
+    """
+
+    sensing_compensated: bool
+    actuator_compensated: bool
+    integrator_amplified: bool
+
+    #: each part as the outcome names it.
+    LABELS: ClassVar[dict[str, str]] = {
+        "sensing_compensated": "sensing noise compensated",
+        "actuator_compensated": "actuator noise compensated",
+        "integrator_amplified": "integrator noise amplified",
+    }
+
+    def failed(self) -> list[str]:
+        """The parts that did not come out, as the outcome names them."""
+        return [label for name, label in self.LABELS.items() if not getattr(self, name)]
+
+    @property
+    def verdict(self) -> Verdict:
+        """Reproduced if all three parts hold, not if none does, else partly."""
+        held = sum(getattr(self, name) for name in self.LABELS)
+        return Verdict.REPRODUCED if held == 3 else Verdict.NOT if held == 0 else Verdict.PARTLY
 
 
 def measure(config: NoiseConfig, s: Setting, noise: str, run: Run, clean: Run, *, plant: str) -> NoiseSweep:
@@ -300,39 +343,50 @@ class NoiseResult(ClaimResult):
         raise KeyError(f"no sweep of {noise!r} noise on {plant!r}")
 
     def compensated(self, noise: str) -> bool:
-        """On every plant the speed error does not grow with λ and the distance from the noise-free path falls."""
+        """On every plant the speed error does not grow with λ and the distance from the noise-free path
+        falls (a slope not measured: not compensated)."""
         c = self.config
-        return all(s.speed_slope <= c.bounded_slope and s.deviation_slope < 0 for s in self.sweeps if s.noise == noise)
+        return all(
+            s.speed_slope is not None
+            and s.deviation_slope is not None
+            and s.speed_slope <= c.bounded_slope
+            and s.deviation_slope < 0
+            for s in self.sweeps
+            if s.noise == noise
+        )
 
     def amplified(self, noise: str) -> bool:
-        """On every plant the speed error grows with λ."""
-        return all(s.speed_slope >= self.config.amplified_slope for s in self.sweeps if s.noise == noise)
+        """On every plant the speed error grows with λ (a slope not measured: not amplified)."""
+        return all(
+            s.speed_slope is not None and s.speed_slope >= self.config.amplified_slope
+            for s in self.sweeps
+            if s.noise == noise
+        )
 
-    def parts(self) -> dict[str, bool]:
+    def parts(self) -> NoiseParts:
         """The claim's three parts and whether each came out."""
-        return {
-            "sensing noise compensated": self.compensated("sensor"),
-            "actuator noise compensated": self.compensated("actuator"),
-            "integrator noise amplified": self.amplified("integrator"),
-        }
+        return NoiseParts(
+            sensing_compensated=self.compensated("sensor"),
+            actuator_compensated=self.compensated("actuator"),
+            integrator_amplified=self.amplified("integrator"),
+        )
 
     @property
     def verdict(self) -> Verdict:
-        """Reproduced if all three parts hold on both plants, not if none does, else partly."""
-        held = sum(self.parts().values())
-        return Verdict.REPRODUCED if held == 3 else Verdict.NOT if held == 0 else Verdict.PARTLY
+        """Reproduced if all three parts hold on both plants, not if none does, else partly (:class:`NoiseParts`)."""
+        return self.parts().verdict
 
     @property
     def outcome(self) -> str:
         """The slopes of the speed error (point / bioreactor) per noise and which parts held."""
 
         def slopes(noise: str, reading: str) -> str:
-            return " / ".join(f"{getattr(self.sweep(p, noise), reading):+.2f}" for p in PLANTS)
+            return " / ".join(_slope_text(getattr(self.sweep(p, noise), reading)) for p in PLANTS)
 
         parts = self.parts()
-        failed = [name for name, ok in parts.items() if not ok]
+        failed = parts.failed()
         why = "all three parts hold" if not failed else "not: " + "; ".join(failed)
-        if not parts["sensing noise compensated"]:
+        if not parts.sensing_compensated:
             why += " (SDS differences the sensed states, so sensing noise reaches D before the integrator)"
         return (
             f"RMS speed error ∝ λ^slope over λ ≥ {self.config.slope_from:g} (point / bioreactor): "
@@ -344,7 +398,11 @@ class NoiseResult(ClaimResult):
 
     def to_dict(self) -> dict[str, Any]:
         """The settings, every sweep and the parts of the verdict."""
-        return {"config": asdict(self.config), "sweeps": [asdict(s) for s in self.sweeps], "parts": self.parts()}
+        return {
+            "config": asdict(self.config),
+            "sweeps": [asdict(s) for s in self.sweeps],
+            "parts": asdict(self.parts()),
+        }
 
     def figures(self) -> dict[str, Figure]:
         """``noise_lambda.png`` (:func:`plot_noise`)."""
@@ -360,9 +418,10 @@ class NoiseResult(ClaimResult):
         ]
         for s in self.sweeps:
             cells = "  ".join(f"{z:.1e}/{q:.1e}" for z, q in zip(s.speed_error, s.deviation))
-            rows.append(
-                f"{s.plant:10s} {s.noise:10s} {s.std:7.0e} {s.speed_slope:+8.2f} {s.deviation_slope:+8.2f}  {cells}"
+            slopes = " ".join(
+                f"{'—' if x is None else format(x, '+.2f'):>8s}" for x in (s.speed_slope, s.deviation_slope)
             )
+            rows.append(f"{s.plant:10s} {s.noise:10s} {s.std:7.0e} {slopes}  {cells}")
         return "\n".join(rows)
 
 

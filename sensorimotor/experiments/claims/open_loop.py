@@ -1,10 +1,11 @@
 """Claim 5: the open-loop reactor, a stable set point and a limit cycle (chapter §3.1, its Fig. 4).
 
-The chapter holds the controls at each set point's equilibrium controls, ``(u, v) = (0.8012, 0.0005)``
-and ``(1.0652, 0.0005)``, from a ``10⁻⁴`` neighbourhood of the equilibrium: the first equilibrium is
-stable, the second unstable, and the reactor approaches a limit cycle; a Hopf bifurcation lies at
-``u = 0.829`` (``v = 0``). This is :func:`sensorimotor.experiments.bioreactor.run_open_loop` (also
-part of ``pda reproduce bioreactor``), integrated like the chapter's closed loop (Euler, 10 ms).
+The chapter holds the controls at each set point's equilibrium controls, ``(u, v) = (0.8012, v*)``
+and ``(1.0652, v*)`` with v* = 0.00047 from eq. (9) (the chapter prints 0.0004), from a ``10⁻⁴``
+neighbourhood of the equilibrium: the first equilibrium is stable, the second unstable, and the
+reactor approaches a limit cycle; a Hopf bifurcation lies at ``u = 0.829`` (``v = 0``). This is
+:func:`sensorimotor.experiments.bioreactor.run_open_loop` (also part of ``pda reproduce
+bioreactor``), integrated like the chapter's closed loop (Euler, 10 ms).
 
 Verdict: reproduced when the first set point's Jacobian has eigenvalues with negative real parts
 and the reactor ends nearer it than it started, the second's has positive real parts and the

@@ -29,7 +29,9 @@ default, 0.18 for the literal gains, so even a perfectly tracked literal field r
 (its settling time is given too). The chapter: SDS reaches θ_d within 2–4 s, nominal or perturbed.
 Reproduced when the default reading reaches θ_d within 4 s on both arms.
 
-The overall verdict: reproduced when all three are, not when none is, partly otherwise.
+The overall verdict: reproduced when all three are, not when none is, partly otherwise. A measure
+that has no samples (say, no control instant lies ``settle`` s into a phase) or is not finite is
+None, shown as "not measured", and does not count as holding.
 """
 
 from __future__ import annotations
@@ -108,6 +110,18 @@ def settled(t: np.ndarray, phase: float, settle: float) -> np.ndarray:
     return (t % phase) >= settle - 1e-9
 
 
+def largest(values: np.ndarray) -> float | None:
+    """The largest of ``values``; None (not measured) when there are none or one is not finite."""
+    if values.size == 0 or not bool(np.isfinite(values).all()):
+        return None
+    return float(values.max())
+
+
+def shown(x: float | None, form: str) -> str:
+    """``x`` formatted, or "not measured"."""
+    return "not measured" if x is None else format(x, form)
+
+
 def gap(a: bioreactor.BioreactorRun, b: bioreactor.BioreactorRun) -> np.ndarray:
     """``(S,)`` ``max_i |ε_i(a) − ε_i(b)|``, percentage points, of two runs with the same samples."""
     e = bioreactor.error_percent
@@ -124,9 +138,10 @@ class GainReading:
         t: ``(S,)`` the control instants, s.
         feedback_gap: ``(S,)`` ``max_i |ε_i(perfect) − ε_i(wrong)|`` with feedback, percentage points.
         feedforward_gap: ``(S,)`` the same against the wrong model without feedback.
-        settled_feedback_gap: the largest feedback gap after the first ``settle`` s of each phase.
-        settled_feedforward_gap: the largest feedforward gap there.
-        max_feedback_gap: the largest feedback gap over the whole run.
+        settled_feedback_gap: the largest feedback gap after the first ``settle`` s of each phase
+            (None: not measured, no samples there or a gap not finite).
+        settled_feedforward_gap: the largest feedforward gap there (likewise).
+        max_feedback_gap: the largest feedback gap over the whole run (None: not finite).
     """
 
     per_step: bool
@@ -134,9 +149,9 @@ class GainReading:
     t: np.ndarray
     feedback_gap: np.ndarray
     feedforward_gap: np.ndarray
-    settled_feedback_gap: float
-    settled_feedforward_gap: float
-    max_feedback_gap: float
+    settled_feedback_gap: float | None
+    settled_feedforward_gap: float | None
+    max_feedback_gap: float | None
 
     @classmethod
     def measure(
@@ -158,9 +173,9 @@ class GainReading:
             t=perfect.t,
             feedback_gap=fb,
             feedforward_gap=ff,
-            settled_feedback_gap=float(fb[inside].max()),
-            settled_feedforward_gap=float(ff[inside].max()),
-            max_feedback_gap=float(fb.max()),
+            settled_feedback_gap=largest(fb[inside]),
+            settled_feedforward_gap=largest(ff[inside]),
+            max_feedback_gap=largest(fb),
         )
 
     @property
@@ -170,8 +185,10 @@ class GainReading:
 
     @property
     def closes(self) -> bool:
-        """Feedback brings the gap below a tenth of the feedforward's (after the first seconds of each phase)."""
-        return self.settled_feedback_gap < 0.1 * self.settled_feedforward_gap
+        """Feedback brings the gap below a tenth of the feedforward's (after the first seconds of each phase);
+        False when either is not measured."""
+        fb, ff = self.settled_feedback_gap, self.settled_feedforward_gap
+        return fb is not None and ff is not None and fb < 0.1 * ff
 
     def summary(self) -> dict[str, Any]:
         """The measures."""
@@ -314,6 +331,29 @@ def run_arm_reading(config: ReadingsConfig, name: str, *, progress: bool = False
     )
 
 
+@dataclass(frozen=True)
+class ReadingVerdicts:
+    """The three readings' verdicts.
+
+    Attributes:
+        gain: (a) the bioreactor's gain per second or per step.
+        gamma_sign: (b) the sign of the γ error.
+        arm: (c) the arm.
+    """
+
+    gain: Verdict
+    gamma_sign: Verdict
+    arm: Verdict
+
+    @property
+    def overall(self) -> Verdict:
+        """Reproduced when every reading is, not when none is, partly otherwise."""
+        verdicts = {self.gain, self.gamma_sign, self.arm}
+        if verdicts == {Verdict.REPRODUCED}:
+            return Verdict.REPRODUCED
+        return Verdict.NOT if verdicts == {Verdict.NOT} else Verdict.PARTLY
+
+
 @dataclass
 class ReadingsResult(ClaimResult):
     """The three readings (see :class:`~sensorimotor.experiments.claims.ClaimResult`).
@@ -346,21 +386,18 @@ class ReadingsResult(ClaimResult):
         return next(r for r in self.arms if r.name == name)
 
     @property
-    def verdicts(self) -> dict[str, Verdict]:
-        """Per reading: ``"gain"`` (a), ``"gamma_sign"`` (b), ``"arm"`` (c)."""
-        return {
-            "gain": Verdict.REPRODUCED if all(g.closes for g in self.gains) else Verdict.NOT,
-            "gamma_sign": self.chapters_sign.verdict,
-            "arm": Verdict.REPRODUCED if self.arm_reading("default").reaches_within(4.0) else Verdict.NOT,
-        }
+    def verdicts(self) -> ReadingVerdicts:
+        """Per reading: (a) ``gain``, (b) ``gamma_sign``, (c) ``arm``."""
+        return ReadingVerdicts(
+            gain=Verdict.REPRODUCED if all(g.closes for g in self.gains) else Verdict.NOT,
+            gamma_sign=self.chapters_sign.verdict,
+            arm=Verdict.REPRODUCED if self.arm_reading("default").reaches_within(4.0) else Verdict.NOT,
+        )
 
     @property
     def verdict(self) -> Verdict:
-        """Reproduced when every reading is, not when none is, partly otherwise."""
-        verdicts = set(self.verdicts.values())
-        if verdicts == {Verdict.REPRODUCED}:
-            return Verdict.REPRODUCED
-        return Verdict.NOT if verdicts == {Verdict.NOT} else Verdict.PARTLY
+        """Reproduced when every reading is, not when none is, partly otherwise (:attr:`ReadingVerdicts.overall`)."""
+        return self.verdicts.overall
 
     @property
     def outcome(self) -> str:
@@ -374,13 +411,14 @@ class ReadingsResult(ClaimResult):
             return "/".join(f"{x.end:.1f} s" if x.status == Status.REACHED else str(x.status) for x in r.runs)
 
         return (
-            f"(a) {v['gain'].value}: with feedback the wrong model stays within {sec.settled_feedback_gap:.2f} "
-            f"(λ per second) and {step.settled_feedback_gap:.2f} points (per step, {step.effective_gain:.2f} /s) "
-            f"of the perfect one, against {sec.settled_feedforward_gap:.0f} without; "
-            f"(b) {v['gamma_sign'].value}: {sign.label} is the chapter's figure, its feedforward cell-mass error "
+            f"(a) {v.gain.value}: with feedback the wrong model stays within {shown(sec.settled_feedback_gap, '.2f')} "
+            f"(λ per second) and {shown(step.settled_feedback_gap, '.2f')} points (per step, "
+            f"{step.effective_gain:.2f} /s) of the perfect one, against {shown(sec.settled_feedforward_gap, '.0f')} "
+            f"without; "
+            f"(b) {v.gamma_sign.value}: {sign.label} is the chapter's figure, its feedforward cell-mass error "
             f"stays at {sign.remaining_cell_error:.0f} % and peaks at {sign.peak_cell_error:.0f} % (the chapter: over "
             f"60 %), {other.label}'s stays at {other.remaining_cell_error:.1f} %; "
-            f"(c) {v['arm'].value}: the default reaches θ_d in {ends(default)} (nominal/perturbed), the printed "
+            f"(c) {v.arm.value}: the default reaches θ_d in {ends(default)} (nominal/perturbed), the printed "
             f"inertia in {ends(printed)}, the literal gains {ends(literal)} with up to {max(literal.crossings)} "
             f"goal crossings (ζ = {literal.damping:.2f})."
         )
@@ -390,13 +428,13 @@ class ReadingsResult(ClaimResult):
         v = self.verdicts
         return {
             "config": asdict(self.config),
-            "gain": {"verdict": v["gain"].value, "readings": [g.summary() for g in self.gains]},
+            "gain": {"verdict": v.gain.value, "readings": [g.summary() for g in self.gains]},
             "gamma_sign": {
-                "verdict": v["gamma_sign"].value,
+                "verdict": v.gamma_sign.value,
                 "chapters_figure": self.chapters_sign.gamma_error,
                 "readings": [s.summary() for s in self.signs],
             },
-            "arm": {"verdict": v["arm"].value, "readings": [r.summary() for r in self.arms]},
+            "arm": {"verdict": v.arm.value, "readings": [r.summary() for r in self.arms]},
         }
 
     def figures(self) -> dict[str, Figure]:
@@ -410,8 +448,8 @@ class ReadingsResult(ClaimResult):
         for g in self.gains:
             rows.append(
                 f"    λ per {'step  ' if g.per_step else 'second'}          {g.effective_gain:6.3f}   "
-                f"{g.settled_feedback_gap:8.3f} {g.max_feedback_gap:8.3f}"
-                f"               {g.settled_feedforward_gap:8.2f}"
+                f"{shown(g.settled_feedback_gap, '8.3f')} {shown(g.max_feedback_gap, '8.3f')}"
+                f"               {shown(g.settled_feedforward_gap, '8.2f')}"
             )
         rows.append("(b) γ error      peak |ε₁| no feedback %   |ε₁| at phase ends %   with feedback %")
         for s in self.signs:

@@ -1,7 +1,7 @@
-"""Claim 9: redundant plants, and SDS against PD/PID (SPEC §1; 1997 paper §2 and §6.1).
+"""Claim 9: redundant plants, and SDS against PD/PID (1997 paper §2 and §6.1).
 
 **(i) A redundant plant.** The papers allow ``n ≤ m`` controls with ``A(q)`` of rank ``n`` and the
-inverse dynamics ``p = A⁺(q) (q̇ − b(q))`` (SPEC §1; 1997 paper §2). Here a 2-D point is driven by
+inverse dynamics ``p = A⁺(q) (q̇ − b(q))`` (1997 paper §2). Here a 2-D point is driven by
 four actuators pulling in different directions, ``q̇ = Â u + c`` with ``Â (2, 4)``; the model is the
 nominal plant ``q̇ = A u``, whose least-norm inverse ``A⁺`` SDS uses, while the true plant has one
 actuator weaker and one turned, and a drift ``c``. Its perturbation ``D = Â A⁺`` is checked for
@@ -37,6 +37,9 @@ measures, the same for both:
 The tuned runs are also compared by the time to settle within ``band`` of each step and the error
 at the end of each phase. A grid point that leaves the state space (an unstable gain: the sampled
 SDS integrator on the rotated point plant needs ``λT < 2 cos α``) is not chosen.
+
+A ratio whose denominator is zero or not finite (the controls' ratios of (i) with no drift ``c``,
+say) is None, shown as "not measured", never NaN.
 """
 
 from __future__ import annotations
@@ -231,10 +234,86 @@ def point_plant(config: RedundantConfig) -> PointPlant:
     )
 
 
+def ratio(a: float, b: float) -> float | None:
+    """``a / b``; None (not measured) when ``b`` is zero or either is not finite."""
+    if b == 0 or not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    return a / b
+
+
+def shown(x: float | None, form: str) -> str:
+    """``x`` formatted, or "not measured"."""
+    return "not measured" if x is None else format(x, form)
+
+
 def tracking_error(task: Schedule, run: Run) -> np.ndarray:
     """``(S − 1, B)`` the speed-field tracking error ``‖z_k‖ = ‖(q_{k+1} − q_k)/T − v(q_k)‖``."""
     v = torch.stack([task.at(float(t)).velocity(run.q[k]) for k, t in enumerate(run.t[:-1])])
     return (run.velocity() - v).norm(dim=2).numpy()
+
+
+@dataclass(frozen=True)
+class SDSGains:
+    """SDS's gains on one plant of a batch.
+
+    Attributes:
+        field_gain: ``Λ`` of the task's field ``Λ (g − q)``, 1/s.
+        gain: the integrator's ``λ``, 1/s (0: the feedforward alone).
+    """
+
+    field_gain: float
+    gain: float
+
+    @property
+    def label(self) -> str:
+        """``SDS Λ = …, λ = …``."""
+        return f"SDS Λ = {self.field_gain:g}, λ = {self.gain:g}"
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """A PID's gains on one plant of a batch (see :class:`~sensorimotor.pid.PID`).
+
+    Attributes:
+        kp: ``k_p``.
+        ki: ``k_i``.
+        kd: ``k_d``.
+    """
+
+    kp: float
+    ki: float
+    kd: float
+
+    @property
+    def label(self) -> str:
+        """``PID kp = …, ki = …, kd = …``."""
+        return f"PID kp = {self.kp:g}, ki = {self.ki:g}, kd = {self.kd:g}"
+
+
+#: one plant's gains, SDS's or a PID's
+Gains = SDSGains | PIDGains
+
+
+@dataclass(frozen=True)
+class GridRow:
+    """One point of a tuning grid: the gains and how the run scored.
+
+    Attributes:
+        settings: the gains.
+        deviation: the run's RMS ``‖q(t) − q_ideal(t)‖``.
+        mean_distance: its mean ``‖q(t) − g(t)‖``.
+        status: how it ended.
+    """
+
+    settings: Gains
+    deviation: float
+    mean_distance: float
+    status: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The gains' fields, then the scores, JSON-ready."""
+        scores = {"deviation": self.deviation, "mean_distance": self.mean_distance, "status": self.status}
+        return {**asdict(self.settings), **scores}
 
 
 @dataclass
@@ -255,7 +334,7 @@ class ControllerRun:
     """
 
     label: str
-    settings: dict[str, float]
+    settings: Gains
     status: str
     deviation: float
     mean_distance: float
@@ -272,13 +351,14 @@ class ControllerRun:
 
     def summary(self) -> dict[str, Any]:
         """The numbers, JSON-ready (without the samples)."""
-        keys = ("label", "settings", "status", "deviation", "mean_distance", "settling", "final_error")
-        return {k: getattr(self, k) for k in keys}
+        keys = ("label", "status", "deviation", "mean_distance", "settling", "final_error")
+        record = {k: getattr(self, k) for k in keys}
+        return {"label": record.pop("label"), "settings": asdict(self.settings), **record}
 
 
 def measure_runs(
     run: Run, task: Schedule, start: list[float], ideal: np.ndarray, *, band: float, labels: list[str],
-    settings: list[dict[str, float]],
+    settings: list[Gains],
 ) -> list[ControllerRun]:  # fmt: skip
     """Every plant of a batch ``run`` measured against the set points of ``task`` and ``ideal (S, n)``.
 
@@ -347,8 +427,8 @@ class Comparison:
         pid: the PID closest to the ideal response.
         sds_closest: SDS with the smallest mean distance to the set points.
         pid_closest: the PID with the smallest mean distance to the set points.
-        sds_grid: every SDS run, ``{"field_gain", "gain", "deviation", "mean_distance", "status"}``.
-        pid_grid: every PID run, ``{"kp", "ki", "kd", "deviation", "mean_distance", "status"}``.
+        sds_grid: every SDS run's gains (:class:`SDSGains`) and scores.
+        pid_grid: every PID run's gains (:class:`PIDGains`) and scores.
     """
 
     plant: str
@@ -360,8 +440,8 @@ class Comparison:
     pid: ControllerRun
     sds_closest: ControllerRun
     pid_closest: ControllerRun
-    sds_grid: list[dict[str, Any]]
-    pid_grid: list[dict[str, Any]]
+    sds_grid: list[GridRow]
+    pid_grid: list[GridRow]
 
     #: the names of :meth:`runs`, in order
     NAMES: ClassVar[tuple[str, ...]] = ("ideal", "uncompensated", "sds", "pid", "sds_closest", "pid_closest")
@@ -389,15 +469,13 @@ class Comparison:
             "follows_better": self.follows_better,
             "regulates_better": self.regulates_better,
             **{name: r.summary() for name, r in zip(self.NAMES, self.runs())},
-            "sds_grid": self.sds_grid,
-            "pid_grid": self.pid_grid,
+            "sds_grid": [r.to_dict() for r in self.sds_grid],
+            "pid_grid": [r.to_dict() for r in self.pid_grid],
         }
 
 
-def _grid_rows(runs: list[ControllerRun]) -> list[dict[str, Any]]:
-    return [
-        {**r.settings, "deviation": r.deviation, "mean_distance": r.mean_distance, "status": r.status} for r in runs
-    ]
+def _grid_rows(runs: list[ControllerRun]) -> list[GridRow]:
+    return [GridRow(r.settings, r.deviation, r.mean_distance, r.status) for r in runs]
 
 
 def _best(runs: list[ControllerRun], key: str) -> ControllerRun:
@@ -428,19 +506,15 @@ def compare(
     ideal = first.q[:, 0].numpy()
 
     def sds(run: Run, field: float, rows: list[float]) -> list[ControllerRun]:
-        settings = [{"field_gain": field, "gain": g} for g in rows]
-        labels = [f"SDS Λ = {field:g}, λ = {g:g}" for g in rows]
-        return measure_runs(run, task, start, ideal, band=band, labels=labels, settings=settings)
+        settings: list[Gains] = [SDSGains(field, g) for g in rows]
+        return measure_runs(run, task, start, ideal, band=band, labels=[s.label for s in settings], settings=settings)
 
     reference = sds(first, field_gain, [0.0, 0.0, *grid.sds])
     reference[0].label, reference[1].label = "ideal (exact model, feedforward)", "wrong model, no feedback"
     swept = reference[2:] + [r for field, run in others for r in sds(run, field, grid.sds)]
     kp, ki, kd = grid.pid()
-    settings = [{"kp": float(p), "ki": float(i), "kd": float(d)} for p, i, d in zip(kp, ki, kd)]
-    pid = measure_runs(
-        pid_run, task, start, ideal, band=band, settings=settings,
-        labels=[f"PID kp = {s['kp']:g}, ki = {s['ki']:g}, kd = {s['kd']:g}" for s in settings],
-    )  # fmt: skip
+    settings: list[Gains] = [PIDGains(float(p), float(i), float(d)) for p, i, d in zip(kp, ki, kd)]
+    pid = measure_runs(pid_run, task, start, ideal, band=band, settings=settings, labels=[s.label for s in settings])
     return Comparison(
         plant=plant_name,
         period=period,
@@ -539,8 +613,9 @@ class RedundantSweep:
         final_error: ``‖q − g‖`` at the end per λ.
         uncompensated_final: the same for λ = 0.
         control_ratio: per λ, ``‖u‖ / ‖u*‖`` over the last period: SDS's controls against the least-norm
-            ``u* = Â⁺ (q̇ − c)`` that makes the same movement on the true plant.
-        rest_ratio: the closed form at rest, ``‖Aᵀ (Â Aᵀ)⁻¹ c‖ / ‖Â⁺ c‖``.
+            ``u* = Â⁺ (q̇ − c)`` that makes the same movement on the true plant (None: not measured,
+            ``u* = 0``).
+        rest_ratio: the closed form at rest, ``‖Aᵀ (Â Aᵀ)⁻¹ c‖ / ‖Â⁺ c‖`` (None: not measured, ``c = 0``).
         exact_error: the exact model's largest ``‖z‖``.
         exact_least_norm: the exact model's largest ``‖u − A⁺ (v − c)‖``.
         t: ``(S − 1,)`` the periods' start times.
@@ -557,8 +632,8 @@ class RedundantSweep:
     uncompensated_mean: float
     final_error: list[float]
     uncompensated_final: float
-    control_ratio: list[float]
-    rest_ratio: float
+    control_ratio: list[float | None]
+    rest_ratio: float | None
     exact_error: float
     exact_least_norm: float
     t: np.ndarray
@@ -596,8 +671,8 @@ def sweep_redundant(config: RedundantConfig, *, progress: bool = False) -> Redun
         uncompensated_mean=float(z[:, 0].mean()),
         final_error=(run.q[-1, 1:] - goal).norm(dim=1).tolist(),
         uncompensated_final=float((run.q[-1, 0] - goal).norm()),
-        control_ratio=(run.u[-2, 1:].norm(dim=1) / least[1:].norm(dim=1)).tolist(),
-        rest_ratio=float(at_rest.norm() / (torch.linalg.pinv(a_hat) @ c).norm()),
+        control_ratio=[ratio(a, b) for a, b in zip(run.u[-2, 1:].norm(dim=1).tolist(), least[1:].norm(dim=1).tolist())],
+        rest_ratio=ratio(float(at_rest.norm()), float((torch.linalg.pinv(a_hat) @ c).norm())),
         exact_error=float(tracking_error(task, exact).max()),
         exact_least_norm=float((exact.u[:-1, 0] - (v - c) @ torch.linalg.pinv(a_hat).T).norm(dim=1).max()),
         t=run.t[:-1].numpy(),
@@ -622,7 +697,7 @@ class RedundantResult(ClaimResult):
         "SDS controls plants with more controls than states through the least-norm inverse A⁺, and, since "
         "its feedback closely fits the plant, it may be faster than a linear (PD/PID) feedback controller"
     )
-    source: ClassVar[str] = "000 §2, §6.1; SPEC §1"
+    source: ClassVar[str] = "000 §2, §6.1"
     config: RedundantConfig
     redundant: RedundantSweep
     point: Comparison
@@ -659,11 +734,12 @@ class RedundantResult(ClaimResult):
     def outcome(self) -> str:
         """The numbers and why the verdict."""
         r = self.redundant
+        last = r.control_ratio[-1]
+        spent = "‖u‖ against the least-norm not measured" if last is None else f"‖u‖ ends at {last:.2f}× the least-norm"
         parts = [
             f"redundant plant (m = {len(self.config.angles)}, Λ = {r.sign_properness:.2f}): mean ‖z‖ "
             f"{r.uncompensated_mean:.3g} without feedback, {r.mean_error[0]:.3g} → {r.mean_error[-1]:.3g} for "
-            f"λ = {r.gains[0]:g} → {r.gains[-1]:g}; ‖u‖ ends at {r.control_ratio[-1]:.2f}× the least-norm "
-            f"(closed form at rest {r.rest_ratio:.2f})"
+            f"λ = {r.gains[0]:g} → {r.gains[-1]:g}; {spent} (closed form at rest {shown(r.rest_ratio, '.2f')})"
         ]
         for c, name in ((self.point, "point"), (self.bioreactor, "bioreactor")):
             parts.append(
@@ -693,16 +769,16 @@ class RedundantResult(ClaimResult):
         """The λ sweep, then per plant the reported runs."""
         r = self.redundant
 
-        def row(name: str, first: str, values: list[float], form: str) -> str:
-            return f"  {name:24s} {first:>9s}  " + "  ".join(format(x, form) for x in values)
+        def row(name: str, first: str, values: list[float] | list[float | None], form: str) -> str:
+            return f"  {name:24s} {first:>9s}  " + "  ".join(shown(x, form) for x in values)
 
         rows = [
             row("redundant plant, λ (1/s)", "0", r.gains, "8g"),
             row("mean ‖z‖ (1/s)", f"{r.uncompensated_mean:.3g}", r.mean_error, "8.2e"),
             row("‖q − g‖ at the end", f"{r.uncompensated_final:.3g}", r.final_error, "8.2e"),
             row("‖u‖ / ‖u*‖ at the end", "", r.control_ratio, "8.3f"),
-            f"  ‖u‖ / ‖u*‖ at rest, closed form {r.rest_ratio:.3f}; exact model: max ‖z‖ {r.exact_error:.1e}, "
-            f"max ‖u − Â⁺(v − c)‖ {r.exact_least_norm:.1e}",
+            f"  ‖u‖ / ‖u*‖ at rest, closed form {shown(r.rest_ratio, '.3f')}; exact model: max ‖z‖ "
+            f"{r.exact_error:.1e}, max ‖u − Â⁺(v − c)‖ {r.exact_least_norm:.1e}",
         ]
         head = ("controller", "RMS ‖q − q_ideal‖", "mean ‖q − g‖", "settling (s)", "error at the ends")
         for c in (self.point, self.bioreactor):

@@ -17,13 +17,15 @@ the pre-wired (ideal) one, :meth:`pda.PDAController.prewired`, and one learnt fr
   :class:`~sensorimotor.experiments.fig4.ReachSummary`): panel (a)'s settled ``w`` against ``−b`` and
   panel (c)'s deviations from the straight path; the exact model's values are the limit.
 
-Each error is fitted against ``h`` on log–log axes (:func:`loglog_slope`).
+Each error is fitted against ``h`` on log–log axes (:func:`slope`: the errors above :data:`FLOOR`,
+None, "not measured", with fewer than two of them).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -34,7 +36,7 @@ from tqdm import tqdm
 
 from pda import PDAController
 from sensorimotor.babbling import Babbling
-from sensorimotor.experiments.claims import ClaimResult, Verdict
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
 from sensorimotor.experiments.fig4 import PEAK, Additive4a, Inhomogeneous4c, ReachSummary, TrackingSummary
 from sensorimotor.loop import simulate
 from sensorimotor.models import AnalyticModel, InverseModel, PDAModel
@@ -272,14 +274,12 @@ def measure_size(size: int, kind: str, config: RefinementConfig) -> SizeResult:
     )  # fmt: skip
 
 
-def loglog_slope(pixel: Any, error: Any) -> float:
-    """The slope of ``log error`` against ``log pixel`` (least squares) over the errors above
-    :data:`FLOOR`; NaN with fewer than two. 1: the error falls in proportion to the pixel size."""
-    h, e = np.asarray(pixel, dtype=float), np.asarray(error, dtype=float)
-    keep = e > FLOOR
-    if keep.sum() < 2:
-        return math.nan
-    return float(np.polyfit(np.log(h[keep]), np.log(e[keep]), 1)[0])
+def slope(pixel: list[float], error: list[float]) -> float | None:
+    """The log–log slope of ``error`` against ``pixel`` (:func:`~sensorimotor.experiments.claims.loglog_slope`)
+    over the errors above :data:`FLOOR` (below it: rounding); None ("not measured") with fewer than two.
+    1: the error falls in proportion to the pixel size."""
+    e = np.asarray(error, dtype=float)
+    return loglog_slope(pixel, np.where(e > FLOOR, e, math.nan))
 
 
 def _decreasing(x: list[float]) -> bool:
@@ -288,24 +288,96 @@ def _decreasing(x: list[float]) -> bool:
     return bool(len(y) >= 2 and np.all((np.diff(y) < 0) | (y[1:] == FLOOR)))
 
 
-def _readings(analytic: Fig4Errors) -> dict[str, Any]:
-    """The readings fitted against the pixel size, by name: what each takes from a :class:`SizeResult`
-    (the Fig. 4 ones: the distance from the exact model's value)."""
-    return {
-        "1 − interior cos per connection": lambda r: 1 - r.interior_cos,
-        "planned map Φ(q, v): relative error": lambda r: r.map.planned.relative,
-        "experienced map Φ(q, q̇): relative error": lambda r: r.map.experienced.relative,
-        "Fig. 4a: |w error − exact model's|": lambda r: abs(
-            _nan(r.fig4.additive.w_relative_error) - _nan(analytic.additive.w_relative_error)
-        ),
-        "Fig. 4c: |largest deviation − exact model's|": lambda r: abs(
-            r.fig4.inhomogeneous.max_left_deviation - analytic.inhomogeneous.max_left_deviation
-        ),
-    }
-
-
 def _nan(x: float | None) -> float:
     return math.nan if x is None else x
+
+
+def _fig4(r: SizeResult) -> Fig4Errors:
+    if r.fig4 is None:
+        raise ValueError(f"the {r.kind} {r.size} × {r.size} map has no Fig. 4 runs")
+    return r.fig4
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One error fitted against the pixel size.
+
+    Attributes:
+        name: its field in :class:`RefinementSlopes` and :class:`RefinementTrends`.
+        label: what it is, for the table and the picture.
+        closed_loop: a Fig. 4 reading (only the sizes in ``closed_loop_sizes`` have it).
+        take: the error of one :class:`SizeResult`, given the exact model's Fig. 4 readings (the Fig. 4
+            errors are the distance from the exact model's value).
+    """
+
+    name: str
+    label: str
+    closed_loop: bool
+    take: Callable[[SizeResult, Fig4Errors], float]
+
+
+#: the readings fitted against the pixel size, in the order of the table.
+READINGS = (
+    Reading("connection", "1 − interior cos per connection", False, lambda r, a: 1 - r.interior_cos),
+    Reading("planned", "planned map Φ(q, v): relative error", False, lambda r, a: r.map.planned.relative),
+    Reading("experienced", "experienced map Φ(q, q̇): relative error", False, lambda r, a: r.map.experienced.relative),
+    Reading(
+        "fig4a",
+        "Fig. 4a: |w error − exact model's|",
+        True,
+        lambda r, a: abs(_nan(_fig4(r).additive.w_relative_error) - _nan(a.additive.w_relative_error)),
+    ),  # fmt: skip
+    Reading(
+        "fig4c",
+        "Fig. 4c: |largest deviation − exact model's|",
+        True,
+        lambda r, a: abs(_fig4(r).inhomogeneous.max_left_deviation - a.inhomogeneous.max_left_deviation),
+    ),  # fmt: skip
+)
+
+
+@dataclass(frozen=True)
+class RefinementSlopes:
+    """One network kind's log–log slopes of each error against the pixel size (:func:`slope`; None: not
+    measured, fewer than two sizes with an error above :data:`FLOOR`). The fields are :data:`READINGS`.
+
+    Attributes:
+        connection: ``1 −`` the interior cosine per connection.
+        planned: the planned map ``Φ(q, v)``'s relative error.
+        experienced: the experienced map ``Φ(q, q̇)``'s relative error.
+        fig4a: Fig. 4a's ``|w error − exact model's|``.
+        fig4c: Fig. 4c's ``|largest deviation − exact model's|``.
+    """
+
+    connection: float | None
+    planned: float | None
+    experienced: float | None
+    fig4a: float | None
+    fig4c: float | None
+
+
+@dataclass(frozen=True)
+class RefinementTrends:
+    """Whether each of the pre-wired network's errors falls at every refinement (the fields are
+    :data:`READINGS`; a reading with fewer than two sizes does not fall).
+
+    Attributes:
+        connection: ``1 −`` the interior cosine per connection.
+        planned: the planned map ``Φ(q, v)``'s relative error.
+        experienced: the experienced map ``Φ(q, q̇)``'s relative error.
+        fig4a: Fig. 4a's ``|w error − exact model's|``.
+        fig4c: Fig. 4c's ``|largest deviation − exact model's|``.
+    """
+
+    connection: bool
+    planned: bool
+    experienced: bool
+    fig4a: bool
+    fig4c: bool
+
+    def failing(self) -> list[str]:
+        """The readings that do not fall, by their labels."""
+        return [r.label for r in READINGS if not getattr(self, r.name)]
 
 
 @dataclass
@@ -332,31 +404,27 @@ class RefinementResult(ClaimResult):
         """The ``kind`` network's results, ascending sizes (``closed_loop``: those with Fig. 4 runs)."""
         return [r for r in self.sizes if r.kind == kind and (r.fig4 is not None or not closed_loop)]
 
-    def errors(self, kind: str, reading: str) -> tuple[list[float], list[float]]:
-        """The pixel sizes and the ``reading`` (a key of :meth:`slopes`) of the ``kind`` network."""
-        take = _readings(self.analytic)[reading]
-        rows = self.of(kind, closed_loop=reading.startswith("Fig."))
-        return [r.pixel for r in rows], [float(take(r)) for r in rows]
+    def errors(self, kind: str, reading: Reading) -> tuple[list[float], list[float]]:
+        """The pixel sizes and the ``reading`` (one of :data:`READINGS`) of the ``kind`` network."""
+        rows = self.of(kind, closed_loop=reading.closed_loop)
+        return [r.pixel for r in rows], [float(reading.take(r, self.analytic)) for r in rows]
 
-    def slopes(self) -> dict[str, dict[str, float]]:
-        """Per reading and kind the log–log slope of the error against the pixel size."""
-        return {
-            reading: {kind: loglog_slope(*self.errors(kind, reading)) for kind in KINDS}
-            for reading in _readings(self.analytic)
-        }
+    def slopes(self, kind: str) -> RefinementSlopes:
+        """The ``kind`` network's log–log slope of each error against the pixel size."""
+        return RefinementSlopes(**{r.name: slope(*self.errors(kind, r)) for r in READINGS})
 
-    def trends(self) -> dict[str, bool]:
+    def trends(self) -> RefinementTrends:
         """Which of the pre-wired network's errors fall at every refinement."""
-        return {reading: _decreasing(self.errors("pre-wired", reading)[1]) for reading in _readings(self.analytic)}
+        return RefinementTrends(**{r.name: _decreasing(self.errors("pre-wired", r)[1]) for r in READINGS})
 
     @property
     def verdict(self) -> Verdict:
         """Reproduced if every pre-wired error falls with the pixel size; partly if the planned map's
         does but not all; not if even that does not."""
         trends = self.trends()
-        if all(trends.values()):
+        if not trends.failing():
             return Verdict.REPRODUCED
-        if trends["planned map Φ(q, v): relative error"]:
+        if trends.planned:
             return Verdict.PARTLY
         return Verdict.NOT
 
@@ -365,12 +433,13 @@ class RefinementResult(ClaimResult):
         """The planned and experienced map errors at the smallest and largest size, and the Fig. 4 trend."""
         pre, learnt = self.of("pre-wired"), self.of("learnt")
         first, last = pre[0], pre[-1]
-        slopes = self.slopes()
-        failing = [k for k, ok in self.trends().items() if not ok]
+        planned = self.slopes("pre-wired").planned
+        planned_slope = "not measured" if planned is None else f"{planned:.2f}"
+        failing = self.trends().failing()
         return (
             f"Pre-wired, {first.size}→{last.size} pixels: the planned map's error over |q|∞ ≤ {self.config.region:g} "
             f"falls {first.map.planned.relative:.2g} → {last.map.planned.relative:.2g} (the border strip "
-            f"shrinks; log–log slope {slopes['planned map Φ(q, v): relative error']['pre-wired']:.2f}), but the "
+            f"shrinks; log–log slope {planned_slope}), but the "
             f"experienced map Φ(q, q̇) that feeds SDS's integrator stays at {first.map.experienced.relative:.2g} → "
             f"{last.map.experienced.relative:.2g}; the learnt maps' interior cosine is {learnt[0].interior_cos:.4f} → "
             f"{learnt[-1].interior_cos:.4f}. "
@@ -383,8 +452,8 @@ class RefinementResult(ClaimResult):
             "config": asdict(self.config),
             "sizes": [r.to_dict() for r in self.sizes],
             "analytic": self.analytic.to_dict(),
-            "slopes": self.slopes(),
-            "falling": self.trends(),
+            "slopes": {kind: asdict(self.slopes(kind)) for kind in KINDS},
+            "falling": asdict(self.trends()),
         }
 
     def figures(self) -> dict[str, Figure]:
@@ -411,9 +480,13 @@ class RefinementResult(ClaimResult):
             f"{100 * _nan(a.additive.w_relative_error):7.2f}%"
             f"  {a.inhomogeneous.max_left_deviation:11.4f}  {a.inhomogeneous.overcompensation:11.4f}"
         )
-        rows.append("log–log slope of the error against the pixel size (pre-wired / learnt):")
-        for reading, s in self.slopes().items():
-            rows.append(f"  {reading:46s} {s['pre-wired']:6.2f} / {s['learnt']:6.2f}")
+        rows.append("log–log slope of the error against the pixel size (pre-wired / learnt; —: not measured):")
+        slopes = [asdict(self.slopes(kind)) for kind in KINDS]
+        for reading in READINGS:
+            pair = " / ".join(
+                f"{'—' if s[reading.name] is None else format(s[reading.name], '.2f'):>6s}" for s in slopes
+            )
+            rows.append(f"  {reading.label:46s} {pair}")
         return "\n".join(rows)
 
 
@@ -425,15 +498,16 @@ def plot_refinement(result: RefinementResult) -> Figure:
     fig = Figure(figsize=(12, 4.6), layout="constrained")
     left, right = fig.subplots(1, 2)
     styles = {"pre-wired": "-", "learnt": "--"}
-    open_loop = [k for k in _readings(result.analytic) if not k.startswith("Fig.")]
+    open_loop = [r for r in READINGS if not r.closed_loop]
     for i, reading in enumerate(open_loop):
         for kind in KINDS:
             h, e = result.errors(kind, reading)
             if max(e) <= FLOOR:  # exact to rounding (the pre-wired connections' own directions): nothing to draw
                 continue
             left.loglog(
-                h, np.maximum(e, FLOOR), styles[kind], marker="os^"[i], color=f"C{i}", label=f"{reading} ({kind})"
-            )
+                h, np.maximum(e, FLOOR), styles[kind], marker="os^"[i], color=f"C{i}",
+                label=f"{reading.label} ({kind})",
+            )  # fmt: skip
     left.set(xlabel="pixel size h = 2/R (state units)", ylabel="error (dimensionless)",
              title="the map against the exact inverse Φ*(q, v) = v")  # fmt: skip
     left.legend(fontsize=7)

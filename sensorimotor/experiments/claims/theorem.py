@@ -14,7 +14,13 @@ gain a ``(B,)`` tensor) with the exact inverse of the nominal plant as the model
   ``‖z(0)‖/λ``. In sampled time (period ``T_s``) ``z_k = (E − λ T_s F)^k z(0)``, so the absorption
   step is ``⌈ln(‖z(0)‖/ε) / −ln ρ⌉`` with ``ρ = |1 − λ T_s e^{iα}|`` (:func:`absorption_steps`);
 * **region of attraction**: the same runs in the ``[-1, 1]²`` box: which initial errors are absorbed
-  before the plant leaves the state space, and the largest such ``‖z(0)‖`` against ``λ``;
+  before the plant leaves the state space, and the largest such ``‖z(0)‖`` against ``λ``. This
+  measures the box, not Theorem 1's ``K``: holding still (``v = 0``) the plant moves
+  ``T Σ z_k = z(0) / (λ e^{iα})``, i.e. ``‖z(0)‖/λ``, before ``z`` is absorbed, so it leaves the box
+  first where ``‖z(0)‖/λ`` exceeds the distance to the edge (1), and the largest absorbed ``‖z(0)‖``
+  grows as ``λ`` (slope ≈ 1) whatever ``K`` is. The Theorem's ``K`` bounds the initial errors for
+  which the plant stays where the perturbation is sign-proper; the constant rotation is sign-proper
+  everywhere, so it does not limit these runs;
 * **the linear plant** ``q̇ = Â u + B̂ q`` with a model ``A``, ``B`` (§3.2): ``z`` settles at
   ``z* = (λ D − B̂ + D B)⁻¹ (B̂ − D B) v`` (``D = Â A⁻¹``). The paper's bound (OCR garbled; read as
   ``‖z‖ ≤ max(2 ‖B̂ − B‖ v̄ / (λΛ), …)``, the second term illegible) is, from its own Liapunov argument
@@ -25,6 +31,7 @@ gain a ``(B,)`` tensor) with the exact inverse of the nominal plant as the model
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -33,7 +40,7 @@ import torch
 from torch import Tensor
 
 from pda import Status
-from sensorimotor.experiments.claims import ClaimResult, Verdict
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, InverseModel
 from sensorimotor.plants import LinearParams, LinearPlant, PointPlant, RadialRotation, Rotation, rotate
@@ -68,7 +75,7 @@ class PresetSDS(SDS):
         return replace(super().start(batch), w=self.w0.clone())
 
 
-def _tensor(x: Any) -> Tensor:
+def _tensor(x: float | Sequence[float] | Sequence[Sequence[float]] | Tensor) -> Tensor:
     return torch.as_tensor(x, dtype=torch.float64)
 
 
@@ -98,11 +105,19 @@ def linear_bound(delta: float, *, speed: float, gain: float, sign: float) -> flo
     return 2 * delta * speed / margin if margin > 0 else math.inf
 
 
-def loglog_slope(x: Any, y: Any) -> float:
-    """The least-squares slope of ``log y`` against ``log x`` over the finite positive pairs (NaN: fewer than two)."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    keep = np.isfinite(y) & (y > 0) & np.isfinite(x) & (x > 0)
-    return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0]) if keep.sum() >= 2 else math.nan
+def _mean_slope(slopes: list[float | None]) -> float | None:
+    """The mean of the measured slopes (None: none was measured)."""
+    measured = [x for x in slopes if x is not None]
+    return float(np.mean(measured)) if measured else None
+
+
+def _slope_text(value: float | None) -> str:
+    return "not measured" if value is None else f"{value:.2f}"
+
+
+def _slope_ok(value: float | None, predicted: float) -> bool:
+    """A measured slope within :data:`SLOPE_TOLERANCE` of ``predicted`` (not measured: False)."""
+    return value is not None and abs(value - predicted) <= SLOPE_TOLERANCE
 
 
 @dataclass
@@ -192,8 +207,8 @@ class BoundSweep:
     status: list[Status]
 
     @property
-    def slope(self) -> float:
-        """The log–log slope of the bound against ``λ`` (Theorem 1: −1)."""
+    def slope(self) -> float | None:
+        """The log–log slope of the bound against ``λ`` (Theorem 1: −1; None: not measured)."""
         return loglog_slope(self.gains, self.bound)
 
 
@@ -228,21 +243,23 @@ class AbsorptionSweep:
         ok, e = self.absorbed(), np.asarray(self.initial_errors)
         return [float(e[row].max()) if row.any() else math.nan for row in ok]
 
-    def gain_slope(self) -> float:
-        """The log–log slope of the absorption time against ``λ``, averaged over the initial errors (−1 predicted)."""
+    def gain_slope(self) -> float | None:
+        """The log–log slope of the absorption time against ``λ``, averaged over the initial errors whose
+        slope was measured (−1 predicted; None: at no initial error were two gains absorbed)."""
         t = np.asarray(self.time)
-        return float(np.nanmean([loglog_slope(self.gains, t[:, j]) for j in range(t.shape[1])]))
+        return _mean_slope([loglog_slope(self.gains, t[:, j]) for j in range(t.shape[1])])
 
-    def error_slope(self) -> float:
-        """The log–log slope of ``λ ×`` the absorption time against ``‖z(0)‖`` (the paper's ``T ∝ ‖z(0)‖/λ``: 1)."""
+    def error_slope(self) -> float | None:
+        """The log–log slope of ``λ ×`` the absorption time against ``‖z(0)‖``, averaged over the gains whose
+        slope was measured (the paper's ``T ∝ ‖z(0)‖/λ``: 1; None: at no gain were two errors absorbed)."""
         t = np.asarray(self.time) * np.asarray(self.gains)[:, None]
-        return float(np.nanmean([loglog_slope(self.initial_errors, row) for row in t]))
+        return _mean_slope([loglog_slope(self.initial_errors, row) for row in t])
 
-    def worst_mismatch(self) -> float:
-        """The largest ``|time − predicted|`` over the absorbed runs (s)."""
+    def worst_mismatch(self) -> float | None:
+        """The largest ``|time − predicted|`` over the absorbed runs (s; None: none was absorbed)."""
         t, p = np.asarray(self.time), np.asarray(self.predicted)
         ok = self.absorbed()
-        return float(np.abs(t - p)[ok].max()) if ok.any() else math.nan
+        return float(np.abs(t - p)[ok].max()) if ok.any() else None
 
 
 @dataclass
@@ -346,9 +363,47 @@ def linear_sweep(config: TheoremConfig, rotation: float) -> LinearSweep:
     )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class TheoremChecks:
+    """Each part of the theorem against the measurement (a slope not measured fails its check).
+
+    Attributes:
+        bound_slope_ok: the ultimate bound's slope against ``λ`` is within :data:`SLOPE_TOLERANCE` of −1.
+        absorption_gain_slope_ok: the absorption time's slope against ``λ`` is within it of −1.
+        absorption_error_slope_ok: ``λ ×`` the absorption time's slope against ``‖z(0)‖`` is within it of 1.
+        region_slope_ok: the largest absorbed ``‖z(0)‖``'s slope against ``λ`` in ``[−1, 1]²`` is within it
+            of 1 (a slope the box's size gives: :class:`TheoremResult`).
+        linear_below_bound: every linear sweep's measured bound lies below the Liapunov bound.
+    """
+
+    bound_slope_ok: bool
+    absorption_gain_slope_ok: bool
+    absorption_error_slope_ok: bool
+    region_slope_ok: bool
+    linear_below_bound: bool
+
+    #: each check as the outcome names it.
+    LABELS: ClassVar[dict[str, str]] = {
+        "bound_slope_ok": "bound ∝ 1/λ",
+        "absorption_gain_slope_ok": "absorption time ∝ 1/λ",
+        "absorption_error_slope_ok": "absorption time ∝ ‖z(0)‖",
+        "region_slope_ok": "largest absorbed ‖z(0)‖ ∝ λ in [−1, 1]²",
+        "linear_below_bound": "linear plant below the bound",
+    }
+
+    def failing(self) -> list[str]:
+        """The checks that fail, as the outcome names them."""
+        return [label for name, label in self.LABELS.items() if not getattr(self, name)]
+
+
 @dataclass
 class TheoremResult(ClaimResult):
     """The four sweeps.
+
+    The region sweep does not measure Theorem 1's ``K`` of ``‖z(0)‖ < Kλ``: in the ``[−1, 1]²`` box with
+    ``v = 0`` the plant moves ``‖z(0)‖/λ`` before its error is absorbed, so the largest absorbed ``‖z(0)‖``
+    is about ``λ`` × the distance to the edge (1) and its slope against ``λ`` is about 1 whatever ``K``
+    is (``K`` bounds where the plant stays sign-proper; the constant rotation is sign-proper everywhere).
 
     Attributes:
         config: the settings.
@@ -371,41 +426,54 @@ class TheoremResult(ClaimResult):
     region: AbsorptionSweep
     linear: list[LinearSweep]
 
-    def checks(self) -> dict[str, bool]:
+    def checks(self) -> TheoremChecks:
         """Each part of the theorem against the measurement."""
-        return {
-            "bound ∝ 1/λ": abs(self.bound.slope + 1) <= SLOPE_TOLERANCE,
-            "absorption time ∝ 1/λ": abs(self.absorption.gain_slope() + 1) <= SLOPE_TOLERANCE,
-            "absorption time ∝ ‖z(0)‖": abs(self.absorption.error_slope() - 1) <= SLOPE_TOLERANCE,
-            "region ‖z(0)‖ < Kλ": abs(self.region_slope() - 1) <= SLOPE_TOLERANCE,
-            "linear plant below the bound": all(s.below for s in self.linear),
-        }
+        return TheoremChecks(
+            bound_slope_ok=_slope_ok(self.bound.slope, -1),
+            absorption_gain_slope_ok=_slope_ok(self.absorption.gain_slope(), -1),
+            absorption_error_slope_ok=_slope_ok(self.absorption.error_slope(), 1),
+            region_slope_ok=_slope_ok(self.region_slope(), 1),
+            linear_below_bound=all(s.below for s in self.linear),
+        )
 
-    def region_slope(self) -> float:
-        """The log–log slope of the largest absorbed ``‖z(0)‖`` against ``λ`` in the ``[−1, 1]²`` box (1 predicted)."""
+    def region_slope(self) -> float | None:
+        """The log–log slope of the largest absorbed ``‖z(0)‖`` against ``λ`` in the ``[−1, 1]²`` box (1: the
+        box's size, see the class docstring; None: fewer than two gains absorbed any)."""
         return loglog_slope(self.region.gains, self.region.largest_absorbed())
+
+    def region_reach(self) -> list[float]:
+        """Per gain the largest absorbed ``‖z(0)‖ / λ``: how far the plant moved before absorbing it (NaN: none)."""
+        return [e / g for g, e in zip(self.region.gains, self.region.largest_absorbed())]
 
     @property
     def verdict(self) -> Verdict:
         """Reproduced if every check holds; partly if the bound and the linear plant's bound do; else not."""
         c = self.checks()
-        if all(c.values()):
+        if not c.failing():
             return Verdict.REPRODUCED
-        if c["bound ∝ 1/λ"] and c["linear plant below the bound"]:
+        if c.bound_slope_ok and c.linear_below_bound:
             return Verdict.PARTLY
         return Verdict.NOT
 
     @property
     def outcome(self) -> str:
-        """The slopes and the linear plant's margin."""
-        failing = [k for k, ok in self.checks().items() if not ok]
+        """The slopes, what the region's slope measures and the linear plant's margin."""
+        failing = self.checks().failing()
         ratio = max(m / b for s in self.linear for m, b in zip(s.measured, s.bound))
+        mismatch = self.absorption.worst_mismatch()
+        matched = "no run absorbed" if mismatch is None else f"matched within {mismatch:.3g} s"
+        reach = [x for x in self.region_reach() if math.isfinite(x)]
+        moved = (
+            f"the largest absorbed ‖z(0)‖/λ is {min(reach):.2g}–{max(reach):.2g}" if reach else "nothing was absorbed"
+        )
         return (
-            f"Log–log slopes: ultimate bound against λ {self.bound.slope:.2f} (−1 predicted); absorption time against "
-            f"λ {self.absorption.gain_slope():.2f} (−1), λ·time against ‖z(0)‖ {self.absorption.error_slope():.2f} "
-            f"(the paper's 1; the sampled recurrence gives ln(‖z(0)‖/ε), matched within "
-            f"{self.absorption.worst_mismatch():.3g} s); largest absorbed ‖z(0)‖ against λ "
-            f"{self.region_slope():.2f} (1). "
+            f"Log–log slopes: ultimate bound against λ {_slope_text(self.bound.slope)} (−1 predicted); absorption "
+            f"time against λ {_slope_text(self.absorption.gain_slope())} (−1), λ·time against ‖z(0)‖ "
+            f"{_slope_text(self.absorption.error_slope())} (the paper's 1; the sampled recurrence gives "
+            f"ln(‖z(0)‖/ε), {matched}); largest absorbed ‖z(0)‖ against λ in [−1, 1]² "
+            f"{_slope_text(self.region_slope())} (1), but that is the box's size, not Theorem 1's K: holding still, "
+            f"the plant moves ‖z(0)‖/λ before z is absorbed and leaves the box first where that exceeds the "
+            f"distance to its edge, 1 ({moved}). "
             f"The linear plant's measured bound is at most {ratio:.2f} of the Liapunov bound. "
             + ("Every check holds." if not failing else f"Not as stated: {'; '.join(failing)}.")
         )
@@ -426,7 +494,7 @@ class TheoremResult(ClaimResult):
                 "slope": self.region_slope(),
             },  # fmt: skip
             "linear": [asdict(s) for s in self.linear],
-            "checks": self.checks(),
+            "checks": asdict(self.checks()),
         }
 
     def figures(self) -> dict[str, Figure]:
@@ -442,7 +510,8 @@ class TheoremResult(ClaimResult):
                     f"columns ‖z(0)‖ = {', '.join(f'{e:g}' for e in a.initial_errors)}")  # fmt: skip
         for g, t, p in zip(a.gains, a.time, a.predicted):
             rows.append(f"  {g:4g}  " + " ".join(f"{x:5.2f}/{y:5.2f}" for x, y in zip(t, p)))
-        rows.append("region of attraction in [−1, 1]²: λ → largest absorbed ‖z(0)‖ (/λ)")
+        rows.append("region in [−1, 1]², v = 0: λ → largest absorbed ‖z(0)‖ (/λ: how far the plant moved, ≈ the "
+                    "distance to the edge, 1; the box's size, not Theorem 1's K)")  # fmt: skip
         rows += [f"  {g:4g}  {e:.3g} ({e / g:.3g})" for g, e in zip(self.region.gains, self.region.largest_absorbed())]
         for s in self.linear:
             rows.append(f"linear plant, Â = F({math.degrees(s.rotation):.0f}°) A: Λ = {s.sign_properness:.3f}, "
@@ -481,7 +550,11 @@ def plot_theorem(result: TheoremResult) -> Figure:
     ax_r.loglog(gg[ok], ee[ok], "o", color="tab:green", label="absorbed")
     ax_r.loglog(gg[~ok], ee[~ok], "x", color="tab:red", label="left [−1, 1]² first")
     ax_r.loglog(r.gains, r.largest_absorbed(), "k-", lw=0.8, label="largest absorbed")
-    ax_r.set(xlabel="λ (1/s)", ylabel="‖z(0)‖ (state units/s)", title="(c) region of attraction ‖z(0)‖ < Kλ")
+    ax_r.set(
+        xlabel="λ (1/s)",
+        ylabel="‖z(0)‖ (state units/s)",
+        title="(c) absorbed before leaving [−1, 1]²: the box's size, not K",
+    )
     ax_r.legend(fontsize=8)
     for i, s in enumerate(result.linear):
         name = f"Â = F({math.degrees(s.rotation):.0f}°) A"
