@@ -555,7 +555,7 @@ def plot_theorem(result: TheoremResult) -> Figure:
         ylabel="‖z(0)‖ (state units/s)",
         title="(c) absorbed before leaving [−1, 1]²: the box's size, not K",
     )
-    ax_r.legend(fontsize=8)
+    ax_r.legend(fontsize=8, loc="lower right")
     for i, s in enumerate(result.linear):
         name = f"Â = F({math.degrees(s.rotation):.0f}°) A"
         ax_l.loglog(s.gains, s.measured, "o", color=f"C{i}", label=f"{name}: measured")
@@ -565,6 +565,9 @@ def plot_theorem(result: TheoremResult) -> Figure:
         xlabel="λ (1/s)", ylabel="ultimate ‖z‖ (state units/s)", title="(d) linear plant q̇ = Â u + B̂ q, model (A, B)"
     )
     ax_l.legend(fontsize=7)
+    for ax, gains in ((ax_r, r.gains), (ax_l, result.linear[0].gains)):  # the swept gains, no crowded minor labels
+        ax.set_xticks(list(gains), [f"{g:g}" for g in gains])
+        ax.minorticks_off()
     fig.suptitle("Theorem 1 of the 1997 paper, measured")
     return fig
 
