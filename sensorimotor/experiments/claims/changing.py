@@ -491,6 +491,8 @@ def plot_changing(result: ChangingResult) -> Figure:
         peak = np.array([s.responses[r][0].peak for r in runs])
         ax.loglog(lam, peak, "o-", label=f"peak after the switch at {s.switches[0]:g} s")
         ax.loglog(lam, peak[0] * lam[0] / lam, "k:", label="∝ 1/λ")
+        ax.set_xticks(list(lam), [f"{g:g}" for g in lam])  # the swept gains, no crowded minor labels
+        ax.minorticks_off()
         ax.set(xlabel="λ (1/s)", ylabel=s.error_name)
         ax.legend(fontsize=8)
     c = result.config

@@ -385,10 +385,16 @@ def plot_tradeoff(result: GainResult) -> Figure:
         ax.annotate(f"λ = {e.low:g}", (e.bound, e.noise), textcoords="offset points", xytext=(5, 5), fontsize=8)
     ax.loglog(
         [e.bound for e in result.adaptive], [e.noise for e in result.adaptive], "s--", color="C2",
-        label=f"adaptive, λ ∈ [{result.config.low:g}, {result.config.high:g}]",
+        label=f"adaptive, λ ∈ [{result.config.low:g}, {result.config.high:g}] (labels: its scale)",
     )  # fmt: skip
-    for e in result.adaptive:
-        ax.annotate(f"scale {e.scale:g}", (e.bound, e.noise), textcoords="offset points", xytext=(5, -12), fontsize=8)
+    for i, e in enumerate(result.adaptive):  # labels alternately below and above: the points lie close
+        ax.annotate(
+            f"{e.scale:g}",
+            (e.bound, e.noise),
+            textcoords="offset points",
+            xytext=(5, 6 if i % 2 else -12),
+            fontsize=8,
+        )
     ax.set(
         xlabel="max ‖q − q*‖ after the jump", ylabel="RMS ‖q̇ − v(q)‖ under integrator noise",
         title=f"{result.verdict.value}: lower left is better",
