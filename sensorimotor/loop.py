@@ -108,6 +108,12 @@ class Run:
         dt = self.times().diff(dim=0)[:, :, None]
         return torch.where(dt > 0, self.q.diff(dim=0) / dt.clamp_min(torch.finfo(dt.dtype).tiny), 0.0)
 
+    def field_error(self, task: Task | Schedule) -> Tensor:
+        """``(S − 1, B, n)`` the speed-field tracking error ``z_k = q̇_k − v(q_k)``: the mean velocity over
+        each control period (:meth:`velocity`) less the field of the task in force at its start."""
+        v = torch.stack([task.at(float(t)).velocity(self.q[k]) for k, t in enumerate(self.t[:-1])])
+        return self.velocity() - v
+
     def to_dict(self) -> dict:
         """JSON-ready ``{"t", "q", "u", "w", "plan_status", "status"}`` of a single-plant run."""
         if self.batch != 1:

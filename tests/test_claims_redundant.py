@@ -12,17 +12,13 @@ import torch
 
 from sensorimotor.experiments.bioreactor import BioreactorConfig
 from sensorimotor.experiments.claims import Verdict
+from sensorimotor.experiments.claims.comparison import Comparison, GainGrid, PIDGains, SDSGains
 from sensorimotor.experiments.claims.redundant import (
-    Comparison,
-    GainGrid,
-    PIDGains,
     RedundantConfig,
     RedundantResult,
-    SDSGains,
     redundant_plants,
     reproduce,
     sweep_redundant,
-    tracking_error,
 )
 from sensorimotor.loop import simulate
 from sensorimotor.models import AnalyticModel
@@ -57,7 +53,7 @@ def test_sds_with_an_exact_model_tracks_exactly_with_the_least_norm_controls():
     task = SMALL.task()
     q0 = torch.tensor([SMALL.start], dtype=torch.float64)
     run = simulate(true, SDS(AnalyticModel(true), gain=10.0), task, q0, duration=SMALL.duration, period=SMALL.period)
-    assert tracking_error(task, run).max() < 1e-10
+    assert run.field_error(task).norm(dim=2).max() < 1e-10
     a_hat, _, c = matrices(SMALL)
     for k in range(0, len(run.t) - 1, 7):
         v = task.at(float(run.t[k])).velocity(run.q[k]).numpy()[0]

@@ -11,7 +11,7 @@ from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, PDAModel
 from sensorimotor.plants import Additive, PointPlant, Rotation
 from sensorimotor.sds import SDS
-from sensorimotor.tasks import Task
+from sensorimotor.tasks import Schedule, Task
 
 pytestmark = pytest.mark.usefixtures("float64")  # float64 oracles
 
@@ -226,3 +226,17 @@ def test_plants_that_ended_keep_their_status_when_the_others_run_out_of_time():
     run = simulate(plant, SDS(AnalyticModel(plant), 0.0), task, q0, duration=1.0, period=0.1, substeps=2)
     assert run.status == ["reached goal", "out of time"]
     assert float(run.end[0]) == pytest.approx(0.4 - 1e-3, rel=1e-9) and float(run.end[1]) == pytest.approx(1.0)
+
+
+def test_field_error_is_the_mean_velocity_less_the_field_in_force():
+    """z_k = (q_{k+1} − q_k)/T − v_k(q_k), with v_k the field of the task in force at t_k (a plain loop)."""
+    task = Schedule(((0.0, Task.hold([0.5, 0.2], 2.0)), (0.3, Task.track([0.0, -0.4]))))
+    q0 = torch.tensor([[-0.5, 0.1], [0.2, -0.3]], dtype=torch.float64)
+    controller = SDS(AnalyticModel(PointPlant()), 3.0)
+    run = simulate(PointPlant(Rotation(0.4)), controller, task, q0, duration=0.6, period=0.05)
+    q, t = run.q.numpy(), run.t.numpy()
+    expected = np.zeros((len(t) - 1, 2, 2))
+    for k in range(len(t) - 1):
+        v = 2.0 * (np.array([0.5, 0.2]) - q[k]) if t[k] < 0.3 - 1e-9 else np.array([0.0, -0.4])
+        expected[k] = (q[k + 1] - q[k]) / 0.05 - v
+    np.testing.assert_allclose(run.field_error(task).numpy(), expected, rtol=1e-9, atol=1e-12)

@@ -162,9 +162,7 @@ def error_percent(c: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def tracking_error(config: BioreactorConfig, run: Run) -> np.ndarray:
     """``(S − 1, B)`` the speed-field tracking error ``‖v(c_k) − (c_{k+1} − c_k)/T‖``."""
-    task = schedule(config)
-    v = torch.stack([task.at(float(t)).velocity(run.q[k]) for k, t in enumerate(run.t[:-1])])
-    return (v - run.velocity()).norm(dim=2).numpy()
+    return run.field_error(schedule(config)).norm(dim=2).numpy()
 
 
 @dataclass

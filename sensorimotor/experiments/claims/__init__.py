@@ -28,7 +28,7 @@ from sensorimotor.experiments import Result
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["CLAIMS", "ClaimResult", "ClaimsResult", "Verdict", "loglog_slope", "run_claims"]
+__all__ = ["CLAIMS", "ClaimResult", "ClaimsResult", "Verdict", "finite", "loglog_slope", "run_claims", "shown"]
 
 #: key → (module, what it reproduces), in the order of the docs' table.
 CLAIMS: dict[str, tuple[str, str]] = {
@@ -133,6 +133,11 @@ class ClaimsResult(Result):
         for c in self.claims:
             blocks.append(f"[{c.key}] {c.source}: {c.statement}\n  → {c.verdict.value}: {c.outcome}\n{c.table()}")
         return "\n\n".join(blocks)
+
+
+def shown(x: float | None, form: str) -> str:
+    """``x`` formatted as ``form`` (e.g. ``"+.2f"``), or "not measured" for None."""
+    return "not measured" if x is None else format(x, form)
 
 
 def finite(record: Any) -> Any:

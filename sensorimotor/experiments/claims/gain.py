@@ -43,7 +43,7 @@ import torch
 from torch import Tensor
 
 from sensorimotor.experiments.claims import ClaimResult, Verdict
-from sensorimotor.experiments.claims.noise import field_error, rms
+from sensorimotor.experiments.claims.noise import rms
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
 from sensorimotor.plants import Additive, PointPlant, Scheduled
@@ -330,7 +330,7 @@ def reproduce(config: GainConfig | None = None, *, progress: bool = False) -> Ga
     after = jump.t >= config.switch
     bounds = jump.q[after].norm(dim=2).amax(dim=0).tolist()
     noise, sensing = (
-        rms(field_error(config.task(), run), run.t[:-1], start=config.settle, replicas=config.replicas)
+        rms(run.field_error(config.task()), run.t[:-1], start=config.settle, replicas=config.replicas)
         for run in (noisy, sensed)
     )
     n = len(config.fixed)

@@ -51,7 +51,7 @@ import torch
 from torch import Tensor
 
 from sensorimotor.experiments.bioreactor import BioreactorConfig, schedule
-from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope, shown
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel
 from sensorimotor.plants import Additive, Bioreactor, BioreactorParams, PointPlant
@@ -213,12 +213,6 @@ def run_setting(config: NoiseConfig, s: Setting, noise: str | None, *, progress:
     )  # fmt: skip
 
 
-def field_error(task: Task | Schedule, run: Run) -> Tensor:
-    """``(S − 1, B, n)`` the speed-field tracking error ``z_k = (q_{k+1} − q_k) / T − v(q_k)``."""
-    v = torch.stack([task.at(float(t)).velocity(run.q[k]) for k, t in enumerate(run.t[:-1])])
-    return run.velocity() - v
-
-
 def rms(x: Tensor, t: Tensor, *, start: float, replicas: int) -> list[float]:
     """RMS of ``‖x‖`` over the samples at ``t ≥ start`` and the replicas of each gain.
 
@@ -241,10 +235,6 @@ def slope(gains: list[float], values: list[float], *, start: float) -> float | N
     g, y = np.array(gains), np.array(values)
     keep = g >= start
     return loglog_slope(g[keep], y[keep])
-
-
-def _slope_text(value: float | None) -> str:
-    return "not measured" if value is None else f"{value:+.2f}"
 
 
 @dataclass
@@ -308,7 +298,7 @@ class NoiseParts:
 def measure(config: NoiseConfig, s: Setting, noise: str, run: Run, clean: Run, *, plant: str) -> NoiseSweep:
     """The readings of one noisy batch against the noise-free one."""
     rep, start = config.replicas, config.settle
-    speed = rms(field_error(s.task, run) - field_error(s.task, clean), run.t[:-1], start=start, replicas=rep)
+    speed = rms(run.field_error(s.task) - clean.field_error(s.task), run.t[:-1], start=start, replicas=rep)
     deviation = rms(run.q - clean.q, run.t, start=start, replicas=rep)
     return NoiseSweep(
         plant=plant, noise=noise, std=getattr(s.noise, noise), gain=list(config.gains), speed_error=speed,
@@ -381,7 +371,7 @@ class NoiseResult(ClaimResult):
         """The slopes of the speed error (point / bioreactor) per noise and which parts held."""
 
         def slopes(noise: str, reading: str) -> str:
-            return " / ".join(_slope_text(getattr(self.sweep(p, noise), reading)) for p in PLANTS)
+            return " / ".join(shown(getattr(self.sweep(p, noise), reading), "+.2f") for p in PLANTS)
 
         parts = self.parts()
         failed = parts.failed()

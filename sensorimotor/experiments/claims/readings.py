@@ -44,7 +44,7 @@ import numpy as np
 
 from pda import Status
 from sensorimotor.experiments import arm, bioreactor
-from sensorimotor.experiments.claims import ClaimResult, Verdict
+from sensorimotor.experiments.claims import ClaimResult, Verdict, shown
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -115,11 +115,6 @@ def largest(values: np.ndarray) -> float | None:
     if values.size == 0 or not bool(np.isfinite(values).all()):
         return None
     return float(values.max())
-
-
-def shown(x: float | None, form: str) -> str:
-    """``x`` formatted, or "not measured"."""
-    return "not measured" if x is None else format(x, form)
 
 
 def gap(a: bioreactor.BioreactorRun, b: bioreactor.BioreactorRun) -> np.ndarray:

@@ -40,7 +40,7 @@ import torch
 from torch import Tensor
 
 from pda import Status
-from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope
+from sensorimotor.experiments.claims import ClaimResult, Verdict, loglog_slope, shown
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, InverseModel
 from sensorimotor.plants import LinearParams, LinearPlant, PointPlant, RadialRotation, Rotation, rotate
@@ -81,9 +81,8 @@ def _tensor(x: float | Sequence[float] | Sequence[Sequence[float]] | Tensor) -> 
 
 def error_norms(run: Run, task: Task) -> Tensor:
     """``‖z_k‖ = ‖(q_{k+1} − q_k)/T − v(q_k)‖ (S − 1, B)``, NaN for the periods after a plant ended."""
-    s, b, n = run.q.shape
-    v = task.velocity(run.q[:-1].reshape(-1, n)).reshape(s - 1, b, n)
-    z = (run.velocity() - v).norm(dim=2)
+    s = run.q.shape[0]
+    z = run.field_error(task).norm(dim=2)
     valid = torch.arange(s - 1)[:, None] < (run.length - 1)[None, :]
     return torch.where(valid, z, math.nan)
 
@@ -109,10 +108,6 @@ def _mean_slope(slopes: list[float | None]) -> float | None:
     """The mean of the measured slopes (None: none was measured)."""
     measured = [x for x in slopes if x is not None]
     return float(np.mean(measured)) if measured else None
-
-
-def _slope_text(value: float | None) -> str:
-    return "not measured" if value is None else f"{value:.2f}"
 
 
 def _slope_ok(value: float | None, predicted: float) -> bool:
@@ -467,11 +462,11 @@ class TheoremResult(ClaimResult):
             f"the largest absorbed ‖z(0)‖/λ is {min(reach):.2g}–{max(reach):.2g}" if reach else "nothing was absorbed"
         )
         return (
-            f"Log–log slopes: ultimate bound against λ {_slope_text(self.bound.slope)} (−1 predicted); absorption "
-            f"time against λ {_slope_text(self.absorption.gain_slope())} (−1), λ·time against ‖z(0)‖ "
-            f"{_slope_text(self.absorption.error_slope())} (the paper's 1; the sampled recurrence gives "
+            f"Log–log slopes: ultimate bound against λ {shown(self.bound.slope, '.2f')} (−1 predicted); absorption "
+            f"time against λ {shown(self.absorption.gain_slope(), '.2f')} (−1), λ·time against ‖z(0)‖ "
+            f"{shown(self.absorption.error_slope(), '.2f')} (the paper's 1; the sampled recurrence gives "
             f"ln(‖z(0)‖/ε), {matched}); largest absorbed ‖z(0)‖ against λ in [−1, 1]² "
-            f"{_slope_text(self.region_slope())} (1), but that is the box's size, not Theorem 1's K: holding still, "
+            f"{shown(self.region_slope(), '.2f')} (1), but that is the box's size, not Theorem 1's K: holding still, "
             f"the plant moves ‖z(0)‖/λ before z is absorbed and leaves the box first where that exceeds the "
             f"distance to its edge, 1 ({moved}). "
             f"The linear plant's measured bound is at most {ratio:.2f} of the Liapunov bound. "
