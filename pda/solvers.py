@@ -12,14 +12,16 @@ and goal. It holds one of three solvers:
 * :class:`DenseInverse`: the dense inverse of the grounded system ``A = L_free + Σ_g e_g e_gᵀ``
   (``A = L_free + κ I`` with a leak); a batch is one matrix product ``φ = s A⁻¹``.
 * :class:`SparseCholesky`: a sparse Cholesky factor of the same ``A`` (float64): on the CPU
-  CHOLMOD's supernodal factor (BLAS-blocked; cvxopt's wheels bundle CHOLMOD), on CUDA (or where
-  cvxopt is missing) cholespy's simplicial one; a batch is one pair of triangular solves.
+  CHOLMOD's supernodal factor (BLAS-blocked; cvxopt's wheels bundle CHOLMOD), solved many columns
+  at a time (:mod:`pda.cholmod`); on CUDA (or where cvxopt's CHOLMOD is out of reach) cholespy's
+  simplicial one; a batch is one pair of triangular solves.
 * :class:`Spreading`: the papers' iterative activity spreading, damped Jacobi sweeps
   ``φ ← φ + ω D⁻¹ (s − L φ)`` (Chebyshev-accelerated with a leak), warm-started from a previous map.
 """
 
 from __future__ import annotations
 
+import ctypes
 import warnings
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -35,7 +37,9 @@ try:  # CHOLMOD with BLAS, supernodal: several times faster to factorise than ch
 except ImportError:  # no cvxopt wheel for this platform (see pyproject.toml): cholespy factorises on the CPU too
     cholmod = spmatrix = None
 
+from pda.cholmod import ColumnSolver, library
 from pda.graph import LateralGraph
+from pda.threads import thread_count
 
 #: spreading checks convergence before the first sweep and after every this many
 CHECK_EVERY = 8
@@ -109,36 +113,34 @@ class DenseInverse:
 
 
 class _Supernodal:
-    """CHOLMOD's supernodal factor ``P A Pᵀ = R Rᵀ`` of ``a (K, K)`` (CPU, through cvxopt)."""
+    """CHOLMOD's supernodal factor ``P A Pᵀ = R Rᵀ`` of ``a (K, K)`` (CPU), factorised by cvxopt and
+    solved by CHOLMOD many columns at a time (:class:`pda.cholmod.ColumnSolver`).
 
-    #: right-hand sides per call: CHOLMOD solves four columns at a time, and the sparse result stays small
-    COLUMNS = 4
+    Args:
+        a: the symmetric positive definite system (scipy sparse).
+        lib: the CHOLMOD that cvxopt links (:func:`pda.cholmod.library`).
+        workers: threads solving at once.
+    """
 
-    def __init__(self, a: sp.spmatrix):
+    #: right-hand sides per CHOLMOD call: 8–16 fill the BLAS-3 blocks (``bench_grid_planning.py``)
+    COLUMNS = 8
+
+    def __init__(self, a: sp.spmatrix, lib: ctypes.CDLL, workers: int):
         lower = sp.tril(a, format="coo")
         matrix = spmatrix(lower.data, lower.row.astype(np.int64), lower.col.astype(np.int64), a.shape)
         del lower  # CHOLMOD's analysis copies the matrix again: keep one copy at the peak
         self.factor = cholmod.symbolic(matrix, uplo="L")
         cholmod.numeric(matrix, self.factor)
+        self.solver = ColumnSolver(lib, self.factor, columns=self.COLUMNS, workers=workers)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """``(B, K)`` solutions of the float64 right-hand sides ``rhs (B, K)``."""
-        b, k = rhs.shape
-        out = np.zeros((b, k))
-        for lo in range(0, b, self.COLUMNS):
-            rows, cols = np.nonzero(rhs[lo : lo + self.COLUMNS])
-            if not len(rows):
-                continue
-            width = min(b - lo, self.COLUMNS)
-            chunk = spmatrix(rhs[lo + rows, cols], cols.astype(np.int64), rows.astype(np.int64), (k, width))
-            solved = cholmod.spsolve(self.factor, chunk)
-            if len(solved) == width * k:  # no zero in the result: its values are the dense columns
-                out[lo : lo + width] = np.asarray(solved.V).reshape(width, k)
-                continue
-            starts, nodes, values = (np.asarray(m).ravel() for m in solved.CCS)
-            for j in range(width):
-                out[lo + j, nodes[starts[j] : starts[j + 1]]] = values[starts[j] : starts[j + 1]]
-        return out
+        return self.solver.solve(rhs)
+
+
+def _cholmod() -> ctypes.CDLL | None:
+    """CHOLMOD as cvxopt links it, or None: no cvxopt, or its CHOLMOD out of ctypes' reach."""
+    return None if cholmod is None else library(cholmod.__file__)
 
 
 class _Simplicial:
@@ -179,8 +181,10 @@ class SparseCholesky:
             a: the symmetric positive definite grounded system (scipy sparse).
             like: a tensor of the graph: the factor lives on its device.
         """
-        supernodal = like.device.type == "cpu" and cholmod is not None
-        return cls(_Supernodal(a) if supernodal else _Simplicial(a, like))
+        lib = _cholmod() if like.device.type == "cpu" else None
+        if lib is None:
+            return cls(_Simplicial(a, like))
+        return cls(_Supernodal(a, lib, workers=thread_count(a.shape[0]) or torch.get_num_threads()))
 
     def solve(self, rhs: Tensor, initial: Tensor | None = None) -> Solution:
         """``φ (B, K)`` by two triangular solves per row of ``rhs (B, K)``, in float64.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import math
 
 import numpy as np
@@ -9,10 +11,12 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import torch
+from cvxopt import cholmod as cvxopt_cholmod
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pda import DiffusionPlanner, LateralGraph, Status, solvers
+from pda import cholmod as pda_cholmod
 from pda.solvers import SparseCholesky, _Simplicial, _Supernodal
 from sensorimotor.maps.files import read_map, read_scen
 from sensorimotor.maps.grid import GridMap, check_path, octile_length
@@ -50,27 +54,47 @@ def test_leaky_map_solves_the_screened_poisson_problem(seed, method):
 
 @pytest.mark.parametrize("leak", [0.0, 0.7])
 def test_both_sparse_factors_solve_like_spsolve(leak):
-    """CHOLMOD's supernodal factor (cvxopt, the CPU's) and cholespy's simplicial one (CUDA's, and the
-    CPU's without cvxopt): batches with zero, one-hot and dense rows, against scipy's spsolve."""
+    """CHOLMOD's supernodal factor (cvxopt's, solved by CHOLMOD many columns at a time on one or two
+    threads) and cholespy's simplicial one (CUDA's, and the CPU's without it): batches with zero,
+    one-hot and dense rows, longer than a block and shorter, against scipy's spsolve."""
     rng = np.random.default_rng(7)
     graph, blocked = random_obstacle_grid(rng, 30, 0.2)
     a = graph.grounded_laplacian(blocked, leak)[0]
     k = a.shape[0]
-    rhs = torch.zeros(9, k, dtype=torch.float64)
-    rhs[torch.arange(1, 9), torch.as_tensor(rng.choice(k, 8))] = -1.0
-    rhs[8] = torch.as_tensor(rng.normal(size=k))
+    rhs = torch.zeros(19, k, dtype=torch.float64)
+    rhs[torch.arange(1, 18), torch.as_tensor(rng.choice(k, 17))] = -1.0
+    rhs[18] = torch.as_tensor(rng.normal(size=k))
     expected = np.stack([spla.spsolve(a, r) for r in rhs.numpy()])
-    for factor in (_Supernodal(a), _Simplicial(a, graph.positions)):
-        phi = SparseCholesky(factor).solve(rhs).potential.numpy()
-        np.testing.assert_allclose(phi, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    lib = pda_cholmod.library(cvxopt_cholmod.__file__)
+    factors = [_Supernodal(a, lib, workers=1), _Supernodal(a, lib, workers=2), _Simplicial(a, graph.positions)]
+    for factor in factors:
+        for rows in (slice(None), slice(0, 0), slice(17, 19), slice(5, 6)):
+            phi = SparseCholesky(factor).solve(rhs[rows]).potential.numpy()
+            np.testing.assert_allclose(phi, expected[rows], rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 
 
-def test_without_cvxopt_the_cpu_factor_is_cholespys(monkeypatch):
-    graph = LateralGraph.image_grid(8)
+def test_the_cpu_factor_is_cholmods_solved_by_its_threads_else_cholespys(monkeypatch):
+    monkeypatch.delenv("PDA_THREADS", raising=False)
+    graph = LateralGraph.image_grid(40)
     a = graph.grounded_laplacian(leak=1.0)[0]
-    assert isinstance(SparseCholesky.factorise(a, graph.positions).factor, _Supernodal)
+    factor = SparseCholesky.factorise(a, graph.positions).factor
+    assert isinstance(factor, _Supernodal) and len(factor.solver.workspaces) == torch.get_num_threads()
+    monkeypatch.setenv("PDA_THREADS", "1")
+    assert len(SparseCholesky.factorise(a, graph.positions).factor.solver.workspaces) == 1
     monkeypatch.setattr(solvers, "cholmod", None)  # as where no cvxopt wheel installs
     assert isinstance(SparseCholesky.factorise(a, graph.positions).factor, _Simplicial)
+
+
+def test_a_library_without_cholmod_or_a_foreign_capsule_is_refused():
+    """Where ctypes cannot reach CHOLMOD's symbols the library is None (the caller takes cholespy);
+    a capsule that is not cvxopt's real factor is refused before any call."""
+    assert pda_cholmod.library(ctypes.util.find_library("m")) is None
+    assert pda_cholmod.library("/no/such/library.so") is None
+    lib = pda_cholmod.library(cvxopt_cholmod.__file__)
+    capsule = ctypes.pythonapi.PyCapsule_New
+    capsule.restype, capsule.argtypes = ctypes.py_object, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p]
+    with pytest.raises(TypeError, match="CHOLMOD factor"):
+        pda_cholmod.ColumnSolver(lib, capsule(1, b"not a factor", None), columns=8, workers=1)
 
 
 @settings(max_examples=30, deadline=None)
