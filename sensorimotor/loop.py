@@ -348,9 +348,10 @@ def _period(
     """
     checks.as_batch("the controller's controls u", u, plant.control_dim)  # once: the substeps need not again
     states = [q]
+    stopped = None if bool(running.all()) else ~running[:, None]  # the plants that stay where they are
     for s in range(substeps):
         moved = plant.advance(t + s * dt, states[-1], u, dt, method=method)
-        states.append(torch.where(running[:, None], moved, states[-1]))
+        states.append(moved if stopped is None else torch.where(stopped, states[-1], moved))
     path = torch.stack(states)  # (substeps + 1, B, n)
     b, n = q.shape
     before, after = path[:-1].reshape(-1, n), path[1:].reshape(-1, n)  # every step's segment, (substeps · B, n)

@@ -117,19 +117,23 @@ class Arm(Plant):
 
     def inertia(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
-        p = self._constants(params, theta)
+        m11, m22, m23, m33 = self._inertia_entries(theta, self._constants(params, theta))
+        zero = torch.zeros_like(m11)
+        return torch.stack([m11, zero, zero, zero, zero + m22, m23, zero, m23, zero + m33], dim=1).view(-1, 3, 3)
+
+    def _inertia_entries(self, theta: Tensor, p: ArmParams) -> tuple[Tensor, float | Tensor, Tensor, float | Tensor]:
+        """The non-zero entries ``M₁₁, M₂₂, M₂₃ = M₃₂, M₃₃`` of :meth:`inertia`: ``(B,)`` each, the
+        constant ``M₂₂, M₃₃`` numbers where the parameters are (``M₁₂ = M₁₃ = 0``: the base turns about
+        the vertical, the links move in its plane)."""
         c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
-        m = theta.new_zeros(theta.shape[0], 3, 3)
         if self.inertia_form == "printed":  # 002 Appendix a₁, a₃ (000 Appendix C's d₁₁ and det)
-            m[:, 0, 0] = p.J + (p.M1 + p.M2) * p.L1**2 * c2**2 + p.M2 * p.L1 * p.L2 * c2 * c3 + p.M2 * p.L2**2 * c3**2
-            m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] + theta[:, 2]).sin()
+            m11 = p.J + (p.M1 + p.M2) * p.L1**2 * c2**2 + p.M2 * p.L1 * p.L2 * c2 * c3 + p.M2 * p.L2**2 * c3**2
+            m23 = p.M2 * p.L1 * p.L2 * (theta[:, 1] + theta[:, 2]).sin()
         else:
             reach = p.L1 * c2 + p.L2 * c3
-            m[:, 0, 0] = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
-            m[:, 1, 2] = m[:, 2, 1] = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
-        m[:, 1, 1] = (p.M1 + p.M2) * p.L1**2
-        m[:, 2, 2] = p.M2 * p.L2**2
-        return m
+            m11 = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
+            m23 = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
+        return m11, (p.M1 + p.M2) * p.L1**2, m23, p.M2 * p.L2**2
 
     def inertia_slopes(self, theta: Tensor, params: ArmParams | None = None) -> tuple[Tensor, ...]:
         """The inertia matrix's non-zero slopes ``(∂M₁₁/∂θ₂, ∂M₁₁/∂θ₃, ∂M₂₃/∂θ₂, ∂M₂₃/∂θ₃)``, each ``(B,)``."""
@@ -186,8 +190,12 @@ class Arm(Plant):
         """:meth:`dynamics` for inputs already checked."""
         p = self._constants(params, q)
         theta, omega = q[:, :3], q[:, 3:]
-        rhs = u - self.bias(theta, omega, p) - _per_row(p.k) * omega
-        return torch.cat([omega, torch.linalg.solve(self.inertia(theta, p), rhs)], dim=1)
+        r1, r2, r3 = (u - self.bias(theta, omega, p) - _per_row(p.k) * omega).unbind(1)
+        # θ̈ = M⁻¹ r, block by block: M₁₁ alone, then the 2×2 block of the links by Cramer's rule
+        m11, m22, m23, m33 = self._inertia_entries(theta, p)
+        det = m22 * m33 - m23 * m23
+        accelerations = [r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det]
+        return torch.cat([omega, torch.stack(accelerations, dim=1)], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""

@@ -35,17 +35,30 @@ def constant(name: str, value, zero: bool = False) -> float | Tensor:
 
 def constants_like(params, like: Tensor):
     """``params`` (a dataclass of constants) with its per-plant tensors on ``like``'s device and
-    dtype, after checking that they have one value per row of ``like (B, ·)``."""
+    dtype, after checking that they have one value per row of ``like (B, ·)``; ``params`` itself when
+    nothing needs moving (the integrator's stages call this on every evaluation)."""
     moved = params
-    for f in fields(params):
-        value = getattr(params, f.name)
+    for name in _field_names(type(params)):
+        value = getattr(params, name)
         if isinstance(value, Tensor):
             if value.shape[0] != like.shape[0]:
-                raise ValueError(f"{f.name} is given for {value.shape[0]} plants, the states for {like.shape[0]}")
+                raise ValueError(f"{name} is given for {value.shape[0]} plants, the states for {like.shape[0]}")
+            if value.dtype == like.dtype and value.device == like.device:
+                continue
             if moved is params:
                 moved = copy.copy(params)  # already checked: no second validation
-            object.__setattr__(moved, f.name, value.to(like))
+            object.__setattr__(moved, name, value.to(like))
     return moved
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(kind: type) -> tuple[str, ...]:
+    """The field names of the dataclass ``kind`` (read once per class)."""
+    if kind not in _FIELD_NAMES:
+        _FIELD_NAMES[kind] = tuple(f.name for f in fields(kind))
+    return _FIELD_NAMES[kind]
 
 
 class Plant(ABC):
@@ -133,7 +146,7 @@ class Plant(ABC):
     def _integrate(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any, method: str | None, k1: Tensor):
         """The step from ``q`` whose first stage ``k1 = q̇(t, q, u)`` is known; the later stages use :meth:`rates`."""
         if method == "euler":
-            return q + dt * k1
+            return q.add(k1, alpha=dt)  # q + dt k1
         f = self.rates
         k2 = f(t + dt / 2, q.add(k1, alpha=dt / 2), u, params)
         k3 = f(t + dt / 2, q.add(k2, alpha=dt / 2), u, params)

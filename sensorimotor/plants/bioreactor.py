@@ -96,8 +96,15 @@ class Bioreactor(Plant):
         return self.rates(t, q, u, params)
 
     def rates(self, t: float, q: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
-        """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``."""
-        return self.drift(q, params) + (self.control_matrix(q, params) @ u[:, :, None])[..., 0]
+        """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``, written out (the
+        integrator's every stage evaluates it)."""
+        p = self._constants(params, q)
+        c1, c2 = q.unbind(1)
+        flow, v = u.sum(1), u[:, 1]
+        growth = c1 * torch.rsub(c2, 1) * torch.exp(c2 / p.gamma)  # (torch.rsub: ``1 − c₂`` without Python's detour)
+        # ċ₁ = g − c₁ (u + v),  ċ₂ = g (1 + β) / (1 + β − c₂) − c₂ (u + v) + S v        (chapter eq. 9)
+        consumption = growth * (1 + p.beta) / torch.rsub(c2, 1 + p.beta)
+        return torch.stack([growth - c1 * flow, consumption - c2 * flow + p.S * v], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """The controls ``(B, 2)`` that give ``ċ = qdot`` at ``c = q``: ``A(c)⁻¹ (ċ − b(c))``."""
