@@ -43,6 +43,9 @@ from pda.threads import thread_count
 
 #: spreading checks convergence before the first sweep and after every this many
 CHECK_EVERY = 8
+#: nodes from which CHOLMOD's solves run on torch's thread count at once (``PDA_THREADS`` overrides):
+#: two at a time took 0.6–0.8× the time of one at 384²–1024² open grids and 1.1–1.8× at 32²–256²
+PARALLEL_NODES = 2**17
 
 
 class Solution(NamedTuple):
@@ -184,7 +187,10 @@ class SparseCholesky:
         lib = _cholmod() if like.device.type == "cpu" else None
         if lib is None:
             return cls(_Simplicial(a, like))
-        return cls(_Supernodal(a, lib, workers=thread_count(a.shape[0]) or torch.get_num_threads()))
+        k = a.shape[0]
+        return cls(
+            _Supernodal(a, lib, workers=thread_count(k) or (torch.get_num_threads() if k >= PARALLEL_NODES else 1))
+        )
 
     def solve(self, rhs: Tensor, initial: Tensor | None = None) -> Solution:
         """``φ (B, K)`` by two triangular solves per row of ``rhs (B, K)``, in float64.

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from sensorimotor.cli import COMMANDS, main
+from sensorimotor.cli import COMMANDS, main, stored_help
 
 
 def test_demo_plans_around_the_obstacles_and_reaches_the_goal(tmp_path, capsys):
@@ -58,8 +58,10 @@ HEAVY = ("torch", "numpy", "scipy", "matplotlib", "cv2", "pda")
         (["--version"], 0, {"sensorimotor", "sensorimotor.cli"}),
         (["fly"], 2, {"sensorimotor", "sensorimotor.cli"}),
         (["navigate", "--help"], 0, None),
+        (["train", "--help"], 0, {"sensorimotor", "sensorimotor.cli", "sensorimotor.cli.stored_help"}),
+        (["reproduce", "arm", "-h"], 0, {"sensorimotor", "sensorimotor.cli", "sensorimotor.cli.stored_help"}),
     ],
-    ids=["help", "no-args", "version", "unknown", "navigate-help"],
+    ids=["help", "no-args", "version", "unknown", "navigate-help", "train-help", "reproduce-arm-help"],
 )
 def test_help_and_version_load_neither_torch_nor_the_commands(args, code, loaded):
     """A fresh interpreter: the modules a test session has loaded already would hide an import."""
@@ -73,6 +75,19 @@ def test_help_and_version_load_neither_torch_nor_the_commands(args, code, loaded
     assert not [m for m in modules if m.split(".")[0] in HEAVY]
     if loaded is not None:  # no command's module either
         assert {m for m in modules if m.split(".")[0] == "sensorimotor"} == loaded
+
+
+def test_the_stored_help_is_what_each_parser_prints(capsys):
+    """``pda <command> --help`` prints the stored text without loading the command: it must be the
+    parser's own, for every command and every figure of ``pda reproduce``."""
+    for name in stored_help.names():
+        assert stored_help.stored(name) == stored_help.render(name), (
+            f"the stored --help of 'pda {name}' is stale: run python -m sensorimotor.cli.stored_help"
+        )
+        command, *words = name.split()
+        assert main([command, *words, "--help"]) == 0
+        assert capsys.readouterr().out == stored_help.render(name)
+    assert stored_help.stored("no such command") is None
 
 
 @pytest.mark.parametrize("name", list(COMMANDS))

@@ -78,7 +78,9 @@ def test_the_cpu_factor_is_cholmods_solved_by_its_threads_else_cholespys(monkeyp
     graph = LateralGraph.image_grid(40)
     a = graph.grounded_laplacian(leak=1.0)[0]
     factor = SparseCholesky.factorise(a, graph.positions).factor
-    assert isinstance(factor, _Supernodal) and len(factor.solver.workspaces) == torch.get_num_threads()
+    assert isinstance(factor, _Supernodal) and len(factor.solver.workspaces) == 1  # a small system: one thread
+    monkeypatch.setattr(solvers, "PARALLEL_NODES", a.shape[0])  # as large systems are
+    assert len(SparseCholesky.factorise(a, graph.positions).factor.solver.workspaces) == torch.get_num_threads()
     monkeypatch.setenv("PDA_THREADS", "1")
     assert len(SparseCholesky.factorise(a, graph.positions).factor.solver.workspaces) == 1
     monkeypatch.setattr(solvers, "cholmod", None)  # as where no cvxopt wheel installs

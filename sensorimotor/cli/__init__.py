@@ -1,6 +1,7 @@
 """The ``pda`` command line: ``pda <command> [options]``; each command is a module with ``main(argv)``.
 
-A command's module is imported only when it runs, so ``pda --help`` loads neither torch nor the library.
+A command's module is imported only when it runs, so ``pda --help`` loads neither torch nor the library,
+and ``pda <command> --help`` prints the command's stored help (``stored_help.py``) without loading it.
 """
 
 from __future__ import annotations
@@ -62,6 +63,13 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"pda: error: unknown command {name!r}; choose one of {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
+    if rest and rest[-1] in ("-h", "--help") and not any(w.startswith("-") for w in rest[:-1]):
+        from sensorimotor.cli.stored_help import stored  # the stored text: no torch, no command module
+
+        text = stored(" ".join([name, *rest[:-1]]))
+        if text is not None:
+            print(text, end="")
+            return 0
     try:
         return importlib.import_module(COMMANDS[name][0]).main(rest)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)

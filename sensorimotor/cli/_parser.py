@@ -72,13 +72,24 @@ def output_folder(text: str) -> Path:
     return _output(text, folder=True)
 
 
+#: the width of every command's ``--help``, whatever the terminal: the stored help (``stored_help``) is the same text
+HELP_WIDTH = 100
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """The descriptions as written, the options wrapped at :data:`HELP_WIDTH` columns."""
+
+    def __init__(self, prog: str):
+        super().__init__(prog, width=HELP_WIDTH)
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line: ``pda <command>: error: …`` (exit 2)."""
 
     def __init__(self, *args, **kwargs):
         if kwargs.get("description"):  # docstrings' reST literals read as plain text in --help
             kwargs["description"] = re.sub(r":\w+:`~?([^`]+)`", r"\1", kwargs["description"]).replace("``", "")
-        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        kwargs.setdefault("formatter_class", _Formatter)
         super().__init__(*args, **kwargs)
         self.register("type", int, integer)
         self.register("type", float, number)
