@@ -61,6 +61,14 @@ class Hopf:
     frequency: float
 
 
+def _growth(c: Tensor, p: BioreactorParams) -> tuple[Tensor, Tensor]:
+    """The drift's two rows ``(B,)`` at ``c (B, 2)``: growth ``g = c₁ (1 − c₂) e^{c₂/γ}`` and
+    ``g (1 + β) / (1 + β − c₂)`` (``torch.rsub``: ``1 − c₂`` without Python's detour through ``__rsub__``)."""
+    c1, c2 = c.unbind(1)
+    growth = c1 * torch.rsub(c2, 1) * torch.exp(c2 / p.gamma)
+    return growth, growth * (1 + p.beta) / torch.rsub(c2, 1 + p.beta)
+
+
 class Bioreactor(Plant):
     """The bioreactor on ``c ∈ [0.001, 1] × [0, 1]``, controls ``(u, v) (B, 2)``.
 
@@ -79,10 +87,7 @@ class Bioreactor(Plant):
 
     def drift(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``b(c) (B, 2)``: growth and consumption with no flow."""
-        p = self._constants(params, c)
-        c1, c2 = c[:, 0], c[:, 1]
-        growth = c1 * (1 - c2) * torch.exp(c2 / p.gamma)
-        return torch.stack([growth, growth * (1 + p.beta) / (1 + p.beta - c2)], dim=1)
+        return torch.stack(_growth(c, self._constants(params, c)), dim=1)
 
     def control_matrix(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``A(c) (B, 2, 2)``, the effect of the controls on ``ċ``."""
@@ -99,12 +104,10 @@ class Bioreactor(Plant):
         """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``, written out (the
         integrator's every stage evaluates it)."""
         p = self._constants(params, q)
-        c1, c2 = q.unbind(1)
+        growth, consumption = _growth(q, p)
         flow, v = u.sum(1), u[:, 1]
-        growth = c1 * torch.rsub(c2, 1) * torch.exp(c2 / p.gamma)  # (torch.rsub: ``1 − c₂`` without Python's detour)
         # ċ₁ = g − c₁ (u + v),  ċ₂ = g (1 + β) / (1 + β − c₂) − c₂ (u + v) + S v        (chapter eq. 9)
-        consumption = growth * (1 + p.beta) / torch.rsub(c2, 1 + p.beta)
-        return torch.stack([growth - c1 * flow, consumption - c2 * flow + p.S * v], dim=1)
+        return torch.stack([growth - q[:, 0] * flow, consumption - q[:, 1] * flow + p.S * v], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """The controls ``(B, 2)`` that give ``ċ = qdot`` at ``c = q``: ``A(c)⁻¹ (ċ − b(c))``."""
