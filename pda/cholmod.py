@@ -96,6 +96,7 @@ class ColumnSolver:
         if name != b"CHOLMOD FACTOR D L":
             raise TypeError(f"expected cvxopt's real CHOLMOD factor; got a capsule named {name!r}")
         self.factor, self.pointer = factor, api.PyCapsule_GetPointer(factor, name)
+        self.order = ctypes.c_size_t.from_address(self.pointer).value  # a cholmod_factor's first field: n
         self.lib, self.columns = lib, columns
         self.workspaces = [_Workspace(lib) for _ in range(workers)]
 
@@ -103,8 +104,11 @@ class ColumnSolver:
         """``(B, K)`` solutions ``x_b = A⁻¹ r_b`` of the right-hand sides ``rhs (B, K)`` (float64).
 
         Raises:
+            ValueError: ``rhs`` is not ``(B, K)`` for the factor's order ``K``.
             RuntimeError: CHOLMOD could not solve (out of memory).
         """
+        if np.ndim(rhs) != 2 or np.shape(rhs)[1] != self.order:
+            raise ValueError(f"right-hand sides must be (B, {self.order}) for this factor; got {np.shape(rhs)}")
         rhs = np.ascontiguousarray(rhs, dtype=np.float64)
         out = np.empty_like(rhs)
         count = -(-len(rhs) // self.columns)  # blocks of at most ``columns``, as equal as can be

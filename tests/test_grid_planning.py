@@ -89,10 +89,17 @@ def test_the_cpu_factor_is_cholmods_solved_by_its_threads_else_cholespys(monkeyp
 
 def test_a_library_without_cholmod_or_a_foreign_capsule_is_refused():
     """Where ctypes cannot reach CHOLMOD's symbols the library is None (the caller takes cholespy);
-    a capsule that is not cvxopt's real factor is refused before any call."""
+    right-hand sides of another order, and a capsule that is not cvxopt's real factor, are refused
+    before any call."""
     assert pda_cholmod.library(ctypes.util.find_library("m")) is None
     assert pda_cholmod.library("/no/such/library.so") is None
     lib = pda_cholmod.library(cvxopt_cholmod.__file__)
+    graph = LateralGraph.image_grid(6)
+    solver = _Supernodal(graph.grounded_laplacian(leak=1.0)[0], lib, workers=1).solver
+    assert solver.order == 36
+    for wrong in (np.zeros((2, 35)), np.zeros(36)):
+        with pytest.raises(ValueError, match=r"must be \(B, 36\)"):
+            solver.solve(wrong)
     capsule = ctypes.pythonapi.PyCapsule_New
     capsule.restype, capsule.argtypes = ctypes.py_object, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p]
     with pytest.raises(TypeError, match="CHOLMOD factor"):
