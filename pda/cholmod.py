@@ -54,6 +54,13 @@ _SIGNATURES = {
 }
 
 
+#: Python's capsule accessors, typed here (not on ``ctypes.pythonapi``'s shared functions)
+_capsule_name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(("PyCapsule_GetName", ctypes.pythonapi))
+_capsule_pointer = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object, ctypes.c_char_p)(
+    ("PyCapsule_GetPointer", ctypes.pythonapi)
+)
+
+
 class _Workspace:
     """One thread's CHOLMOD state: its ``cholmod_common`` and the solve's reusable ``Y, E``."""
 
@@ -88,14 +95,10 @@ class ColumnSolver:
     """
 
     def __init__(self, lib: ctypes.CDLL, factor: object, *, columns: int, workers: int):
-        api = ctypes.pythonapi
-        api.PyCapsule_GetName.restype, api.PyCapsule_GetName.argtypes = ctypes.c_char_p, [ctypes.py_object]
-        api.PyCapsule_GetPointer.restype = ctypes.c_void_p
-        api.PyCapsule_GetPointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
-        name = api.PyCapsule_GetName(factor)
+        name = _capsule_name(factor)
         if name != b"CHOLMOD FACTOR D L":
             raise TypeError(f"expected cvxopt's real CHOLMOD factor; got a capsule named {name!r}")
-        self.factor, self.pointer = factor, api.PyCapsule_GetPointer(factor, name)
+        self.factor, self.pointer = factor, _capsule_pointer(factor, name)
         self.order = ctypes.c_size_t.from_address(self.pointer).value  # a cholmod_factor's first field: n
         self.lib, self.columns = lib, columns
         self.workspaces = [_Workspace(lib) for _ in range(workers)]

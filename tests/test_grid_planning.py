@@ -100,8 +100,9 @@ def test_a_library_without_cholmod_or_a_foreign_capsule_is_refused():
     for wrong in (np.zeros((2, 35)), np.zeros(36)):
         with pytest.raises(ValueError, match=r"must be \(B, 36\)"):
             solver.solve(wrong)
-    capsule = ctypes.pythonapi.PyCapsule_New
-    capsule.restype, capsule.argtypes = ctypes.py_object, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p]
+    capsule = ctypes.PYFUNCTYPE(ctypes.py_object, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p)(
+        ("PyCapsule_New", ctypes.pythonapi)
+    )
     with pytest.raises(TypeError, match="CHOLMOD factor"):
         pda_cholmod.ColumnSolver(lib, capsule(1, b"not a factor", None), columns=8, workers=1)
 
