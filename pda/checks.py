@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import torch
@@ -35,7 +36,9 @@ def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
         ValueError: wrong shape, empty batch, or NaN / infinite entries.
     """
     shaped(name, x, width)
-    finite = torch.isfinite(x.sum(dim=1))  # one reduction: NaN and ±inf survive a sum
+    if math.isfinite(x.sum().item()):  # one reduction and one sync: NaN and ±inf survive a sum
+        return x
+    finite = torch.isfinite(x).all(dim=1)  # the sum may also have overflowed
     if not bool(finite.all()):
         row = int((~finite).nonzero()[0])
         raise ValueError(f"{name} contains NaN or infinite values (first in row {row}: {x[row].tolist()})")

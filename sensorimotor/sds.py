@@ -103,7 +103,7 @@ class SDSOutput:
 
 def _gains(name: str, value: float | Tensor, *, positive: bool = False) -> Tensor:
     """``value`` as a tensor of gains: a finite number >= 0 (> 0 if ``positive``) or ``(B,)`` of them."""
-    gain = torch.as_tensor(value, dtype=torch.get_default_dtype())
+    gain = torch.as_tensor(value, dtype=torch.float64)  # exact; cast to the states' dtype in use
     low_ok = bool((gain > 0).all()) if positive else bool((gain >= 0).all())
     if gain.ndim > 1 or not bool(torch.isfinite(gain).all()) or not low_ok:
         allowed = "> 0" if positive else ">= 0"
@@ -273,7 +273,8 @@ class SDS:
             difference = previous.planned - self.model.experienced(previous.q, q, period)
             gain = self.gain(difference) if isinstance(self.gain, ErrorGain) else self.gain.to(q).expand(len(q))
             driven = difference if disturbance is None else difference + disturbance
-            w = w + step * gain[:, None] * driven - period * self.leak * w
+            change = step * gain[:, None] * driven
+            w = w + change - period * self.leak * w if self.leak else w + change
             if self.bound is not None:
                 norm = w.norm(dim=1, keepdim=True)
                 w = w * (self.bound / norm.clamp_min(self.bound))

@@ -211,3 +211,25 @@ def test_the_printed_arm_conserves_energy_and_differs_from_the_lagrangian():
     assert "printed" in repr(arm) and "printed" not in repr(Arm())
     with pytest.raises(ValueError, match="unknown inertia_form"):
         Arm(inertia_form="scanned")
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(states, min_size=2, max_size=4), st.sampled_from(["lagrangian", "printed"]), st.integers(0, 2**31 - 1))
+def test_a_batch_of_different_arms_is_each_arm_on_its_own(rows, form, seed):
+    """Per-plant constants (``ArmParams.stack``) against a plain loop over the arms with number constants."""
+    g = torch.Generator().manual_seed(seed)
+    arms = [ArmParams(*(float(v) for v in torch.rand(7, generator=g, dtype=torch.float64) + 0.5)) for _ in rows]
+    q = torch.tensor(rows, dtype=torch.float64)
+    u, qdot = (torch.randn(len(rows), k, generator=g, dtype=torch.float64) for k in (3, 6))
+    batch = Arm(ArmParams.stack(arms), inertia_form=form)
+    singles = [Arm(a, inertia_form=form) for a in arms]
+    for name, call in {
+        "dynamics": lambda arm, x, y, z: arm.dynamics(0.0, x, y),
+        "inverse": lambda arm, x, y, z: arm.inverse(x, z),
+        "simplified_inverse": lambda arm, x, y, z: arm.simplified_inverse(x, z),
+        "inertia": lambda arm, x, y, z: arm.inertia(x[:, :3]),
+        "bias": lambda arm, x, y, z: arm.bias(x[:, :3], x[:, 3:]),
+        "gravity": lambda arm, x, y, z: arm.gravity(x[:, :3]),
+    }.items():
+        want = torch.cat([call(arm, q[b : b + 1], u[b : b + 1], qdot[b : b + 1]) for b, arm in enumerate(singles)])
+        torch.testing.assert_close(call(batch, q, u, qdot), want, rtol=1e-12, atol=1e-12, msg=name)

@@ -67,10 +67,66 @@ def test_both_sparse_factors_solve_like_spsolve(leak):
     expected = np.stack([spla.spsolve(a, r) for r in rhs.numpy()])
     lib = pda_cholmod.library(cvxopt_cholmod.__file__)
     factors = [_Supernodal(a, lib, workers=1), _Supernodal(a, lib, workers=2), _Simplicial(a, graph.positions)]
+    assert factors[0].solver.supernodes is not None  # the one-hot rows take the forward solve on their reach
     for factor in factors:
         for rows in (slice(None), slice(0, 0), slice(17, 19), slice(5, 6)):
             phi = SparseCholesky(factor).solve(rhs[rows]).potential.numpy()
             np.testing.assert_allclose(phi, expected[rows], rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 20), st.integers(0, 4), st.sampled_from([0.0, 0.5]))
+def test_the_forward_solve_on_the_reach_is_cholmods_own(seed, batch, spread, leak):
+    """Right-hand sides with 0–``spread + 1`` non-zeros each: the forward solve on the reach equals
+    CHOLMOD's whole forward solve ``L y = P b`` (``sys = P``, then ``L``), which is zero off the
+    reach; and the solutions equal the whole solve's (``sys = A``) and scipy's."""
+    rng = np.random.default_rng(seed)
+    graph, blocked = random_obstacle_grid(rng, 14, 0.15)
+    a = graph.grounded_laplacian(blocked, leak)[0]
+    k = a.shape[0]
+    rhs = np.zeros((batch, k))
+    for row in rng.choice(batch, size=max(1, batch - 1), replace=False):  # a row may stay zero
+        rhs[row, rng.choice(k, size=rng.integers(1, spread + 2))] = rng.normal(size=1) * 10.0 ** rng.integers(-3, 4)
+    for found, expected in zip(pda_cholmod._nonzeros(rhs), np.nonzero(rhs)):  # the word scan is np.nonzero's
+        np.testing.assert_array_equal(found, expected)
+    solver = _Supernodal(a, pda_cholmod.library(cvxopt_cholmod.__file__), workers=1 + seed % 2).solver
+    tree = solver.supernodes
+    assert tree is not None
+    block = rhs[:8]
+    nodes = np.flatnonzero((block != 0).any(axis=0))
+    reach = tree.reach(nodes)
+    workspace = solver.workspaces[0]
+    whole = np.empty_like(block)
+    solver._call(pda_cholmod._SOLVE_P, block, whole, workspace)
+    solver._call(pda_cholmod._SOLVE_L, whole, whole, workspace)
+    on_reach = np.zeros(k, bool)
+    for s in reach:
+        on_reach[tree.first[s] : tree.first[s + 1]] = True
+    assert not whole[:, ~on_reach].any()
+    y = np.zeros_like(block)
+    rows, cols = np.nonzero(block)
+    y[rows, tree.position[cols]] = block[rows, cols]
+    tree.forward(solver.lib, y, reach, np.empty(8 * int(tree.below.max(initial=0))))
+    np.testing.assert_allclose(y, whole, rtol=1e-13, atol=1e-13 * np.abs(whole).max(initial=0))
+    solved = solver.solve(rhs)
+    solver.supernodes = None  # every block whole
+    np.testing.assert_allclose(solved, solver.solve(rhs), rtol=1e-12, atol=1e-14 * np.abs(solved).max(initial=0))
+    expected = np.stack([spla.spsolve(a.tocsc(), r) for r in rhs])
+    np.testing.assert_allclose(solved, expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max(initial=1))
+
+
+def test_another_cholmod_layout_is_solved_whole(monkeypatch):
+    """A CHOLMOD whose factor layout is not the one spelled out: no forward solve on the reach, the same solutions."""
+    graph = LateralGraph.image_grid(12)
+    a = graph.grounded_laplacian(leak=1.0)[0]
+    lib = pda_cholmod.library(cvxopt_cholmod.__file__)
+    rhs = np.zeros((3, a.shape[0]))
+    rhs[[0, 1, 2], [5, 70, 140]] = -1.0
+    fast = _Supernodal(a, lib, workers=1).solver
+    monkeypatch.setattr(pda_cholmod, "_LAYOUT_VERSION", 4)
+    whole = _Supernodal(a, lib, workers=1).solver
+    assert fast.supernodes is not None and whole.supernodes is None
+    np.testing.assert_allclose(fast.solve(rhs), whole.solve(rhs), rtol=1e-12, atol=0)
 
 
 def test_the_cpu_factor_is_cholmods_solved_by_its_threads_else_cholespys(monkeypatch):
@@ -274,10 +330,24 @@ def test_chained_maps_on_an_open_strip_follow_near_shortest_paths(leak):
         assert shortest - 1e-9 <= p.length <= 1.01 * shortest
 
 
+def assert_steepest_descent(graph: LateralGraph, phi: torch.Tensor, nodes: np.ndarray, relative: bool) -> None:
+    """Every move of the walk ``nodes`` takes an edge of ``graph`` whose slope ``(φ_a − φ_b) / ℓ`` on the
+    map ``phi (K,)`` is the steepest at ``a``, ties within ``1e-9`` (of ``|φ_a|`` if ``relative``, else of
+    the map's range) broken either way: the rounding of a block solve may break them differently."""
+    out, head, positions = graph.out_edges, graph.target, graph.positions
+    for a, b in zip(nodes[:-1].tolist(), nodes[1:].tolist()):
+        edges = out[a][out[a] < graph.num_edges]
+        heads = head[edges]
+        slopes = (phi[a] - phi[heads]) / (positions[heads] - positions[a]).norm(dim=1)
+        assert int((heads == b).sum()) == 1, f"{a} → {b} is not an edge"
+        tol = 1e-9 * float(phi[a].abs() if relative else phi.max() - phi.min())
+        assert float(slopes[heads == b][0]) >= float(slopes.max()) - tol
+
+
 @pytest.mark.parametrize("leak", [0.0, 1.0])
 def test_paths_in_range_are_the_descents_of_the_planners_own_maps(leak):
-    """The scaled right-hand side is exact, and batching changes nothing: every path is the descent
-    of :class:`DiffusionPlanner`'s unscaled map, whatever the batch size."""
+    """The scaled right-hand side is exact, and batching changes nothing but rounding: every path,
+    whatever the batch size, is a steepest descent of :class:`DiffusionPlanner`'s unscaled map to the goal."""
     path = MOVINGAI / "LayeredMAPF/room-32-32-4.map"
     if not path.exists():
         pytest.skip(f"{path} is not in this checkout")
@@ -286,11 +356,11 @@ def test_paths_in_range_are_the_descents_of_the_planners_own_maps(leak):
     starts, goals = [s.start for s in scenarios], [s.goal for s in scenarios]
     planner = GridPlanner(grid, leak=leak)
     plan = planner.solve(starts, goals)
-    walks = plan.descend(plan.source.argmax(1))
-    for batch in (None, 7):
+    for batch in (None, 7, 1):
         paths = planner.plan(starts, goals, batch=batch)
-        for p, walk in zip(paths, walks):
-            assert p.maps == 1 and p.path.tolist() == grid.cells(walk[walk >= 0].numpy()).tolist()
+        for p, phi, goal in zip(paths, plan.potential, goals):
+            assert p.maps == 1 and p.status == Status.REACHED and tuple(p.path[-1]) == tuple(goal)
+            assert_steepest_descent(planner.graph, phi, grid.nodes(p.path, "path"), relative=leak > 0)
 
 
 def test_batches_stay_within_their_memory_budget():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pda import ControlLayer, Interneurons, LateralGraph, PDAController, default_dtype
@@ -166,3 +166,23 @@ def test_unreachable_plan_gives_zero_command(net):
 def test_bad_input_gives_a_clear_error(net, call, message):
     with pytest.raises(ValueError, match=message):
         call(net)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=3, max_size=3), min_size=1,
+             max_size=6)
+)  # fmt: skip
+@example([[1.7e308, 1.7e308, 0.0]])  # finite entries whose sum overflows
+def test_batch_check_refuses_exactly_the_rows_with_nan_or_inf(rows):
+    """``checks.as_batch`` against a plain loop over the entries: a sum that overflows is no error,
+    and the row named is the first bad one."""
+    from pda import checks
+
+    x = torch.tensor(rows, dtype=torch.float64)
+    bad = [i for i, row in enumerate(rows) if not all(math.isfinite(v) for v in row)]
+    if not bad:
+        assert checks.as_batch("x", x, 3) is x
+        return
+    with pytest.raises(ValueError, match=rf"x contains NaN or infinite values \(first in row {bad[0]}:"):
+        checks.as_batch("x", x, 3)

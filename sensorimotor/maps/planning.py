@@ -145,28 +145,36 @@ class GridPlanner:
 
     def plan(self, starts, goals, batch: int | None = None, progress: bool = False) -> list[GridPath]:
         """Plan every ``starts[i] → goals[i]`` (cells ``(x, y)``), ``batch`` maps per solve
-        (default :func:`batch_size`); every cell is checked before any solve."""
+        (default :func:`batch_size`); every cell is checked before any solve.
+
+        The scenarios are solved in the order of their octile distances, so that each batch's
+        descents, which step together until the longest ends, have similar lengths; the paths come
+        back in the order given."""
         start_nodes, goal_nodes = self._nodes(starts, goals)
         batch = batch_size(self.graph.num_nodes) if batch is None else batch
         factorisation = self.planner(self.leak).factor(torch.zeros(self.graph.num_nodes, dtype=torch.bool))
-        out: list[GridPath] = []
+        offsets = np.abs(np.asarray(starts).reshape(-1, 2) - np.asarray(goals).reshape(-1, 2))
+        order = np.argsort(offsets.max(1) + (math.sqrt(2) - 1) * offsets.min(1), kind="stable")
+        paths: dict[int, GridPath] = {}
         bar = tqdm(total=len(start_nodes), desc="planning", unit="plan", disable=not progress, leave=False)
-        for lo in range(0, len(start_nodes), batch):
-            s, g = start_nodes[lo : lo + batch], goal_nodes[lo : lo + batch]
+        for lo in range(0, len(order), batch):
+            which = torch.from_numpy(order[lo : lo + batch])
+            s, g = start_nodes[which], goal_nodes[which]
             reachable = factorisation.labels[s] == factorisation.labels[g]
-            for (walk, maps), goal, ok in zip(self._walks(factorisation, s, g, reachable), g.tolist(), reachable):
+            walks = self._walks(factorisation, s, g, reachable)
+            for i, (walk, maps), goal, ok in zip(which.tolist(), walks, g.tolist(), reachable):
                 cells = self.grid.cells(walk)
                 if not ok:
                     state = Status.UNREACHABLE
                 else:
                     state = Status.REACHED if walk[-1] == goal else Status.STUCK
                 (x, y), (gx, gy) = cells[0], self.grid.cells([goal])[0]
-                out.append(
-                    GridPath((int(x), int(y)), (int(gx), int(gy)), state, cells, octile_length(cells), self.leak, maps)
+                paths[i] = GridPath(
+                    (int(x), int(y)), (int(gx), int(gy)), state, cells, octile_length(cells), self.leak, maps
                 )
             bar.update(len(s))
         bar.close()
-        return out
+        return [paths[i] for i in range(len(order))]
 
     def _walks(
         self, f: Factorisation, starts: Tensor, goals: Tensor, reachable: Tensor

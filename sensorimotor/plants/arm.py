@@ -69,7 +69,9 @@ class ArmParams:
     @staticmethod
     def stack(arms: list[ArmParams]) -> ArmParams:
         """One batch of arms: every constant becomes a ``(B,)`` tensor."""
-        return ArmParams(**{f.name: torch.tensor([getattr(a, f.name) for a in arms]) for f in fields(ArmParams)})
+        return ArmParams(
+            **{f.name: torch.tensor([getattr(a, f.name) for a in arms], dtype=torch.float64) for f in fields(ArmParams)}
+        )
 
     def scaled(self, factor: float) -> ArmParams:
         """The same arm with the inertial parameters ``J, M₁, M₂`` times ``factor``: ``φ₀`` scales by it,
@@ -88,6 +90,49 @@ PERTURBED = ArmParams(J=0.75, M1=20.0, M2=20.0, k=30.0)
 def _per_row(x: float | Tensor) -> float | Tensor:
     """A constant ready to multiply ``(B, 3)`` rows."""
     return x[:, None] if isinstance(x, Tensor) else x
+
+
+@dataclass(frozen=True)
+class _Terms:
+    """The configuration-dependent terms of the equation of motion at a batch of ``θ``, each
+    ``(B,)`` (``M₂₂, M₃₃``: constants): the non-zero inertia entries ``M₁₁, M₂₂, M₂₃ = M₃₂, M₃₃``
+    (``M₁₂ = M₁₃ = 0``: the base turns about the vertical, the links move in its plane), their slopes
+    ``∂M₁₁/∂θ₂, ∂M₁₁/∂θ₃, ∂M₂₃/∂θ₂, ∂M₂₃/∂θ₃`` (zeros where not asked for), and gravity ``G₂, G₃``
+    (``G₁ = 0``)."""
+
+    m11: Tensor
+    m22: float | Tensor
+    m23: Tensor
+    m33: float | Tensor
+    dm11_2: Tensor
+    dm11_3: Tensor
+    dm23_2: Tensor
+    dm23_3: Tensor
+    g2: Tensor
+    g3: Tensor
+
+    def gravity(self) -> Tensor:
+        """``G(θ) (B, 3)``."""
+        return torch.stack([torch.zeros_like(self.g2), self.g2, self.g3], dim=1)
+
+    def inertia_times(self, a: Tensor, *, gravity: bool) -> Tensor:
+        """``M(θ) a (B, 3)`` for ``a (B, 3)``, plus ``G(θ)`` if ``gravity``."""
+        a1, a2, a3 = a.unbind(1)
+        rows = [self.m22 * a2 + self.m23 * a3, self.m23 * a2 + self.m33 * a3]
+        if gravity:
+            rows = [rows[0] + self.g2, rows[1] + self.g3]
+        return torch.stack([self.m11 * a1, *rows], dim=1)
+
+    def bias(self, omega: Tensor) -> Tensor:
+        """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)`` for speeds ``omega (B, 3)``: ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ`` + ``G``."""
+        w1, w2, w3 = omega.unbind(dim=1)
+        half = w1 * w1 / 2
+        rows = [
+            (self.dm11_2 * w2 + self.dm11_3 * w3) * w1,
+            self.dm23_3 * w3 * w3 - self.dm11_2 * half + self.g2,
+            self.dm23_2 * w2 * w2 - self.dm11_3 * half + self.g3,
+        ]
+        return torch.stack(rows, dim=1)
 
 
 class Arm(Plant):
@@ -117,69 +162,59 @@ class Arm(Plant):
 
     def inertia(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``M(θ) (B, 3, 3)``, symmetric positive definite, for ``theta (B, 3)``."""
-        m11, m22, m23, m33 = self._inertia_entries(theta, self._constants(params, theta))
-        zero = torch.zeros_like(m11)
-        return torch.stack([m11, zero, zero, zero, zero + m22, m23, zero, m23, zero + m33], dim=1).view(-1, 3, 3)
+        t = self._terms(theta, self._constants(params, theta), slopes=False)
+        zero = torch.zeros_like(t.m11)
+        return torch.stack([t.m11, zero, zero, zero, zero + t.m22, t.m23, zero, t.m23, zero + t.m33], 1).view(-1, 3, 3)
 
-    def _inertia_entries(self, theta: Tensor, p: ArmParams) -> tuple[Tensor, float | Tensor, Tensor, float | Tensor]:
-        """The non-zero entries ``M₁₁, M₂₂, M₂₃ = M₃₂, M₃₃`` of :meth:`inertia`: ``(B,)`` each, the
-        constant ``M₂₂, M₃₃`` numbers where the parameters are (``M₁₂ = M₁₃ = 0``: the base turns about
-        the vertical, the links move in its plane)."""
-        c2, c3 = theta[:, 1].cos(), theta[:, 2].cos()
+    def _terms(self, theta: Tensor, p: ArmParams, *, slopes: bool) -> _Terms:
+        """The configuration's terms at ``theta (B, 3)``: each sine and cosine once, shared by the
+        inertia entries, their slopes (if ``slopes``) and gravity."""
+        m22, m33, cross = (p.M1 + p.M2) * p.L1**2, p.M2 * p.L2**2, p.M2 * p.L1 * p.L2
+        elevations = theta[:, 1:]
+        (c2, c3), (s2, s3) = elevations.cos().unbind(1), elevations.sin().unbind(1)
+        zero = torch.zeros_like(c2)
+        g2, g3 = (p.g * (p.M1 + p.M2) * p.L1) * c2, (p.g * p.M2 * p.L2) * c3  # G = ∂P/∂θ
         if self.inertia_form == "printed":  # 002 Appendix a₁, a₃ (000 Appendix C's d₁₁ and det)
-            m11 = p.J + (p.M1 + p.M2) * p.L1**2 * c2**2 + p.M2 * p.L1 * p.L2 * c2 * c3 + p.M2 * p.L2**2 * c3**2
-            m23 = p.M2 * p.L1 * p.L2 * (theta[:, 1] + theta[:, 2]).sin()
-        else:
-            reach = p.L1 * c2 + p.L2 * c3
-            m11 = p.J + p.M1 * (p.L1 * c2) ** 2 + p.M2 * reach**2
-            m23 = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).cos()
-        return m11, (p.M1 + p.M2) * p.L1**2, m23, p.M2 * p.L2**2
+            m11 = p.J + m22 * c2 * c2 + cross * c2 * c3 + m33 * c3 * c3
+            both = elevations.sum(1)  # θ₂ + θ₃
+            m23 = cross * both.sin()
+            if not slopes:
+                return _Terms(m11, m22, m23, m33, zero, zero, zero, zero, g2, g3)
+            dm23 = cross * both.cos()
+            dm11_2, dm11_3 = -s2 * (2 * m22 * c2 + cross * c3), -s3 * (cross * c2 + 2 * m33 * c3)
+            return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, dm23, dm23, g2, g3)
+        elbow = p.L1 * c2  # the horizontal reach of the elbow, then of the end
+        reach = elbow + p.L2 * c3
+        m11 = p.J + p.M1 * elbow * elbow + p.M2 * reach * reach
+        difference = theta[:, 1] - theta[:, 2]
+        m23 = cross * difference.cos()
+        if not slopes:
+            return _Terms(m11, m22, m23, m33, zero, zero, zero, zero, g2, g3)
+        h = cross * difference.sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
+        dm11_2 = (-2 * p.L1) * s2 * (p.M1 * elbow + p.M2 * reach)
+        dm11_3 = (-2 * p.M2 * p.L2) * s3 * reach
+        return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, -h, h, g2, g3)
 
     def inertia_slopes(self, theta: Tensor, params: ArmParams | None = None) -> tuple[Tensor, ...]:
         """The inertia matrix's non-zero slopes ``(∂M₁₁/∂θ₂, ∂M₁₁/∂θ₃, ∂M₂₃/∂θ₂, ∂M₂₃/∂θ₃)``, each ``(B,)``."""
-        p = self._constants(params, theta)
-        s2, c2, s3, c3 = theta[:, 1].sin(), theta[:, 1].cos(), theta[:, 2].sin(), theta[:, 2].cos()
-        if self.inertia_form == "printed":
-            cross = p.M2 * p.L1 * p.L2
-            dm11_2 = -s2 * (2 * (p.M1 + p.M2) * p.L1**2 * c2 + cross * c3)
-            dm11_3 = -s3 * (cross * c2 + 2 * p.M2 * p.L2**2 * c3)
-            dm23 = cross * (theta[:, 1] + theta[:, 2]).cos()
-            return dm11_2, dm11_3, dm23, dm23
-        reach = p.L1 * c2 + p.L2 * c3
-        dm11_2 = -2 * p.L1 * s2 * (p.M1 * p.L1 * c2 + p.M2 * reach)
-        dm11_3 = -2 * p.M2 * p.L2 * s3 * reach
-        h = p.M2 * p.L1 * p.L2 * (theta[:, 1] - theta[:, 2]).sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
-        return dm11_2, dm11_3, -h, h
+        t = self._terms(theta, self._constants(params, theta), slopes=True)
+        return t.dm11_2, t.dm11_3, t.dm23_2, t.dm23_3
 
     def gravity(self, theta: Tensor, params: ArmParams | None = None) -> Tensor:
         """``G(θ) = ∂P/∂θ (B, 3)``."""
-        p = self._constants(params, theta)
-        g2 = p.g * (p.M1 + p.M2) * p.L1 * theta[:, 1].cos()
-        g3 = p.g * p.M2 * p.L2 * theta[:, 2].cos()
-        return torch.stack([torch.zeros_like(g2), g2, g3], dim=1)
+        return self._terms(theta, self._constants(params, theta), slopes=False).gravity()
 
     def bias(self, theta: Tensor, omega: Tensor, params: ArmParams | None = None) -> Tensor:
         """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)``: Coriolis and centripetal terms, ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ``
         (of the matrix :meth:`inertia` gives), and gravity."""
-        p = self._constants(params, theta)
-        dm11_2, dm11_3, dm23_2, dm23_3 = self.inertia_slopes(theta, p)
-        w1, w2, w3 = omega.unbind(dim=1)
-        coriolis = torch.stack(
-            [
-                (dm11_2 * w2 + dm11_3 * w3) * w1,
-                dm23_3 * w3**2 - dm11_2 * w1**2 / 2,
-                dm23_2 * w2**2 - dm11_3 * w1**2 / 2,
-            ],
-            dim=1,
-        )
-        return coriolis + self.gravity(theta, p)
+        return self._terms(theta, self._constants(params, theta), slopes=True).bias(omega)
 
     def simplified_inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """``φ₀(θ, θ̈) = M(θ) θ̈ + V(θ, 0)``: torques ``(B, 3)`` from ``θ = q[:, :3]`` and the
         accelerations ``θ̈ = qdot[:, 3:]`` (``q, qdot (B, 6)``); the speeds are ignored."""
         self._check(q, qdot, "qdot")
-        theta = q[:, :3]
-        return (self.inertia(theta, params) @ qdot[:, 3:, None])[..., 0] + self.gravity(theta, params)
+        t = self._terms(q[:, :3], self._constants(params, q), slopes=False)
+        return t.inertia_times(qdot[:, 3:], gravity=True)
 
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
         """``q̇ = (θ̇, M⁻¹(u − V(θ, θ̇) − k θ̇)) (B, 6)`` for ``q (B, 6)``, torques ``u (B, 3)``."""
@@ -189,20 +224,22 @@ class Arm(Plant):
     def rates(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
         """:meth:`dynamics` for inputs already checked."""
         p = self._constants(params, q)
-        theta, omega = q[:, :3], q[:, 3:]
-        r1, r2, r3 = (u - self.bias(theta, omega, p) - _per_row(p.k) * omega).unbind(1)
+        omega = q[:, 3:]
+        terms = self._terms(q[:, :3], p, slopes=True)
+        r1, r2, r3 = (u - terms.bias(omega) - _per_row(p.k) * omega).unbind(1)
         # θ̈ = M⁻¹ r, block by block: M₁₁ alone, then the 2×2 block of the links by Cramer's rule
-        m11, m22, m23, m33 = self._inertia_entries(theta, p)
+        m22, m23, m33 = terms.m22, terms.m23, terms.m33
         det = m22 * m33 - m23 * m23
-        accelerations = [r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det]
+        accelerations = [r1 / terms.m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det]
         return torch.cat([omega, torch.stack(accelerations, dim=1)], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""
+        self._check(q, qdot, "qdot")
         p = self._constants(params, q)
-        theta, omega = q[:, :3], q[:, 3:]
-        friction = _per_row(p.k) * omega
-        return self.simplified_inverse(q, qdot, p) + self.bias(theta, omega, p) - self.gravity(theta, p) + friction
+        omega = q[:, 3:]
+        terms = self._terms(q[:, :3], p, slopes=True)
+        return terms.inertia_times(qdot[:, 3:], gravity=False) + terms.bias(omega) + _per_row(p.k) * omega
 
     def control_matrix(self, q: Tensor, params: ArmParams | None = None) -> Tensor:
         """``∂θ̈/∂u = M(θ)⁻¹ (B, 3, 3)``."""

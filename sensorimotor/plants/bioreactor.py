@@ -61,10 +61,9 @@ class Hopf:
     frequency: float
 
 
-def _growth(c: Tensor, p: BioreactorParams) -> tuple[Tensor, Tensor]:
-    """The drift's two rows ``(B,)`` at ``c (B, 2)``: growth ``g = c₁ (1 − c₂) e^{c₂/γ}`` and
+def _growth(c1: Tensor, c2: Tensor, p: BioreactorParams) -> tuple[Tensor, Tensor]:
+    """The drift's two rows ``(B,)`` at ``c = (c1, c2)``: growth ``g = c₁ (1 − c₂) e^{c₂/γ}`` and
     ``g (1 + β) / (1 + β − c₂)`` (``torch.rsub``: ``1 − c₂`` without Python's detour through ``__rsub__``)."""
-    c1, c2 = c.unbind(1)
     growth = c1 * torch.rsub(c2, 1) * torch.exp(c2 / p.gamma)
     return growth, growth * (1 + p.beta) / torch.rsub(c2, 1 + p.beta)
 
@@ -87,7 +86,8 @@ class Bioreactor(Plant):
 
     def drift(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``b(c) (B, 2)``: growth and consumption with no flow."""
-        return torch.stack(_growth(c, self._constants(params, c)), dim=1)
+        c1, c2 = c.unbind(1)
+        return torch.stack(_growth(c1, c2, self._constants(params, c)), dim=1)
 
     def control_matrix(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``A(c) (B, 2, 2)``, the effect of the controls on ``ċ``."""
@@ -104,16 +104,23 @@ class Bioreactor(Plant):
         """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``, written out (the
         integrator's every stage evaluates it)."""
         p = self._constants(params, q)
-        growth, consumption = _growth(q, p)
-        flow, v = u.sum(1), u[:, 1]
+        c1, c2 = q.unbind(1)
+        growth, consumption = _growth(c1, c2, p)
+        flow = u.sum(1)
         # ċ₁ = g − c₁ (u + v),  ċ₂ = g (1 + β) / (1 + β − c₂) − c₂ (u + v) + S v        (chapter eq. 9)
-        return torch.stack([growth - q[:, 0] * flow, consumption - q[:, 1] * flow + p.S * v], dim=1)
+        rows = torch.addcmul(growth, c1, flow, value=-1), torch.addcmul(consumption, c2, flow, value=-1)
+        return torch.stack([rows[0], rows[1] + p.S * u[:, 1]], dim=1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """The controls ``(B, 2)`` that give ``ċ = qdot`` at ``c = q``: ``A(c)⁻¹ (ċ − b(c))``."""
         self._check(q, qdot, "velocity")
-        rhs = qdot - self.drift(q, params)
-        return torch.linalg.solve(self.control_matrix(q, params), rhs[:, :, None])[..., 0]
+        p = self._constants(params, q)
+        c1, c2 = q.unbind(1)
+        growth, consumption = _growth(c1, c2, p)
+        # A(c) (u, v) = ċ − b(c) = r:  −c₁ (u + v) = r₁,  −c₂ (u + v) + S v = r₂  (det A = −S c₁)
+        flow = (growth - qdot[:, 0]) / c1
+        v = torch.addcmul(qdot[:, 1] - consumption, c2, flow) / p.S
+        return torch.stack([flow - v, v], dim=1)
 
     def equilibrium_controls(self, c: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """``(u*, v*) (B, 2)`` that hold the reactor at rest at ``c (B, 2)``."""

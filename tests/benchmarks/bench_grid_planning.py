@@ -7,7 +7,8 @@ Prints, side by side in one run:
    batched descent) against ``scipy.sparse.linalg.spsolve`` once per scenario (same system, same
    descent), as plans per second and their ratio;
 3. open 512² and 1024² maps: factorising the library's own grounded system and solving it for
-   16 goals, ours (:class:`pda.solvers.SparseCholesky`) against what a user would pick: CHOLMOD's
+   16 goals, ours (:class:`pda.solvers.SparseCholesky`, and the same factor with every goal solved
+   whole, as before the forward solve on the reach) against what a user would pick: CHOLMOD's
    supernodal factor through scikit-sparse (when installed: it needs SuiteSparse's headers),
    cvxopt's CHOLMOD called directly (a dense solve per column) and cholespy's simplicial CHOLMOD;
 4. ``GridPlanner.plan`` on the open 1024² map with ``--scenarios`` random scenarios, in a fresh
@@ -31,6 +32,7 @@ from cholespy import CholeskySolverD, MatrixType
 from cvxopt import cholmod, matrix, spmatrix
 from scipy.sparse import csgraph
 
+from pda import cholmod as pda_cholmod
 from pda import descend
 from pda.solvers import SparseCholesky
 from sensorimotor.maps.files import read_map, read_scen, scenario_file
@@ -126,6 +128,20 @@ def cholespy_simplicial(a: sp.csc_matrix):
     return solve
 
 
+def whole_solves(a: sp.csc_matrix, positions: torch.Tensor):
+    """Ours with every goal solved whole (CHOLMOD's ``sys = A``), not by the forward solve on its reach."""
+    factor = SparseCholesky.factorise(a, positions)
+
+    def solve(rhs: np.ndarray) -> np.ndarray:
+        kept, pda_cholmod.REACH_SUPERNODES = pda_cholmod.REACH_SUPERNODES, -1
+        try:
+            return factor.solve(torch.as_tensor(rhs)).potential.numpy()
+        finally:
+            pda_cholmod.REACH_SUPERNODES = kept
+
+    return solve
+
+
 def factorisations(sizes: list[int], goals: int) -> None:
     print(f"\n3. open maps: factorise the library's grounded system (κ = 1), solve it for {goals} goals")
     print(f"{'map':>6s} {'solver':>30s} {'factorise s':>12s} {'solve ms/goal':>14s} {'vs ours':>18s}")
@@ -137,6 +153,7 @@ def factorisations(sizes: list[int], goals: int) -> None:
         rows = []
         for name, make in [
             ("ours: SparseCholesky", lambda: SparseCholesky.factorise(a, graph.positions)),
+            ("ours, every goal solved whole", lambda: whole_solves(a, graph.positions)),
             ("CHOLMOD supernodal, scikit-sparse", lambda: sksparse_cholmod(a)),
             ("cvxopt CHOLMOD, column solves", lambda: cvxopt_cholmod(a)),
             ("cholespy, simplicial", lambda: cholespy_simplicial(a)),
