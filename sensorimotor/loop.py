@@ -278,7 +278,7 @@ def _run(
             sensed = q
             if noise.sensor:
                 sensed = torch.minimum(torch.maximum(q + draw(noise.sensor, q.shape[1]), low), high)
-            accept = running & ~active.collides(sensed, low, high)
+            accept = running & ~active.collides(sensed, low, high) if _blocks(active) else running
             reading = torch.where(accept[:, None], sensed, reading)
             disturbance = draw(noise.integrator, plant.control_dim) if noise.integrator else None
             out = controller(reading, period, active, state, disturbance=disturbance)
@@ -335,6 +335,11 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
     return q
 
 
+def _blocks(task: Task) -> bool:
+    """Whether ``task`` has obstacles (an image or a collision test): else nothing collides."""
+    return task.collision is not None or task.obstacles is not None
+
+
 def _period(
     plant: Plant, task: Task, q: Tensor, u: Tensor, running: Tensor, status: Tensor, end: Tensor, *,
     t: float, dt: float, substeps: int, method: str | None,
@@ -347,21 +352,21 @@ def _period(
     statuses ``(B,)`` and end times ``(B,)``.
     """
     checks.as_batch("the controller's controls u", u, plant.control_dim)  # once: the substeps need not again
-    states = [q]
     stopped = None if bool(running.all()) else ~running[:, None]  # the plants that stay where they are
-    for s in range(substeps):
-        moved = plant.advance(t + s * dt, states[-1], u, dt, method=method)
-        states.append(moved if stopped is None else torch.where(stopped, states[-1], moved))
-    path = torch.stack(states)  # (substeps + 1, B, n)
+    path = plant.hold(t, q, u, dt=dt, steps=substeps, method=method, stopped=stopped)  # (substeps + 1, B, n)
     b, n = q.shape
     before, after = path[:-1].reshape(-1, n), path[1:].reshape(-1, n)  # every step's segment, (substeps · B, n)
     arrival = task.arrival(before, after).reshape(substeps, b)
     reached = arrival <= 1
-    left = ~reached & ~plant.contains(after).reshape(substeps, b)
-    hit = ~reached & ~left & task.collides(after, plant.low, plant.high).reshape(substeps, b)
-    event = (reached | left | hit) & running
+    left = ~plant.contains(after).reshape(substeps, b)
+    hit = task.collides(after, plant.low, plant.high).reshape(substeps, b) if _blocks(task) else None
+    event = reached | left if hit is None else reached | left | hit
+    if stopped is not None:
+        event &= running
     if not bool(event.any()):
         return path[-1], running, status, end
+    left &= ~reached  # the first of them counts: the goal, then leaving, then a collision
+    hit = torch.zeros_like(left) if hit is None else hit & ~reached & ~left
     ended = event.any(0)
     steps = torch.arange(substeps, device=q.device)[:, None]
     first = torch.where(event, steps, substeps).amin(0).clamp_max(substeps - 1)  # the step of each plant's event

@@ -23,6 +23,7 @@ A :class:`Schedule` switches between tasks at given times (set-point changes).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -174,6 +175,7 @@ class Reach(Task):
     gain: float | None = None
     acceleration_gain: float | None = None
     field: Callable[[Tensor], Tensor] | None = None
+    _goal_states: dict = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         super().__post_init__()
@@ -197,10 +199,15 @@ class Reach(Task):
         return 1 if self.acceleration_gain is None else 2
 
     def goal_state(self, q: Tensor) -> Tensor:
-        """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task."""
-        goal = self.goal.to(q)
-        if self.order == 2:
-            goal = torch.cat([goal, torch.zeros_like(goal)])
+        """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task (made
+        once per dtype and device of ``q``)."""
+        key = (q.dtype, q.device)
+        goal = self._goal_states.get(key)
+        if goal is None:
+            goal = self.goal.to(q)
+            if self.order == 2:
+                goal = torch.cat([goal, torch.zeros_like(goal)])
+            self._goal_states[key] = goal
         if goal.shape[0] != q.shape[1]:
             raise ValueError(f"the task's goal state has {goal.shape[0]} components, the states have {q.shape[1]}")
         return goal

@@ -133,3 +133,38 @@ def test_plant_conformance(name, dtype):
     tol = 1e-3 if dtype == torch.float32 else 1e-10
     assert torch.allclose(plant.inverse(q, qdot), u, atol=tol, rtol=tol)
     assert bool(plant.contains(q).all())
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from(["euler", "rk4"]), st.sampled_from([torch.float64, torch.float32]))
+def test_a_small_batch_integrates_in_numpy_as_torch_does(seed, method, dtype):
+    """``Plant.hold`` in numpy (a small CPU batch of a plant whose rates take arrays) against the same
+    steps in torch (``NUMPY_ROWS = 0``): per-plant constants, stopped rows, dtype kept."""
+    from sensorimotor.plants import base
+    from sensorimotor.plants.arm import ArmParams
+    from sensorimotor.plants.bioreactor import BioreactorParams
+
+    g = torch.Generator().manual_seed(seed)
+    b = 5
+    plants = [
+        Bioreactor(BioreactorParams(gamma=torch.rand(b, generator=g, dtype=torch.float64) * 0.2 + 0.4)),
+        Arm(ArmParams.stack([PERTURBED if i % 2 else ArmParams() for i in range(b)])),
+        Arm(PERTURBED, inertia_form="printed"),
+    ]
+    stopped = torch.rand(b, 1, generator=g) < 0.3
+    for plant in plants:
+        low, high = plant.low.to(dtype), plant.high.to(dtype)
+        q = low + (high - low) * (0.25 + 0.5 * torch.rand(b, plant.state_dim, generator=g, dtype=dtype))
+        u = torch.randn(b, plant.control_dim, generator=g, dtype=dtype) * 0.1
+        fast = plant.hold(0.0, q, u, dt=0.01, steps=7, method=method, stopped=stopped)
+        kept, base.NUMPY_ROWS = base.NUMPY_ROWS, 0
+        try:
+            slow = plant.hold(0.0, q, u, dt=0.01, steps=7, method=method, stopped=stopped)
+        finally:
+            base.NUMPY_ROWS = kept
+        assert fast.dtype == slow.dtype == dtype and fast.shape == (8, b, plant.state_dim)
+        tol = 1e-12 if dtype == torch.float64 else 1e-5
+        torch.testing.assert_close(fast, slow, rtol=tol, atol=tol)
+        assert torch.equal(fast[:, stopped[:, 0]], q[stopped[:, 0]].expand(8, -1, -1))
+        single = plant.step(0.0, q, u, 0.01, method=method)  # one checked step, in torch
+        torch.testing.assert_close(fast[1][~stopped[:, 0]], single[~stopped[:, 0]], rtol=tol, atol=tol)

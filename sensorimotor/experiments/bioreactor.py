@@ -280,11 +280,12 @@ def hold_controls(
     plant, steps = Bioreactor(), round(duration / dt)
     q = plant.check_state("open-loop start c0", c0)
     plant.dynamics(0.0, q, controls)  # checks the controls
-    states = [q]
-    for _ in tqdm(range(steps), desc="open loop", disable=not progress, leave=False):
-        q = plant.advance(0.0, q, controls, dt, method=integrator)
-        states.append(q)
-    return dt * np.arange(steps + 1), torch.stack(states).numpy()
+    chunk = max(1, steps // 100)  # the progress bar's step
+    states = [q[None]]
+    for lo in tqdm(range(0, steps, chunk), desc="open loop", unit="chunk", disable=not progress, leave=False):
+        held = plant.hold(lo * dt, states[-1][-1], controls, dt=dt, steps=min(chunk, steps - lo), method=integrator)
+        states.append(held[1:])  # its first state is the last chunk's last
+    return dt * np.arange(steps + 1), torch.cat(states).numpy()
 
 
 def sampled_rate(eigenvalue: complex, dt: float, integrator: str) -> float:

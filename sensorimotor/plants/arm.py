@@ -39,14 +39,33 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields, replace
+from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import Tensor
 
 from pda import checks
-from sensorimotor.plants.base import Plant, constant
+from sensorimotor.plants.base import Plant, constant, namespace
+
+
+class _Derived(NamedTuple):
+    """Products of an arm's constants (numbers, or ``(B,)`` each): ``M₂₂ = (M₁ + M₂) L₁²``,
+    ``M₃₃ = M₂ L₂²``, ``M₂ L₁ L₂``, gravity's ``g (M₁ + M₂) L₁`` and ``g M₂ L₂``, the Lagrangian
+    slopes' ``−2 L₁`` and ``−2 M₂ L₂``, and ``2 M₂₂``, ``2 M₃₃``."""
+
+    m22: float | Tensor
+    m33: float | Tensor
+    cross: float | Tensor
+    gravity2: float | Tensor
+    gravity3: float | Tensor
+    elbow_slope: float | Tensor
+    end_slope: float | Tensor
+    twice_m22: float | Tensor
+    twice_m33: float | Tensor
 
 
 @dataclass(frozen=True)
@@ -65,6 +84,16 @@ class ArmParams:
     def __post_init__(self):
         for f in fields(self):
             object.__setattr__(self, f.name, constant(f.name, getattr(self, f.name), zero=f.name in ("k", "g")))
+
+    @functools.cached_property
+    def derived(self) -> _Derived:
+        """The products of constants the equation of motion uses, computed once per parameters
+        (a copy on another device or dtype computes its own: :func:`~sensorimotor.plants.base.constants_like`)."""
+        m22, m33 = (self.M1 + self.M2) * self.L1**2, self.M2 * self.L2**2
+        return _Derived(
+            m22, m33, self.M2 * self.L1 * self.L2, self.g * (self.M1 + self.M2) * self.L1, self.g * self.M2 * self.L2,
+            -2 * self.L1, -2 * self.M2 * self.L2, 2 * m22, 2 * m33,
+        )  # fmt: skip
 
     @staticmethod
     def stack(arms: list[ArmParams]) -> ArmParams:
@@ -89,7 +118,7 @@ PERTURBED = ArmParams(J=0.75, M1=20.0, M2=20.0, k=30.0)
 
 def _per_row(x: float | Tensor) -> float | Tensor:
     """A constant ready to multiply ``(B, 3)`` rows."""
-    return x[:, None] if isinstance(x, Tensor) else x
+    return x[:, None] if isinstance(x, Tensor | np.ndarray) else x
 
 
 @dataclass(frozen=True)
@@ -113,26 +142,27 @@ class _Terms:
 
     def gravity(self) -> Tensor:
         """``G(θ) (B, 3)``."""
-        return torch.stack([torch.zeros_like(self.g2), self.g2, self.g3], dim=1)
+        xp = namespace(self.g2)
+        return xp.stack([xp.zeros_like(self.g2), self.g2, self.g3], 1)
 
     def inertia_times(self, a: Tensor, *, gravity: bool) -> Tensor:
         """``M(θ) a (B, 3)`` for ``a (B, 3)``, plus ``G(θ)`` if ``gravity``."""
-        a1, a2, a3 = a.unbind(1)
+        a1, a2, a3 = a[:, 0], a[:, 1], a[:, 2]
         rows = [self.m22 * a2 + self.m23 * a3, self.m23 * a2 + self.m33 * a3]
         if gravity:
             rows = [rows[0] + self.g2, rows[1] + self.g3]
-        return torch.stack([self.m11 * a1, *rows], dim=1)
+        return namespace(a).stack([self.m11 * a1, *rows], 1)
 
     def bias(self, omega: Tensor) -> Tensor:
         """``V(θ, θ̇) = C(θ, θ̇) θ̇ + G(θ) (B, 3)`` for speeds ``omega (B, 3)``: ``Ṁ θ̇ − ½ ∂(θ̇ᵀ M θ̇)/∂θ`` + ``G``."""
-        w1, w2, w3 = omega.unbind(dim=1)
+        w1, w2, w3 = omega[:, 0], omega[:, 1], omega[:, 2]
         half = w1 * w1 / 2
         rows = [
             (self.dm11_2 * w2 + self.dm11_3 * w3) * w1,
             self.dm23_3 * w3 * w3 - self.dm11_2 * half + self.g2,
             self.dm23_2 * w2 * w2 - self.dm11_3 * half + self.g3,
         ]
-        return torch.stack(rows, dim=1)
+        return namespace(omega).stack(rows, 1)
 
 
 class Arm(Plant):
@@ -148,6 +178,7 @@ class Arm(Plant):
     state_dim = 6
     control_dim = 3
     actuated = slice(3, 6)  # the torques act on the accelerations
+    numpy_rates = True
 
     def __init__(self, params: ArmParams = NOMINAL, max_speed: float = 20.0, *, inertia_form: str = "lagrangian"):
         if not isinstance(params, ArmParams):
@@ -167,32 +198,36 @@ class Arm(Plant):
         return torch.stack([t.m11, zero, zero, zero, zero + t.m22, t.m23, zero, t.m23, zero + t.m33], 1).view(-1, 3, 3)
 
     def _terms(self, theta: Tensor, p: ArmParams, *, slopes: bool) -> _Terms:
-        """The configuration's terms at ``theta (B, 3)``: each sine and cosine once, shared by the
-        inertia entries, their slopes (if ``slopes``) and gravity."""
-        m22, m33, cross = (p.M1 + p.M2) * p.L1**2, p.M2 * p.L2**2, p.M2 * p.L1 * p.L2
+        """The configuration's terms at ``theta (B, 3)`` (a tensor, or a numpy array): each sine and
+        cosine once, shared by the inertia entries, their slopes (if ``slopes``) and gravity."""
+        xp, d = namespace(theta), p.derived
+        m22, m33, cross = d.m22, d.m33, d.cross
         elevations = theta[:, 1:]
-        (c2, c3), (s2, s3) = elevations.cos().unbind(1), elevations.sin().unbind(1)
-        zero = torch.zeros_like(c2)
-        g2, g3 = (p.g * (p.M1 + p.M2) * p.L1) * c2, (p.g * p.M2 * p.L2) * c3  # G = ∂P/∂θ
+        cosines = xp.cos(elevations)
+        c2, c3 = cosines[:, 0], cosines[:, 1]
+        g2, g3 = d.gravity2 * c2, d.gravity3 * c3  # G = ∂P/∂θ
         if self.inertia_form == "printed":  # 002 Appendix a₁, a₃ (000 Appendix C's d₁₁ and det)
             m11 = p.J + m22 * c2 * c2 + cross * c2 * c3 + m33 * c3 * c3
             both = elevations.sum(1)  # θ₂ + θ₃
-            m23 = cross * both.sin()
-            if not slopes:
-                return _Terms(m11, m22, m23, m33, zero, zero, zero, zero, g2, g3)
-            dm23 = cross * both.cos()
-            dm11_2, dm11_3 = -s2 * (2 * m22 * c2 + cross * c3), -s3 * (cross * c2 + 2 * m33 * c3)
-            return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, dm23, dm23, g2, g3)
-        elbow = p.L1 * c2  # the horizontal reach of the elbow, then of the end
-        reach = elbow + p.L2 * c3
-        m11 = p.J + p.M1 * elbow * elbow + p.M2 * reach * reach
-        difference = theta[:, 1] - theta[:, 2]
-        m23 = cross * difference.cos()
+            m23 = cross * xp.sin(both)
+        else:
+            elbow = p.L1 * c2  # the horizontal reach of the elbow, then of the end
+            reach = elbow + p.L2 * c3
+            m11 = p.J + p.M1 * elbow * elbow + p.M2 * reach * reach
+            difference = theta[:, 1] - theta[:, 2]
+            m23 = cross * xp.cos(difference)
         if not slopes:
+            zero = xp.zeros_like(c2)
             return _Terms(m11, m22, m23, m33, zero, zero, zero, zero, g2, g3)
-        h = cross * difference.sin()  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
-        dm11_2 = (-2 * p.L1) * s2 * (p.M1 * elbow + p.M2 * reach)
-        dm11_3 = (-2 * p.M2 * p.L2) * s3 * reach
+        sines = xp.sin(elevations)
+        s2, s3 = sines[:, 0], sines[:, 1]
+        if self.inertia_form == "printed":
+            dm23 = cross * xp.cos(both)
+            dm11_2, dm11_3 = -s2 * (d.twice_m22 * c2 + cross * c3), -s3 * (cross * c2 + d.twice_m33 * c3)
+            return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, dm23, dm23, g2, g3)
+        h = cross * xp.sin(difference)  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
+        dm11_2 = d.elbow_slope * s2 * (p.M1 * elbow + p.M2 * reach)
+        dm11_3 = d.end_slope * s3 * reach
         return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, -h, h, g2, g3)
 
     def inertia_slopes(self, theta: Tensor, params: ArmParams | None = None) -> tuple[Tensor, ...]:
@@ -222,16 +257,18 @@ class Arm(Plant):
         return self.rates(t, q, u, params)
 
     def rates(self, t: float, q: Tensor, u: Tensor, params: ArmParams | None = None) -> Tensor:
-        """:meth:`dynamics` for inputs already checked."""
+        """:meth:`dynamics` for inputs already checked (tensors, or numpy arrays)."""
         p = self._constants(params, q)
         omega = q[:, 3:]
         terms = self._terms(q[:, :3], p, slopes=True)
-        r1, r2, r3 = (u - terms.bias(omega) - _per_row(p.k) * omega).unbind(1)
+        r = u - terms.bias(omega) - _per_row(p.k) * omega
+        r1, r2, r3 = r[:, 0], r[:, 1], r[:, 2]
         # θ̈ = M⁻¹ r, block by block: M₁₁ alone, then the 2×2 block of the links by Cramer's rule
         m22, m23, m33 = terms.m22, terms.m23, terms.m33
         det = m22 * m33 - m23 * m23
         accelerations = [r1 / terms.m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det]
-        return torch.cat([omega, torch.stack(accelerations, dim=1)], dim=1)
+        xp = namespace(q)
+        return xp.concatenate([omega, xp.stack(accelerations, 1)], 1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: ArmParams | None = None) -> Tensor:
         """The exact inverse ``u = M θ̈ + V(θ, θ̇) + k θ̇ (B, 3)``; ``θ̈ = qdot[:, 3:]``, ``θ̇ = q[:, 3:]``."""

@@ -14,10 +14,21 @@ from abc import ABC, abstractmethod
 from dataclasses import fields
 from typing import Any, Protocol, runtime_checkable
 
+import numpy as np
 import torch
 from torch import Tensor
 
 from pda import checks
+
+#: a CPU batch of at most this many plants that can (:attr:`Plant.numpy_rates`) integrates in numpy:
+#: a bioreactor's Euler step took 17–560 µs against torch's 64–730 µs from 10 to 16,000 plants
+NUMPY_ROWS = 4096
+
+
+def namespace(x: Tensor | np.ndarray) -> Any:
+    """The array library of ``x``, ``torch`` or ``numpy``: the functions (``exp``, ``stack``, ``where``, …)
+    that rates written for both call."""
+    return torch if isinstance(x, Tensor) else np
 
 
 def constant(name: str, value, zero: bool = False) -> float | Tensor:
@@ -33,21 +44,27 @@ def constant(name: str, value, zero: bool = False) -> float | Tensor:
     return float(t) if t.ndim == 0 else t
 
 
-def constants_like(params, like: Tensor):
+def constants_like(params, like: Tensor | np.ndarray):
     """``params`` (a dataclass of constants) with its per-plant tensors on ``like``'s device and
-    dtype, after checking that they have one value per row of ``like (B, ·)``; ``params`` itself when
-    nothing needs moving (the integrator's stages call this on every evaluation)."""
+    dtype (numpy arrays of its dtype for a numpy ``like``), after checking that they have one value
+    per row of ``like (B, ·)``; ``params`` itself when nothing needs moving (the integrator's stages
+    call this on every evaluation)."""
     moved = params
     for name in _field_names(type(params)):
         value = getattr(params, name)
-        if isinstance(value, Tensor):
+        if isinstance(value, Tensor | np.ndarray):
             if value.shape[0] != like.shape[0]:
                 raise ValueError(f"{name} is given for {value.shape[0]} plants, the states for {like.shape[0]}")
-            if value.dtype == like.dtype and value.device == like.device:
+            if type(value) is type(like) and value.dtype == like.dtype and value.device == like.device:
                 continue
             if moved is params:
                 moved = copy.copy(params)  # already checked: no second validation
-            object.__setattr__(moved, name, value.to(like))
+                for key in [key for key in vars(moved) if key not in _field_names(type(params))]:
+                    del vars(moved)[key]  # a cached derived value, of the constants before the move
+            if isinstance(like, Tensor):
+                object.__setattr__(moved, name, torch.as_tensor(value).to(like))
+            else:
+                object.__setattr__(moved, name, torch.as_tensor(value).detach().cpu().numpy().astype(like.dtype))
     return moved
 
 
@@ -80,6 +97,9 @@ class Plant(ABC):
     high: Tensor
     params: Any
     joint_names: tuple[str, ...] | None = None
+    #: :meth:`rates` takes numpy arrays too (written with :func:`namespace`): :meth:`hold` integrates
+    #: a small CPU batch in numpy, where an operation on a few numbers costs a fifth of torch's
+    numpy_rates: bool = False
 
     @abstractmethod
     def dynamics(self, t: float, q: Tensor, u: Tensor, params: Any = None) -> Tensor:
@@ -143,15 +163,43 @@ class Plant(ABC):
             return self.step(t, q, u, dt, params, method)
         return self._integrate(t, q, u, dt, params, method, self.rates(t, q, u, params))
 
+    def hold(
+        self, t: float, q: Tensor, u: Tensor, *, dt: float, steps: int, method: str | None,
+        stopped: Tensor | None = None,
+    ) -> Tensor:  # fmt: skip
+        """``(steps + 1, B, n)`` the states of ``steps`` :meth:`advance` steps from ``q (B, n)`` with
+        ``u (B, m)`` held (inputs already checked), ``q`` first; the rows ``stopped (B, 1)`` stay where
+        they are. A CPU batch of up to :data:`NUMPY_ROWS` plants whose rates take numpy arrays
+        integrates in numpy (float64 like torch to rounding, without autograd)."""
+        small = self.numpy_rates and q.device.type == "cpu" and len(q) <= NUMPY_ROWS
+        if not small or q.requires_grad or u.requires_grad:
+            return torch.stack(self._held(t, q, u, dt, steps, method, stopped, None))  # None: its own params
+        array = q.numpy()
+        with np.errstate(all="ignore"):  # as torch's: a plant that left its state space may overflow
+            states = self._held(
+                t, array, u.numpy(), dt, steps, method, None if stopped is None else stopped.numpy(),
+                constants_like(self.params, array),
+            )  # fmt: skip
+        return torch.from_numpy(np.stack(states))
+
+    def _held(self, t: float, q, u, dt: float, steps: int, method: str | None, stopped, params: Any) -> list:
+        """:meth:`hold`'s states, tensors or numpy arrays alike."""
+        xp, states = namespace(q), [q]
+        for s in range(steps):
+            moved = self.advance(t + s * dt, states[-1], u, dt, params, method)
+            states.append(moved if stopped is None else xp.where(stopped, states[-1], moved))
+        return states
+
     def _integrate(self, t: float, q: Tensor, u: Tensor, dt: float, params: Any, method: str | None, k1: Tensor):
-        """The step from ``q`` whose first stage ``k1 = q̇(t, q, u)`` is known; the later stages use :meth:`rates`."""
+        """The step from ``q`` whose first stage ``k1 = q̇(t, q, u)`` is known; the later stages use
+        :meth:`rates` (tensors, or numpy arrays for a plant with :attr:`numpy_rates`)."""
         if method == "euler":
-            return q.add(k1, alpha=dt)  # q + dt k1
+            return q + dt * k1
         f = self.rates
-        k2 = f(t + dt / 2, q.add(k1, alpha=dt / 2), u, params)
-        k3 = f(t + dt / 2, q.add(k2, alpha=dt / 2), u, params)
-        k4 = f(t + dt, q.add(k3, alpha=dt), u, params)
-        return q.add(k1.add(k2 + k3, alpha=2).add_(k4), alpha=dt / 6)  # q + dt/6 (k1 + 2 k2 + 2 k3 + k4)
+        k2 = f(t + dt / 2, q + dt / 2 * k1, u, params)
+        k3 = f(t + dt / 2, q + dt / 2 * k2, u, params)
+        k4 = f(t + dt, q + dt * k3, u, params)
+        return q + dt / 6 * (k1 + 2 * (k2 + k3) + k4)
 
 
 @runtime_checkable

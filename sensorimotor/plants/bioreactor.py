@@ -33,7 +33,7 @@ from scipy.optimize import brentq
 from torch import Tensor
 
 from pda import checks
-from sensorimotor.plants.base import Plant, constant
+from sensorimotor.plants.base import Plant, constant, namespace
 
 
 @dataclass(frozen=True)
@@ -61,11 +61,11 @@ class Hopf:
     frequency: float
 
 
-def _growth(c1: Tensor, c2: Tensor, p: BioreactorParams) -> tuple[Tensor, Tensor]:
-    """The drift's two rows ``(B,)`` at ``c = (c1, c2)``: growth ``g = c₁ (1 − c₂) e^{c₂/γ}`` and
-    ``g (1 + β) / (1 + β − c₂)`` (``torch.rsub``: ``1 − c₂`` without Python's detour through ``__rsub__``)."""
-    growth = c1 * torch.rsub(c2, 1) * torch.exp(c2 / p.gamma)
-    return growth, growth * (1 + p.beta) / torch.rsub(c2, 1 + p.beta)
+def _growth(c1, c2, p: BioreactorParams) -> tuple:
+    """The drift's two rows ``(B,)`` at ``c = (c1, c2)`` (tensors, or numpy arrays): growth
+    ``g = c₁ (1 − c₂) e^{c₂/γ}`` and ``g (1 + β) / (1 + β − c₂)``."""
+    growth = c1 * (1 - c2) * namespace(c2).exp(c2 / p.gamma)
+    return growth, growth * (1 + p.beta) / (1 + p.beta - c2)
 
 
 class Bioreactor(Plant):
@@ -77,6 +77,7 @@ class Bioreactor(Plant):
 
     state_dim = 2
     control_dim = 2
+    numpy_rates = True
 
     def __init__(self, params: BioreactorParams | None = None):
         self.params = BioreactorParams() if params is None else params
@@ -102,14 +103,13 @@ class Bioreactor(Plant):
 
     def rates(self, t: float, q: Tensor, u: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """:meth:`dynamics` for inputs already checked: ``ċ = b(c) + A(c) u``, written out (the
-        integrator's every stage evaluates it)."""
+        integrator's every stage evaluates it); tensors, or numpy arrays."""
         p = self._constants(params, q)
-        c1, c2 = q.unbind(1)
+        c1, c2 = q[:, 0], q[:, 1]
         growth, consumption = _growth(c1, c2, p)
         flow = u.sum(1)
         # ċ₁ = g − c₁ (u + v),  ċ₂ = g (1 + β) / (1 + β − c₂) − c₂ (u + v) + S v        (chapter eq. 9)
-        rows = torch.addcmul(growth, c1, flow, value=-1), torch.addcmul(consumption, c2, flow, value=-1)
-        return torch.stack([rows[0], rows[1] + p.S * u[:, 1]], dim=1)
+        return namespace(q).stack([growth - c1 * flow, consumption - c2 * flow + p.S * u[:, 1]], 1)
 
     def inverse(self, q: Tensor, qdot: Tensor, params: BioreactorParams | None = None) -> Tensor:
         """The controls ``(B, 2)`` that give ``ċ = qdot`` at ``c = q``: ``A(c)⁻¹ (ċ − b(c))``."""
