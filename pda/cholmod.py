@@ -22,14 +22,15 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import threading
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
-#: CHOLMOD's ``sys`` for ``A x = b``, ``L x = b``, ``Lᵀ x = b`` and ``x = P b``; its ``xtype`` for real values
-_SOLVE_A, _SOLVE_L, _SOLVE_LT, _SOLVE_P, _REAL = 0, 4, 5, 7, 1
+#: CHOLMOD's ``sys`` for ``A x = b`` and ``Lᵀ x = b``, and its ``xtype`` for real values
+_SOLVE_A, _SOLVE_LT, _REAL = 0, 5, 1
 #: the CHOLMOD major version whose ``cholmod_factor`` layout :class:`_Factor` spells out
 _LAYOUT_VERSION = 3
 #: a right-hand side whose non-zeros lead through more supernodes than this (summed over them) is
@@ -112,10 +113,10 @@ class _Workspace:
         weakref.finalize(self, _Workspace._free, lib, self.common, self.handles)
 
     def buffers(self, order: int, scratch: int) -> tuple[np.ndarray, np.ndarray]:
-        """A ``(order,)`` row and ``scratch`` values for the forward solve, made once."""
-        if self._buffers is None:
+        """A ``(order,)`` row and ``scratch`` values for the forward solve, kept for the next call."""
+        if self._buffers is None or self._buffers[0].size < order or self._buffers[1].size < scratch:
             self._buffers = np.empty(order), np.empty(scratch)
-        return self._buffers
+        return self._buffers[0][:order], self._buffers[1][:scratch]
 
     @staticmethod
     def _free(lib: ctypes.CDLL, common: ctypes.Array, handles: list) -> None:
@@ -131,8 +132,10 @@ def _dense(rows: np.ndarray) -> _Dense:
 
 
 def _view(address: int, count: int, kind: Any) -> np.ndarray:
-    """``count`` values of the ctypes type ``kind`` at ``address``, as a numpy view (not a copy)."""
-    return np.ctypeslib.as_array((kind * count).from_address(address))
+    """``count`` values of the ctypes type ``kind`` at ``address``, as a read-only numpy view (not a copy)."""
+    view = np.ctypeslib.as_array((kind * count).from_address(address))
+    view.setflags(write=False)
+    return view
 
 
 class Supernodes:
@@ -152,8 +155,9 @@ class Supernodes:
         position: ``(K,)`` where each node lies in the permuted order (``P``'s inverse).
     """
 
-    def __init__(self, factor: _Factor):
+    def __init__(self, factor: _Factor, owner: object):
         k, count = factor.n, factor.nsuper
+        self.owner = owner  # the factor's memory lives as long as its owner (cvxopt's capsule)
         self.order, self.values = k, factor.x
         self.first, self.row_start, self.value_start = (
             _view(address, count + 1, ctypes.c_int64) for address in (factor.super, factor.pi, factor.px)
@@ -173,9 +177,10 @@ class Supernodes:
                 self.depth[child] += self.depth[self.parent[child]]
 
     @classmethod
-    def read(cls, lib: ctypes.CDLL, pointer: int) -> Supernodes | None:
-        """The structure of the factor at ``pointer``; None unless the library is CHOLMOD 3 with the
-        BLAS symbols (:data:`_OPTIONAL`) and the factor a real supernodal ``L Lᵀ`` with 64-bit indices."""
+    def read(cls, lib: ctypes.CDLL, pointer: int, owner: object) -> Supernodes | None:
+        """The structure of the factor at ``pointer``, which ``owner`` keeps alive; None unless the
+        library is CHOLMOD 3 with the BLAS symbols (:data:`_OPTIONAL`) and the factor a real
+        supernodal ``L Lᵀ`` with 64-bit indices."""
         version = (ctypes.c_int * 3)()
         if not all(hasattr(lib, symbol) for symbol in _OPTIONAL):  # typed by :func:`library` when all are there
             return None
@@ -184,7 +189,7 @@ class Supernodes:
         factor = _Factor.from_address(pointer)
         if (factor.is_super, factor.is_ll, factor.itype, factor.xtype, factor.dtype) != (1, 1, 2, _REAL, 0):
             return None
-        return cls(factor)
+        return cls(factor, owner)
 
     def reach(self, nodes: np.ndarray) -> np.ndarray:
         """The supernodes on the elimination-tree paths from those of ``nodes`` to a root, ascending."""
@@ -195,14 +200,22 @@ class Supernodes:
                 s = int(self.parent[s])
         return np.array(sorted(seen), dtype=np.int64)
 
-    def path_lengths(self, nonzeros: list[np.ndarray]) -> np.ndarray:
-        """``(B,)`` for right-hand sides with non-zeros at ``nonzeros`` (nodes, one array each): the
-        supernodes on the paths from each one's non-zeros to a root, summed (a bound on its reach)."""
-        return np.array([self.depth[self.supernode[self.position[nodes]]].sum() for nodes in nonzeros], np.int64)
+    def path_lengths(self, nonzeros: list[np.ndarray | None]) -> np.ndarray:
+        """``(B,)`` for right-hand sides with non-zeros at ``nonzeros`` (nodes, one array each; None:
+        too many to count): the supernodes on the paths from each one's non-zeros to a root, summed
+        (a bound on its reach, shared supernodes counted once per path)."""
+        return np.array(
+            [np.inf if nodes is None else self.depth[self.supernode[self.position[nodes]]].sum() for nodes in nonzeros]
+        )
 
     def forward(self, lib: ctypes.CDLL, y: np.ndarray, reach: np.ndarray, scratch: np.ndarray) -> None:
         """``y ← L⁻¹ y`` for ``y (b, K)`` (rows: the permuted right-hand sides) that is zero outside
         the supernodes ``reach``; ``scratch`` holds ``b`` times the most rows below a diagonal block."""
+        need = y.shape[0] * int(self.below.max(initial=0)) if y.ndim == 2 else 0
+        if y.ndim != 2 or y.shape[1] != self.order or y.dtype != np.float64 or not y.flags.c_contiguous:
+            raise ValueError(f"y must be a C-contiguous float64 (b, {self.order}) array; got {y.dtype} {y.shape}")
+        if scratch.dtype != np.float64 or scratch.size < need:
+            raise ValueError(f"scratch must hold {need} float64 values; got {scratch.size} {scratch.dtype}")
         b, k = y.shape
         one, zero = ctypes.byref(ctypes.c_double(1.0)), ctypes.byref(ctypes.c_double(0.0))
         columns, lead = ctypes.byref(ctypes.c_int(b)), ctypes.byref(ctypes.c_int(k))
@@ -224,14 +237,28 @@ def _run(rows: np.ndarray) -> slice | None:
     return slice(int(rows[0]), int(rows[-1]) + 1) if rows[-1] - rows[0] + 1 == len(rows) else None
 
 
-def _nonzeros(rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nonzeros(rhs: np.ndarray, *, limit: int) -> tuple[np.ndarray, np.ndarray] | None:
     """``np.nonzero(rhs)`` for ``rhs (B, K)``, row by row, fast where non-zeros are few: the 8-byte
-    words of the mask ``rhs ≠ 0`` are scanned first (``np.nonzero`` takes 7× as long on a one-hot batch)."""
+    words of the mask ``rhs ≠ 0`` are scanned first (``np.nonzero`` takes 7× as long on a one-hot
+    batch); None, before any large array is made, where more than ``limit`` words hold non-zeros."""
     flat = (rhs != 0).reshape(-1)
     whole = flat.size - flat.size % 8
     words = np.flatnonzero(flat[:whole].view(np.uint64))
+    if len(words) > limit:
+        return None
     candidates = np.concatenate([(words[:, None] * 8 + np.arange(8)).reshape(-1), np.arange(whole, flat.size)])
     return np.divmod(candidates[flat[candidates]], rhs.shape[1])
+
+
+def _row_nonzeros(rhs: np.ndarray) -> list[np.ndarray | None]:
+    """The non-zeros (nodes) of each row of ``rhs (B, K)``; None for a row with more than
+    :data:`REACH_SUPERNODES` of them, which is solved whole."""
+    found = _nonzeros(rhs, limit=len(rhs) * REACH_SUPERNODES)  # more: some row has more than that
+    if found is None:
+        counts = np.count_nonzero(rhs, axis=1)
+        return [np.flatnonzero(row) if count <= REACH_SUPERNODES else None for row, count in zip(rhs, counts)]
+    rows, nodes = found
+    return list(np.split(nodes, np.searchsorted(rows, np.arange(1, len(rhs))))) if len(rhs) else []
 
 
 class ColumnSolver:
@@ -252,7 +279,8 @@ class ColumnSolver:
         self.order = ctypes.c_size_t.from_address(self.pointer).value  # a cholmod_factor's first field: n
         self.lib, self.columns = lib, columns
         self.workspaces = [_Workspace(lib) for _ in range(workers)]
-        self.supernodes = Supernodes.read(lib, self.pointer)  # None: every block solved whole
+        self.supernodes = Supernodes.read(lib, self.pointer, factor)  # None: every block solved whole
+        self._lock = threading.Lock()  # one solve at a time: the workspaces are shared
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """``(B, K)`` solutions ``x_b = A⁻¹ r_b`` of the right-hand sides ``rhs (B, K)`` (float64).
@@ -266,35 +294,35 @@ class ColumnSolver:
         rhs = np.ascontiguousarray(rhs, dtype=np.float64)
         out = np.empty_like(rhs)
         tree = self.supernodes
-        rows, nodes = _nonzeros(rhs) if tree is not None else (np.zeros(0, np.int64),) * 2
-        nonzeros = np.split(nodes, np.searchsorted(rows, np.arange(1, len(rhs)))) if len(rhs) else []  # each row's
+        nonzeros: list[np.ndarray | None] = [None] * len(rhs) if tree is None else _row_nonzeros(rhs)
         reached = np.zeros(len(rhs), bool) if tree is None else tree.path_lengths(nonzeros) <= REACH_SUPERNODES
         blocks = [(rows, kind) for kind in (True, False) for rows in self._split(np.flatnonzero(reached == kind))]
         workers = min(len(self.workspaces), len(blocks))
-        if workers <= 1:
-            self._blocks(rhs, out, blocks, nonzeros, self.workspaces[0])
-            return out
-        with ThreadPoolExecutor(workers) as pool:  # each thread its own workspace; CHOLMOD frees the GIL
-            jobs = [
-                pool.submit(self._blocks, rhs, out, blocks[i::workers], nonzeros, self.workspaces[i])
-                for i in range(workers)
-            ]
-            for job in jobs:
-                job.result()
+        with self._lock:
+            if workers <= 1:
+                self._blocks(rhs, out, blocks=blocks, nonzeros=nonzeros, workspace=self.workspaces[0])
+                return out
+            with ThreadPoolExecutor(workers) as pool:  # each thread its own workspace; CHOLMOD frees the GIL
+                jobs = [
+                    pool.submit(
+                        self._blocks, rhs, out, blocks=blocks[i::workers], nonzeros=nonzeros, workspace=workspace
+                    )
+                    for i, workspace in enumerate(self.workspaces[:workers])
+                ]
+                for job in jobs:
+                    job.result()
         return out
 
     def _split(self, rows: np.ndarray) -> list[np.ndarray]:
         """``rows`` in blocks of at most ``columns``, as equal as can be."""
         return np.array_split(rows, -(-len(rows) // self.columns)) if len(rows) else []
 
-    def _blocks(
-        self, rhs: np.ndarray, out: np.ndarray, blocks: list, nonzeros: list[np.ndarray], workspace: _Workspace
-    ) -> None:
-        """Solve the blocks ``[(rows, on_reach), …]`` of ``rhs`` into the same rows of ``out``: each
-        row's way depends on that row alone, so a solution does not change with its batch."""
+    def _blocks(self, rhs: np.ndarray, out: np.ndarray, *, blocks: list, nonzeros: list, workspace: _Workspace) -> None:
+        """Solve the blocks ``[(rows, on_reach), …]`` of ``rhs`` into the same rows of ``out``: the way
+        a row is solved depends on that row alone (its values agree with any other way to rounding)."""
         for rows, on_reach in blocks:
             if on_reach:
-                self._on_reach(rhs, out, rows, [nonzeros[i] for i in rows], workspace)
+                self._on_reach(rhs, out, rows=rows, nonzeros=[nonzeros[i] for i in rows], workspace=workspace)
             elif (run := _run(rows)) is not None:  # consecutive rows: CHOLMOD reads and writes in place
                 self._call(_SOLVE_A, rhs[run], out[run], workspace)
             else:
@@ -303,7 +331,7 @@ class ColumnSolver:
                 out[rows] = solved
 
     def _on_reach(
-        self, rhs: np.ndarray, out: np.ndarray, rows: np.ndarray, nonzeros: list[np.ndarray], workspace: _Workspace
+        self, rhs: np.ndarray, out: np.ndarray, *, rows: np.ndarray, nonzeros: list[np.ndarray], workspace: _Workspace
     ) -> None:
         """Solve the ``rows`` of ``rhs (B, K)``, non-zero at ``nonzeros``, into those of ``out``: the
         forward solve on their reach, CHOLMOD's ``Lᵀ`` in place, and ``x = Pᵀ z``."""

@@ -278,7 +278,7 @@ def _run(
             sensed = q
             if noise.sensor:
                 sensed = torch.minimum(torch.maximum(q + draw(noise.sensor, q.shape[1]), low), high)
-            accept = running & ~active.collides(sensed, low, high) if _blocks(active) else running
+            accept = running & ~active.collides(sensed, low, high) if active.has_obstacles else running
             reading = torch.where(accept[:, None], sensed, reading)
             disturbance = draw(noise.integrator, plant.control_dim) if noise.integrator else None
             out = controller(reading, period, active, state, disturbance=disturbance)
@@ -335,11 +335,6 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
     return q
 
 
-def _blocks(task: Task) -> bool:
-    """Whether ``task`` has obstacles (an image or a collision test): else nothing collides."""
-    return task.collision is not None or task.obstacles is not None
-
-
 def _period(
     plant: Plant, task: Task, q: Tensor, u: Tensor, running: Tensor, status: Tensor, end: Tensor, *,
     t: float, dt: float, substeps: int, method: str | None,
@@ -359,7 +354,7 @@ def _period(
     arrival = task.arrival(before, after).reshape(substeps, b)
     reached = arrival <= 1
     left = ~plant.contains(after).reshape(substeps, b)
-    hit = task.collides(after, plant.low, plant.high).reshape(substeps, b) if _blocks(task) else None
+    hit = task.collides(after, plant.low, plant.high).reshape(substeps, b) if task.has_obstacles else None
     event = reached | left if hit is None else reached | left | hit
     if stopped is not None:
         event &= running

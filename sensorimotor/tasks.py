@@ -108,6 +108,12 @@ class Task:
         ``inf`` (never), but for a :class:`Reach` task."""
         return torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
 
+    @property
+    def has_obstacles(self) -> bool:
+        """Whether anything can collide: an obstacle image or a collision test (else :meth:`collides`
+        is all False, and the closed loop skips it; a subclass that overrides one overrides both)."""
+        return self.collision is not None or self.obstacles is not None
+
     def collides(self, q: Tensor, low: Tensor, high: Tensor) -> Tensor:
         """``(B,)`` True where ``q (B, n)`` is in collision: the task's ``collision`` test, or
         (``n = 2``) an obstacle cell of the image over ``[low, high]``."""
@@ -126,7 +132,7 @@ class Task:
 
 def _vector(name: str, value) -> Tensor:
     """``(n,)`` float64 copy of a finite vector (kept exact; cast to the states' dtype in use)."""
-    value = torch.as_tensor(value, dtype=torch.float64)
+    value = torch.as_tensor(value, dtype=torch.float64).clone()  # never the caller's own tensor
     checks.as_batch(name, value.reshape(1, -1))
     return value.reshape(-1)
 
@@ -197,6 +203,9 @@ class Reach(Task):
     def order(self) -> int:
         """1, or 2 for a second-order task."""
         return 1 if self.acceleration_gain is None else 2
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_goal_states": {}}  # pickles and copies make their goal states when used
 
     def goal_state(self, q: Tensor) -> Tensor:
         """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task (made

@@ -87,8 +87,10 @@ def test_the_forward_solve_on_the_reach_is_cholmods_own(seed, batch, spread, lea
     rhs = np.zeros((batch, k))
     for row in rng.choice(batch, size=max(1, batch - 1), replace=False):  # a row may stay zero
         rhs[row, rng.choice(k, size=rng.integers(1, spread + 2))] = rng.normal(size=1) * 10.0 ** rng.integers(-3, 4)
-    for found, expected in zip(pda_cholmod._nonzeros(rhs), np.nonzero(rhs)):  # the word scan is np.nonzero's
-        np.testing.assert_array_equal(found, expected)
+    found = pda_cholmod._nonzeros(rhs, limit=rhs.size)
+    assert found is not None and pda_cholmod._nonzeros(rhs, limit=-1) is None
+    for row, expected in zip(found, np.nonzero(rhs)):  # the word scan is np.nonzero's
+        np.testing.assert_array_equal(row, expected)
     solver = _Supernodal(a, pda_cholmod.library(cvxopt_cholmod.__file__), workers=1 + seed % 2).solver
     tree = solver.supernodes
     assert tree is not None
@@ -97,8 +99,8 @@ def test_the_forward_solve_on_the_reach_is_cholmods_own(seed, batch, spread, lea
     reach = tree.reach(nodes)
     workspace = solver.workspaces[0]
     whole = np.empty_like(block)
-    solver._call(pda_cholmod._SOLVE_P, block, whole, workspace)
-    solver._call(pda_cholmod._SOLVE_L, whole, whole, workspace)
+    solver._call(7, block, whole, workspace)  # CHOLMOD's sys = P: x = P b
+    solver._call(4, whole, whole, workspace)  # sys = L
     on_reach = np.zeros(k, bool)
     for s in reach:
         on_reach[tree.first[s] : tree.first[s + 1]] = True
@@ -127,6 +129,42 @@ def test_another_cholmod_layout_is_solved_whole(monkeypatch):
     whole = _Supernodal(a, lib, workers=1).solver
     assert fast.supernodes is not None and whole.supernodes is None
     np.testing.assert_allclose(fast.solve(rhs), whole.solve(rhs), rtol=1e-12, atol=0)
+
+
+def test_dense_right_hand_sides_are_solved_whole_and_the_forward_solve_refuses_wrong_arrays(monkeypatch):
+    """A row with more non-zeros than the reach allows goes to CHOLMOD's whole solve, counted row by
+    row once the word scan gives up; more columns per call after a solve regrow the buffers; the
+    forward solve refuses arrays of another shape, dtype or layout."""
+    graph = LateralGraph.image_grid(12)
+    a = graph.grounded_laplacian(leak=1.0)[0]
+    k = a.shape[0]
+    rhs = np.zeros((4, k))
+    rhs[0] = np.random.default_rng(3).normal(size=k)
+    rhs[1, 5], rhs[2, [3, 90]] = -1.0, [1.0, -1.0]
+    monkeypatch.setattr(pda_cholmod, "REACH_SUPERNODES", 3)  # the dense row's words pass 4 · 3
+    nonzeros = pda_cholmod._row_nonzeros(rhs)
+    assert nonzeros[0] is None and nonzeros[1].tolist() == [5] and nonzeros[2].tolist() == [3, 90]
+    assert nonzeros[3] is not None and len(nonzeros[3]) == 0
+    solver = _Supernodal(a, pda_cholmod.library(cvxopt_cholmod.__file__), workers=1).solver
+    expected = np.stack([spla.spsolve(a.tocsc(), r) for r in rhs])
+    np.testing.assert_allclose(solver.solve(rhs), expected, rtol=1e-9, atol=1e-12)
+    monkeypatch.setattr(pda_cholmod, "REACH_SUPERNODES", 1024)
+    solver.columns = 1
+    solver.solve(rhs[1:3])
+    solver.columns = 8
+    one_hot = np.zeros((8, k))
+    one_hot[np.arange(8), np.arange(0, 8 * 17, 17)] = 1.0
+    want = np.stack([spla.spsolve(a.tocsc(), r) for r in one_hot])
+    np.testing.assert_allclose(solver.solve(one_hot), want, rtol=1e-9, atol=1e-12)
+    tree = solver.supernodes
+    assert tree is not None
+    scratch = np.empty(8 * int(tree.below.max()))
+    reach = tree.reach(np.array([5]))
+    for wrong in (np.zeros((2, k + 1)), np.zeros((2, k), np.float32), np.zeros((k, 2)).T):
+        with pytest.raises(ValueError, match="must be a C-contiguous float64"):
+            tree.forward(solver.lib, wrong, reach, scratch)
+    with pytest.raises(ValueError, match="scratch must hold"):
+        tree.forward(solver.lib, np.zeros((8, k)), reach, scratch[:-1])
 
 
 def test_the_cpu_factor_is_cholmods_solved_by_its_threads_else_cholespys(monkeypatch):

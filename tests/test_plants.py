@@ -168,3 +168,26 @@ def test_a_small_batch_integrates_in_numpy_as_torch_does(seed, method, dtype):
         assert torch.equal(fast[:, stopped[:, 0]], q[stopped[:, 0]].expand(8, -1, -1))
         single = plant.step(0.0, q, u, 0.01, method=method)  # one checked step, in torch
         torch.testing.assert_close(fast[1][~stopped[:, 0]], single[~stopped[:, 0]], rtol=tol, atol=tol)
+
+
+def test_what_needs_gradients_is_integrated_in_torch():
+    """A constant, a state or a control that needs gradients keeps ``hold`` in torch, twice over."""
+    from sensorimotor.plants.arm import ArmParams
+    from sensorimotor.plants.bioreactor import BioreactorParams
+
+    gamma = torch.full((2,), 0.45, dtype=torch.float64, requires_grad=True)
+    reactor = Bioreactor(BioreactorParams(gamma=gamma))
+    q = torch.tensor([[0.12, 0.86], [0.17, 0.79]], dtype=torch.float64)
+    u = torch.full((2, 2), 0.4, dtype=torch.float64)
+    path = reactor.hold(0.0, q, u, dt=0.01, steps=3, method="euler")
+    (grad,) = torch.autograd.grad(path[-1].sum(), gamma)
+    assert bool((grad != 0).all())
+    masses = torch.tensor([10.0, 12.0], dtype=torch.float64, requires_grad=True)
+    arm = Arm(ArmParams(J=torch.full((2,), 0.5, dtype=torch.float64), M1=masses))
+    x = torch.zeros(2, 6, dtype=torch.float64)
+    for _ in range(2):  # each backward pass its own graph: the arm's derived constants are not kept
+        (g,) = torch.autograd.grad(arm.hold(0.0, x, torch.ones(2, 3, dtype=torch.float64), dt=0.01, steps=2,
+                                            method="rk4")[-1].sum(), masses)  # fmt: skip
+        assert torch.isfinite(g).all()
+    speed = torch.zeros(2, 6, dtype=torch.float64, requires_grad=True)
+    assert Arm().hold(0.0, speed, torch.ones(2, 3, dtype=torch.float64), dt=0.01, steps=1, method="euler").requires_grad

@@ -29,7 +29,7 @@ from torch import Tensor
 from tqdm import tqdm
 
 from pda import DiffusionPlanner, Factorisation, Plan, Status, descend, memory
-from sensorimotor.maps.grid import GridMap, octile_length
+from sensorimotor.maps.grid import SQRT2, GridMap, octile_length
 
 #: the smallest trusted |φ| is the dtype's smallest normal number to this power (float64: about 1e-250)
 TRUSTED = 13 / 16
@@ -153,8 +153,8 @@ class GridPlanner:
         start_nodes, goal_nodes = self._nodes(starts, goals)
         batch = batch_size(self.graph.num_nodes) if batch is None else batch
         factorisation = self.planner(self.leak).factor(torch.zeros(self.graph.num_nodes, dtype=torch.bool))
-        offsets = np.abs(np.asarray(starts).reshape(-1, 2) - np.asarray(goals).reshape(-1, 2))
-        order = np.argsort(offsets.max(1) + (math.sqrt(2) - 1) * offsets.min(1), kind="stable")
+        offsets = np.abs(self.grid.cells(start_nodes) - self.grid.cells(goal_nodes))  # cells (x, y), checked
+        order = np.argsort(offsets.max(1) + (SQRT2 - 1) * offsets.min(1), kind="stable")
         paths: dict[int, GridPath] = {}
         bar = tqdm(total=len(start_nodes), desc="planning", unit="plan", disable=not progress, leave=False)
         for lo in range(0, len(order), batch):

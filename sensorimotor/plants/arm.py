@@ -39,10 +39,9 @@ Example:
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, fields, replace
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -85,15 +84,23 @@ class ArmParams:
         for f in fields(self):
             object.__setattr__(self, f.name, constant(f.name, getattr(self, f.name), zero=f.name in ("k", "g")))
 
-    @functools.cached_property
+    #: what :func:`~sensorimotor.plants.base.constants_like` drops from a copy on another device or dtype
+    CACHED: ClassVar[tuple[str, ...]] = ("_derived",)
+
     def derived(self) -> _Derived:
         """The products of constants the equation of motion uses, computed once per parameters
-        (a copy on another device or dtype computes its own: :func:`~sensorimotor.plants.base.constants_like`)."""
+        (not kept where a constant needs gradients: each backward pass needs its own)."""
+        cached = self.__dict__.get("_derived")
+        if cached is not None:
+            return cached
         m22, m33 = (self.M1 + self.M2) * self.L1**2, self.M2 * self.L2**2
-        return _Derived(
+        derived = _Derived(
             m22, m33, self.M2 * self.L1 * self.L2, self.g * (self.M1 + self.M2) * self.L1, self.g * self.M2 * self.L2,
             -2 * self.L1, -2 * self.M2 * self.L2, 2 * m22, 2 * m33,
         )  # fmt: skip
+        if not any(isinstance(v := getattr(self, f.name), Tensor) and v.requires_grad for f in fields(self)):
+            self.__dict__["_derived"] = derived
+        return derived
 
     @staticmethod
     def stack(arms: list[ArmParams]) -> ArmParams:
@@ -200,7 +207,7 @@ class Arm(Plant):
     def _terms(self, theta: Tensor, p: ArmParams, *, slopes: bool) -> _Terms:
         """The configuration's terms at ``theta (B, 3)`` (a tensor, or a numpy array): each sine and
         cosine once, shared by the inertia entries, their slopes (if ``slopes``) and gravity."""
-        xp, d = namespace(theta), p.derived
+        xp, d = namespace(theta), p.derived()
         m22, m33, cross = d.m22, d.m33, d.cross
         elevations = theta[:, 1:]
         cosines = xp.cos(elevations)

@@ -21,8 +21,11 @@ from torch import Tensor
 from pda import checks
 
 #: a CPU batch of at most this many plants that can (:attr:`Plant.numpy_rates`) integrates in numpy:
-#: a bioreactor's Euler step took 17–560 µs against torch's 64–730 µs from 10 to 16,000 plants
-NUMPY_ROWS = 4096
+#: on 2 cores a bioreactor's Euler step took 17–560 µs against torch's 64–730 µs from 10 to 16,000
+#: plants, an arm's RK4 step 0.4–15 ms against 0.9–19 ms; larger batches were not measured
+NUMPY_ROWS = 16_384
+#: the floating dtypes the numpy path keeps (torch's others have no numpy twin)
+_NUMPY_DTYPES = (torch.float32, torch.float64)
 
 
 def namespace(x: Tensor | np.ndarray) -> Any:
@@ -55,17 +58,28 @@ def constants_like(params, like: Tensor | np.ndarray):
         if isinstance(value, Tensor | np.ndarray):
             if value.shape[0] != like.shape[0]:
                 raise ValueError(f"{name} is given for {value.shape[0]} plants, the states for {like.shape[0]}")
-            if type(value) is type(like) and value.dtype == like.dtype and value.device == like.device:
+            if type(value) is type(like) and value.dtype == like.dtype and _same_device(value, like):
                 continue
             if moved is params:
                 moved = copy.copy(params)  # already checked: no second validation
-                for key in [key for key in vars(moved) if key not in _field_names(type(params))]:
-                    del vars(moved)[key]  # a cached derived value, of the constants before the move
+                for key in getattr(params, "CACHED", ()):
+                    vars(moved).pop(key, None)  # derived from the constants before the move
             if isinstance(like, Tensor):
                 object.__setattr__(moved, name, torch.as_tensor(value).to(like))
             else:
                 object.__setattr__(moved, name, torch.as_tensor(value).detach().cpu().numpy().astype(like.dtype))
     return moved
+
+
+def _same_device(value: Tensor | np.ndarray, like: Tensor | np.ndarray) -> bool:
+    """Whether two tensors share a device (numpy arrays of the same type: always)."""
+    return not isinstance(value, Tensor) or value.device == like.device
+
+
+def _needs_grad(params) -> bool:
+    """Whether any per-plant constant of ``params`` (a dataclass, or None) is a tensor that needs gradients."""
+    names = () if params is None or not hasattr(type(params), "__dataclass_fields__") else _field_names(type(params))
+    return any(isinstance(v := getattr(params, name), Tensor) and v.requires_grad for name in names)
 
 
 _FIELD_NAMES: dict[type, tuple[str, ...]] = {}
@@ -97,8 +111,9 @@ class Plant(ABC):
     high: Tensor
     params: Any
     joint_names: tuple[str, ...] | None = None
-    #: :meth:`rates` takes numpy arrays too (written with :func:`namespace`): :meth:`hold` integrates
-    #: a small CPU batch in numpy, where an operation on a few numbers costs a fifth of torch's
+    #: :meth:`rates` takes numpy arrays too (written with :func:`namespace`, its constants a dataclass):
+    #: :meth:`hold` integrates a small CPU batch in numpy, where an operation on a few numbers costs a
+    #: fifth of torch's. A subclass whose ``rates`` is torch's alone sets it back to False.
     numpy_rates: bool = False
 
     @abstractmethod
@@ -169,20 +184,30 @@ class Plant(ABC):
     ) -> Tensor:  # fmt: skip
         """``(steps + 1, B, n)`` the states of ``steps`` :meth:`advance` steps from ``q (B, n)`` with
         ``u (B, m)`` held (inputs already checked), ``q`` first; the rows ``stopped (B, 1)`` stay where
-        they are. A CPU batch of up to :data:`NUMPY_ROWS` plants whose rates take numpy arrays
-        integrates in numpy (float64 like torch to rounding, without autograd)."""
-        small = self.numpy_rates and q.device.type == "cpu" and len(q) <= NUMPY_ROWS
-        if not small or q.requires_grad or u.requires_grad:
-            return torch.stack(self._held(t, q, u, dt, steps, method, stopped, None))  # None: its own params
+        they are. A float32 or float64 CPU batch of up to :data:`NUMPY_ROWS` plants whose rates take
+        numpy arrays (:attr:`numpy_rates`, the base class's integrator) integrates in numpy, in its
+        dtype, equal to torch's to rounding; where anything needs gradients, in torch."""
+        if not self._in_numpy(q, u):
+            return torch.stack(self._held(t, q, u, dt=dt, steps=steps, method=method, stopped=stopped, params=None))
         array = q.numpy()
         with np.errstate(all="ignore"):  # as torch's: a plant that left its state space may overflow
             states = self._held(
-                t, array, u.numpy(), dt, steps, method, None if stopped is None else stopped.numpy(),
-                constants_like(self.params, array),
+                t, array, u.numpy(), dt=dt, steps=steps, method=method,
+                stopped=None if stopped is None else stopped.numpy(), params=constants_like(self.params, array),
             )  # fmt: skip
         return torch.from_numpy(np.stack(states))
 
-    def _held(self, t: float, q, u, dt: float, steps: int, method: str | None, stopped, params: Any) -> list:
+    def _in_numpy(self, q: Tensor, u: Tensor) -> bool:
+        """Whether :meth:`hold` integrates ``q (B, n)`` under ``u`` in numpy."""
+        return (
+            self.numpy_rates and type(self).step is Plant.step and q.device.type == "cpu" and q.dtype in _NUMPY_DTYPES
+            and u.dtype == q.dtype and len(q) <= NUMPY_ROWS and not (q.requires_grad or u.requires_grad)
+            and not _needs_grad(self.params)
+        )  # fmt: skip
+
+    def _held(
+        self, t: float, q, u, *, dt: float, steps: int, method: str | None, stopped, params: Any
+    ) -> list:  # fmt: skip
         """:meth:`hold`'s states, tensors or numpy arrays alike."""
         xp, states = namespace(q), [q]
         for s in range(steps):
