@@ -48,13 +48,13 @@ import torch
 from torch import Tensor
 
 from pda import checks
-from sensorimotor.plants.base import Plant, constant, namespace
+from sensorimotor.plants.base import Plant, constant, namespace, needs_grad
 
 
 class _Derived(NamedTuple):
     """Products of an arm's constants (numbers, or ``(B,)`` each): ``M₂₂ = (M₁ + M₂) L₁²``,
     ``M₃₃ = M₂ L₂²``, ``M₂ L₁ L₂``, gravity's ``g (M₁ + M₂) L₁`` and ``g M₂ L₂``, the Lagrangian
-    slopes' ``−2 L₁`` and ``−2 M₂ L₂``, and ``2 M₂₂``, ``2 M₃₃``."""
+    slopes' ``−2 L₁`` and ``−2 M₂ L₂``."""
 
     m22: float | Tensor
     m33: float | Tensor
@@ -63,8 +63,6 @@ class _Derived(NamedTuple):
     gravity3: float | Tensor
     elbow_slope: float | Tensor
     end_slope: float | Tensor
-    twice_m22: float | Tensor
-    twice_m33: float | Tensor
 
 
 @dataclass(frozen=True)
@@ -96,9 +94,9 @@ class ArmParams:
         m22, m33 = (self.M1 + self.M2) * self.L1**2, self.M2 * self.L2**2
         derived = _Derived(
             m22, m33, self.M2 * self.L1 * self.L2, self.g * (self.M1 + self.M2) * self.L1, self.g * self.M2 * self.L2,
-            -2 * self.L1, -2 * self.M2 * self.L2, 2 * m22, 2 * m33,
+            -2 * self.L1, -2 * self.M2 * self.L2,
         )  # fmt: skip
-        if not any(isinstance(v := getattr(self, f.name), Tensor) and v.requires_grad for f in fields(self)):
+        if not needs_grad(self):
             self.__dict__["_derived"] = derived
         return derived
 
@@ -230,7 +228,7 @@ class Arm(Plant):
         s2, s3 = sines[:, 0], sines[:, 1]
         if self.inertia_form == "printed":
             dm23 = cross * xp.cos(both)
-            dm11_2, dm11_3 = -s2 * (d.twice_m22 * c2 + cross * c3), -s3 * (cross * c2 + d.twice_m33 * c3)
+            dm11_2, dm11_3 = -s2 * (2 * m22 * c2 + cross * c3), -s3 * (cross * c2 + 2 * m33 * c3)
             return _Terms(m11, m22, m23, m33, dm11_2, dm11_3, dm23, dm23, g2, g3)
         h = cross * xp.sin(difference)  # −∂M₂₃/∂θ₂ = ∂M₂₃/∂θ₃
         dm11_2 = d.elbow_slope * s2 * (p.M1 * elbow + p.M2 * reach)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
-from dataclasses import fields
+from dataclasses import fields, is_dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -76,9 +76,10 @@ def _same_device(value: Tensor | np.ndarray, like: Tensor | np.ndarray) -> bool:
     return not isinstance(value, Tensor) or value.device == like.device
 
 
-def _needs_grad(params) -> bool:
-    """Whether any per-plant constant of ``params`` (a dataclass, or None) is a tensor that needs gradients."""
-    names = () if params is None or not hasattr(type(params), "__dataclass_fields__") else _field_names(type(params))
+def needs_grad(params) -> bool:
+    """Whether any constant of ``params`` (a dataclass of constants, or anything else: no) is a tensor
+    that needs gradients."""
+    names = _field_names(type(params)) if is_dataclass(params) else ()
     return any(isinstance(v := getattr(params, name), Tensor) and v.requires_grad for name in names)
 
 
@@ -202,7 +203,7 @@ class Plant(ABC):
         return (
             self.numpy_rates and type(self).step is Plant.step and q.device.type == "cpu" and q.dtype in _NUMPY_DTYPES
             and u.dtype == q.dtype and len(q) <= NUMPY_ROWS and not (q.requires_grad or u.requires_grad)
-            and not _needs_grad(self.params)
+            and not needs_grad(self.params)
         )  # fmt: skip
 
     def _held(
