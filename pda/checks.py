@@ -5,8 +5,22 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
 import torch
 from torch import Tensor
+
+from pda.arrays import NUMPY_DTYPES, Array
+
+#: a CPU tensor of at most this many entries is checked through a numpy view, where a comparison of
+#: a few numbers costs about a microsecond against torch's several
+NUMPY_CHECKS = 4096
+
+
+def _values(x: Tensor) -> Array:
+    """``x``, or a numpy view of it where it is small and on the CPU (:data:`NUMPY_CHECKS`)."""
+    if x.device.type == "cpu" and x.dtype in NUMPY_DTYPES and x.numel() <= NUMPY_CHECKS:
+        return x.detach().numpy()
+    return x
 
 
 def shaped(name: str, x: Tensor, width: int | None = None) -> Tensor:
@@ -36,7 +50,10 @@ def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
         ValueError: wrong shape, empty batch, or NaN / infinite entries.
     """
     shaped(name, x, width)
-    if math.isfinite(x.sum().item()):  # one reduction and one sync: NaN and ±inf survive a sum
+    values = _values(x)
+    if isinstance(values, np.ndarray) and bool(np.isfinite(values).all()):
+        return x
+    if isinstance(values, Tensor) and math.isfinite(values.sum().item()):  # one reduction and one sync
         return x
     finite = torch.isfinite(x).all(dim=1)  # the sum may also have overflowed
     if not bool(finite.all()):
@@ -48,7 +65,8 @@ def as_batch(name: str, x: Tensor, width: int | None = None) -> Tensor:
 def in_box(name: str, x: Tensor, low: float, high: float, width: int | None = None) -> Tensor:
     """Check that ``x`` is ``(batch, width)`` and every row lies in the box ``[low, high]^width``."""
     shaped(name, x, width)
-    if bool(((x >= low) & (x <= high)).all()):  # NaN fails both comparisons
+    values = _values(x)
+    if bool(((values >= low) & (values <= high)).all()):  # NaN fails both comparisons
         return x
     as_batch(name, x, width)  # NaN or infinite values: their own message
     outside = ((x < low) | (x > high)).any(dim=1)

@@ -24,7 +24,7 @@ from pda import checks
 from pda.control import ControlLayer
 from pda.geometry import GeometryLayer
 from pda.interneurons import Interneurons
-from pda.local import Code, LocalPathway, Prepared
+from pda.local import LocalPathway, Prepared
 from pda.planner import DiffusionPlanner, Plan
 from pda.retina import Retina
 from pda.solvers import DenseInverse
@@ -47,8 +47,9 @@ class PDAController(nn.Module):
 
         >>> import torch
         >>> net = PDAController.prewired(10)
-        >>> net.direction_command(torch.tensor([[0.1, -0.2]]), torch.tensor([[1.0, 0.0]]))
-        tensor([[1.0000, 0.0000]])
+        >>> u = net.direction_command(torch.tensor([[0.1, -0.2]]), torch.tensor([[1.0, 0.0]]))
+        >>> u.round(decimals=6) + 0.0  # float32: the zero is 0 to rounding
+        tensor([[1., 0.]])
     """
 
     def __init__(
@@ -77,6 +78,7 @@ class PDAController(nn.Module):
         self.interneurons, self.control = interneurons, control
         self._support_key: Tensor | None = None  # the geometry's readers table the support table was built from
         self.pathway = LocalPathway(self)
+        self._open: Prepared | None = None  # prepare()'s, while the planner's factorisation stays
 
     @classmethod
     def prewired(
@@ -345,6 +347,10 @@ class PDAController(nn.Module):
             code = self.pathway.code(goal)
         factorisation = self.planner.factor(blocked)
         assert isinstance(factorisation.solver, DenseInverse)  # a direct, dense planner
+        if goal is None and obstacles is None:  # the experienced use's, every control step: made once
+            if self._open is None or self._open.factorisation is not factorisation or self._open.clearance != clearance:
+                self._open = Prepared(None, clearance, solid, factorisation, unblocked=True)
+            return self._open
         unblocked = obstacles is None or not bool(blocked.any())
         return Prepared(obstacles, clearance, solid, factorisation, unblocked=unblocked, goal=code)
 
@@ -366,10 +372,8 @@ class PDAController(nn.Module):
         plant = self._positions("plant position", plant)
         if not prepared.unblocked:
             self._refuse_inside(prepared.solid[None], plant=plant)
-        b = plant.shape[0]
-        goal = Code(*(x.expand(b, *x.shape[1:]) for x in prepared.goal))
-        with threads_for(b):
-            return self.pathway.plan_command(self.pathway.code(plant), goal, speed, prepared)
+        with threads_for(len(plant)):
+            return self.pathway.steer(plant, speed, prepared)
 
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
@@ -379,7 +383,7 @@ class PDAController(nn.Module):
         if velocity.shape[0] != plant.shape[0]:
             raise ValueError(f"plant and velocity batch sizes differ ({plant.shape[0]} and {velocity.shape[0]})")
         with threads_for(len(plant)):
-            return self.pathway.direction_command(self.pathway.code(plant), velocity)
+            return self.pathway.direction_command(plant, velocity)
 
     def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float) -> Tensor:
         """``Φ(q, q̇)`` from an experienced displacement: "goal" at ``q + q̇ Δt`` (clipped to the box).
@@ -390,18 +394,17 @@ class PDAController(nn.Module):
             dt: the time ``Δt`` over which the displacement was seen.
         """
         plant = self._positions("plant position", plant)
-        velocity = checks.as_batch("velocity", velocity, self.dim).to(plant.dtype)
+        velocity = checks.as_batch("velocity", velocity, self.dim)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
         prepared = self.prepare()
         if prepared is None:
+            velocity = velocity.to(plant.dtype)
+            goal = (plant + velocity * dt).clamp(self.retina.low, self.retina.high)
             u, _ = self.plan_command(plant, goal, velocity.norm(dim=1))
             return u
-        path = self.pathway
         with threads_for(len(plant)):
-            u, _ = path.plan_command(path.code(plant), path.code(goal), velocity.norm(dim=1, keepdim=True), prepared)
-        return u
+            return self.pathway.displacement_command(plant, velocity, dt, prepared)
 
     # -------------------------------------------------------------------------- learning
     def experience(self, plant: Tensor, moved: Tensor) -> tuple[Tensor, Tensor]:
@@ -421,7 +424,7 @@ class PDAController(nn.Module):
         with threads_for(len(plant)):
             prepared = self.prepare()
             if prepared is not None:
-                return self.pathway.firing(self.pathway.code(plant), self.pathway.code(moved), prepared)
+                return self.pathway.firing(plant, moved, prepared)
             plan = self.planner(self.occupancy(plant), self.occupancy(moved))
             gate, edges = plan.source, self.local(plant)  # source: the normalised occupancy (nothing blocked)
             return edges, self.interneurons.from_potential(plan.potential, gate, edges)

@@ -18,6 +18,12 @@ import torch
 from torch import Tensor, nn
 
 
+def versions(*tensors: Tensor) -> tuple:
+    """A key that changes whenever one of ``tensors`` is replaced or written in place: each one's
+    identity and version counter (-1 for an inference tensor, which has none)."""
+    return tuple((id(t), -1 if t.is_inference() else t._version) for t in tensors)
+
+
 class LateralGraph(nn.Module):
     """Nodes with positions and directed lateral connections (both directions of each).
 
@@ -79,9 +85,7 @@ class LateralGraph(nn.Module):
     def state(self) -> tuple:
         """A key that changes whenever the positions, edges or conductances change (replaced or
         written in place, as ``load_state_dict`` does): for caches of what is derived from them."""
-        return tuple(
-            (id(t), -1 if t.is_inference() else t._version) for t in (self.positions, self.edges, self.conductance)
-        )
+        return versions(self.positions, self.edges, self.conductance)
 
     @staticmethod
     def _rebuild_out_edges(module: LateralGraph, incompatible_keys) -> None:

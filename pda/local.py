@@ -8,19 +8,26 @@ support; and the firing, readout and commands of ``S`` interneurons, not ``E``.
 
 What depends on the nearest pixel alone is tabled once (:class:`LocalTables`, rebuilt when the
 filters or the graph change): the centres of the code's pixels, the filters' block on them and
-the support. A step is then a few dozen tensor operations for a batch of any size, which is what
-a real-time loop of one plant needs. The commands equal the full pathway's
-(:meth:`pda.PDAController.plan_command`, :meth:`~pda.PDAController.direction_command`) to rounding.
+the support. A step is then a few dozen array operations for a batch of any size, which is what
+a real-time loop of one plant needs. The operations are written once for torch and numpy
+(:mod:`pda.arrays`): a CPU batch of up to :data:`NUMPY_ROWS` rows where nothing needs gradients
+runs in numpy, on views of the same tables, and comes back as tensors. The commands equal the full
+pathway's (:meth:`pda.PDAController.plan_command`, :meth:`~pda.PDAController.direction_command`)
+to rounding, in either library.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
+import numpy as np
 import torch
 from torch import Tensor
 
+from pda.arrays import Array, along, cast, clamp, namespace, numpy_fits, tiny
+from pda.graph import versions
 from pda.planner import Occupancies
 from pda.solvers import DenseInverse, Factorisation
 from pda.status import Status
@@ -29,8 +36,16 @@ if TYPE_CHECKING:
     from pda.controller import PDAController
 
 
+#: a CPU batch of at most this many rows runs in numpy (:mod:`pda.arrays`), where nothing needs
+#: gradients: on 2 cores, 1 thread, :meth:`pda.PDAController.steer` took 284 µs in numpy against
+#: 651 µs in torch for one plant, 603 against 917 for 16, 940 against 1,131 for 32, the same for 48
+#: and 2,918 against 1,968 for 64 (numpy gathers ``A⁻¹``'s rows where torch sums them in place)
+NUMPY_ROWS = 32
+
+
 class Code(NamedTuple):
-    """Point objects seen through the retina and the geometry layer, on their support.
+    """Point objects seen through the retina and the geometry layer, on their support (tensors, or
+    numpy arrays).
 
     Attributes:
         pixel: ``(B,)`` the nearest pixel of every object.
@@ -38,9 +53,31 @@ class Code(NamedTuple):
         occupancy: ``(B, k)`` the nodes' occupancy (zero on the nodes that only fill the row).
     """
 
-    pixel: Tensor
-    nodes: Tensor
-    occupancy: Tensor
+    pixel: Array
+    nodes: Array
+    occupancy: Array
+
+    def numpy(self) -> Code:
+        """The same code as numpy arrays (views of CPU tensors)."""
+        return Code(*(x if isinstance(x, np.ndarray) else x.numpy() for x in self))
+
+    def rows(self, b: int) -> Code:
+        """A one-row code repeated for ``b`` rows (views)."""
+        if b == 1:
+            return self
+        xp = namespace(self.nodes)
+        return Code(*(xp.broadcast_to(x, (b, *x.shape[1:])) for x in self))
+
+
+class Planning(NamedTuple):
+    """What a prepared goal gives a control step, in one library: the goal's code (None: no goal),
+    the dense inverse ``A⁻¹ (K, K)`` with its rows contiguous (it is symmetric), the blocked nodes
+    ``(K,)`` and their component labels ``(K,)``."""
+
+    goal: Code | None
+    rows: Array
+    blocked: Array
+    labels: Array
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,31 +100,51 @@ class Prepared:
     unblocked: bool
     goal: Code | None = None
 
+    @functools.cached_property
+    def tensors(self) -> Planning:
+        """What a control step needs, as tensors."""
+        f = self.factorisation
+        assert isinstance(f.solver, DenseInverse), "prepared by PDAController.prepare: a direct, dense planner"
+        inverse = f.solver.inverse
+        return Planning(self.goal, inverse.T if inverse.T.is_contiguous() else inverse, f.blocked, f.labels)
+
+    @functools.cached_property
+    def arrays(self) -> Planning:
+        """:attr:`tensors` as numpy arrays (views of CPU tensors)."""
+        t = self.tensors
+        return Planning(None if t.goal is None else t.goal.numpy(), t.rows.numpy(), t.blocked.numpy(), t.labels.numpy())
+
 
 @dataclass(frozen=True)
 class LocalTables:
-    """What the local pathway needs for a plant on each of the ``P`` pixels (``c = 3ⁿ`` code pixels).
+    """What the local pathway needs for a plant on each of the ``P`` pixels (``c = 3ⁿ`` code pixels),
+    tensors, or numpy arrays (:meth:`numpy`).
 
     Attributes:
         centres: ``(P, c, n)`` centres of the code's pixels.
         near: ``(P, c)`` 1 for the code's pixels next to the nearest one, 0 for those shifted in at the border.
         filters: ``(P, k, c)`` the support nodes' filters on the code's pixels.
         support: ``(P, k)`` the support nodes (:meth:`pda.PDAController.support_nodes`).
-        heads: ``(E + 1,)`` the head node of every interneuron's connection (0 for the padding ``E``).
-        inverse_lengths: ``(E + 1,)`` ``1 / ℓ_ab`` (0 for the padding).
-        directions: ``(E + 1, n)`` the unit vectors ``ê_ab`` (0 for the padding).
-        basis: ``(E + 1, n)`` the readout's ``B_a ê_ab`` (0 for the padding).
+        edges: ``(P, S)`` the ``S = k D`` interneurons leaving the support, ``D`` per node (``E`` pads).
+        commanded: ``(P, S)`` the same, with ``E − 1`` for the padding (a row of the commands; it
+            never fires).
+        heads: ``(P, S)`` the head node of every interneuron's connection (0 for the padding).
+        inverse_lengths: ``(P, S)`` ``1 / ℓ_ab`` (0 for the padding).
+        directions: ``(P, S, n)`` the unit vectors ``ê_ab`` (0 for the padding).
+        basis: ``(P, S, n)`` the readout's ``B_a ê_ab`` (0 for the padding).
         key: the filters' readers table and graph state the tables were built from.
     """
 
-    centres: Tensor
-    near: Tensor
-    filters: Tensor
-    support: Tensor
-    heads: Tensor
-    inverse_lengths: Tensor
-    directions: Tensor
-    basis: Tensor
+    centres: Array
+    near: Array
+    filters: Array
+    support: Array
+    edges: Array
+    commanded: Array
+    heads: Array
+    inverse_lengths: Array
+    directions: Array
+    basis: Array
     key: tuple
 
     @classmethod
@@ -103,36 +160,49 @@ class LocalTables:
             filters[rows] = (match * weights[pixels[rows]][:, None]).sum(-1)
         cells = net.interneurons
         graph = cells.graph
+        edges = net.interneurons.leaving(support)  # (P, S)
+
+        def at_edges(per_edge: Tensor) -> Tensor:  # (E, …) at the edges, 0 at the padding
+            return torch.cat([per_edge, per_edge.new_zeros(1, *per_edge.shape[1:])])[edges]
+
         return cls(
             centres=retina.centres[pixels],
             near=(values > 0).to(retina.centres.dtype),
             filters=filters,
             support=support,
-            heads=torch.cat([graph.target, graph.target.new_zeros(1)]),
-            inverse_lengths=_padded(cells.inverse_lengths),
-            directions=_padded(cells.directions),
-            basis=_padded(cells.basis()),
+            edges=edges,
+            commanded=edges.clamp_max(cells.num_interneurons - 1),
+            heads=at_edges(graph.target),
+            inverse_lengths=at_edges(cells.inverse_lengths),
+            directions=at_edges(cells.directions),
+            basis=at_edges(cells.basis()),
             key=_key(net),
         )
 
+    def tensors(self) -> tuple[Tensor, ...]:
+        """The tables (tensors)."""
+        return tuple(getattr(self, name) for name in _TABLES)
 
-def _padded(per_edge: Tensor) -> Tensor:
-    """``per_edge (E, …)`` with a row of zeros for the padding index ``E``."""
-    return torch.cat([per_edge, per_edge.new_zeros(1, *per_edge.shape[1:])])
+    def numpy(self) -> LocalTables:
+        """The same tables as numpy arrays (views: CPU tensors that need no gradients)."""
+        return LocalTables(**{name: getattr(self, name).numpy() for name in _TABLES}, key=self.key)
+
+
+_TABLES = tuple(name for name in LocalTables.__dataclass_fields__ if name != "key")
 
 
 def _key(net: PDAController) -> tuple:
-    """What the tables depend on: the filters' readers table (the same tensor while they stay) and the graph."""
-    readout = net.interneurons.readout_matrix
-    version = -1 if readout.is_inference() else readout._version  # an inference tensor has no version counter
-    return id(net.geometry.readers()[0]), net.interneurons.graph.state(), id(readout), version
+    """What the tables depend on: the filters, the graph and the readout (replaced or written in place)."""
+    cells = net.interneurons
+    return cells.graph.state() + versions(net.geometry.filters, cells.readout_matrix)
 
 
 class LocalPathway:
     """The PDA network's two uses of ``Φ`` worked out on the local nodes (module docstring).
 
     Positions are not checked here: they must be finite and inside the retina's box (the
-    network's public methods check them before they come here).
+    network's public methods check them before they come here). Every method takes and returns
+    tensors; a small CPU batch is worked out in numpy in between.
 
     Args:
         net: the network; its filters, graph, commands and planner are read at every call, and
@@ -142,109 +212,162 @@ class LocalPathway:
     def __init__(self, net: PDAController):
         self.net = net
         self._tables: LocalTables | None = None
+        self._arrays: LocalTables | None = None  # the tables' numpy views, where they can have them
 
     @property
     def tables(self) -> LocalTables:
         """The tables of the network as it is now."""
         if self._tables is None or self._tables.key != _key(self.net):
             self._tables = LocalTables.of(self.net)
+            self._arrays = self._tables.numpy() if numpy_fits(*self._tables.tensors()) else None
         return self._tables
 
+    def _library(self, *inputs: Tensor, extra: tuple[Tensor, ...] = ()) -> LocalTables:
+        """The tables to work with on ``inputs`` (``(B, ·)`` tensors): their numpy views for a CPU batch
+        of up to :data:`NUMPY_ROWS` rows where nothing (``extra`` tensors included) needs gradients."""
+        tables = self.tables
+        small = len(inputs[0]) <= NUMPY_ROWS and self._arrays is not None
+        if small and numpy_fits(*inputs, *extra, self.net.control.commands):
+            assert self._arrays is not None
+            return self._arrays
+        return tables
+
     def code(self, positions: Tensor) -> Code:
-        """The code of point objects at ``positions (B, n)`` on their support nodes."""
-        r, t = self.net.retina, self.tables
+        """The code of point objects at ``positions (B, n)`` on their support nodes (tensors)."""
+        return self._code(self.tables, positions)
+
+    def _code(self, t: LocalTables, positions: Array) -> Code:
+        """:meth:`code` with the tables ``t``, in their library (``positions`` in it)."""
+        r, xp = self.net.retina, namespace(t.centres)
         pixel = r.nearest(positions)
-        distance = (t.centres.index_select(0, pixel) - positions[:, None, :]).norm(dim=-1)  # (B, c)
+        offset = t.centres[pixel] - positions[:, None, :]
+        distance = xp.sqrt((offset * offset).sum(-1))  # (B, c)
         rho = r.radius * r.spacing
         # x_k = min(1, ρ / ‖c_k − p‖)   (1997 paper §5.2), 0 beyond the nearest pixel's neighbours
-        values = (rho / distance.clamp_min(rho)) * t.near.index_select(0, pixel)
-        occupancy = torch.bmm(t.filters.index_select(0, pixel), values[:, :, None].to(t.filters.dtype))[
-            :, :, 0
-        ]  # o = F x
-        return Code(pixel, t.support.index_select(0, pixel), occupancy)
+        values = (rho / clamp(distance, rho)) * t.near[pixel]
+        occupancy = (t.filters[pixel] @ cast(values, t.filters.dtype)[:, :, None])[:, :, 0]  # o = F x
+        return Code(pixel, t.support[pixel], occupancy)
 
-    def plan_command(self, plant: Code, goal: Code, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
-        """``Φ(q, v)`` with the planner on: control ``(B, m)`` towards the goal at ``speed (B, 1)``, and
-        the status ``(B,)`` (``OK`` or ``UNREACHABLE``), planned with the prepared dense inverse.
+    def steer(self, plant: Tensor, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
+        """``Φ(q, v)`` with the planner on towards the prepared goal: control ``(B, m)`` for plants at
+        ``plant (B, n)`` at ``speed (B, 1)``, and the status ``(B,)`` (``OK`` or ``UNREACHABLE``)."""
+        t = self._library(plant, speed)
+        goal = _planning(t, prepared).goal
+        assert goal is not None, "steer needs a prepared goal"
+        u, status = self._plan_command(t, self._code(t, _in(t, plant)), goal.rows(len(plant)), _in(t, speed), prepared)
+        return _out(u), _out(status)
+
+    def displacement_command(self, plant: Tensor, velocity: Tensor, dt: float, prepared: Prepared) -> Tensor:
+        """``Φ(q, q̇)`` (:meth:`pda.PDAController.displacement_command`): control ``(B, m)`` planned from
+        plants at ``plant (B, n)`` to ``q + q̇ Δt`` (clipped to the box) for ``velocity (B, n)``, at the
+        speed ``‖q̇‖``, with the prepared obstacles."""
+        t, r = self._library(plant, velocity), self.net.retina
+        x, v = _in(t, plant), _in(t, cast(velocity, plant.dtype))
+        xp = namespace(x)
+        goal = clamp(x + v * dt, r.low, r.high)
+        u, _ = self._plan_command(t, self._code(t, x), self._code(t, goal), xp.sqrt((v * v).sum(1))[:, None], prepared)
+        return _out(u)
+
+    def _plan_command(
+        self, t: LocalTables, plant: Code, goal: Code, speed: Array, prepared: Prepared
+    ) -> tuple[Array, Array]:
+        """:meth:`plan_command` on codes, in the tables' library.
 
         The gate is the plant's whole occupancy, as :meth:`pda.PDAController.plan_command` gates.
 
         Raises:
             ValueError: a plant or goal occupies only blocked nodes.
         """
-        edges, firing, reachable = self._firing(
-            plant, goal, prepared, gate=plant.occupancy / plant.occupancy.sum(1, keepdim=True)
-        )
-        encoded = (
-            (firing[:, :, None] * _at(self.tables.basis, edges)).sum(1).norm(dim=1, keepdim=True)
-        )  # the readout's speed
-        tiny = torch.finfo(firing.dtype).tiny
-        scale = torch.where(encoded > 0, speed.to(firing.dtype) / encoded.clamp_min(tiny), 0.0)
-        status = torch.where(reachable, Status.OK.code, Status.UNREACHABLE.code)
-        return self._command(firing * scale, edges), status
+        xp = namespace(t.centres)
+        occupancy = plant.occupancy
+        firing, reachable = self._firing(t, plant, goal, prepared, gate=occupancy / occupancy.sum(1)[:, None])
+        readout = (firing[:, None, :] @ t.basis[plant.pixel])[:, 0]
+        encoded = xp.sqrt((readout * readout).sum(1))[:, None]  # the readout's speed
+        scale = xp.where(encoded > 0, cast(speed, firing.dtype) / clamp(encoded, tiny(firing.dtype)), 0.0)
+        status = xp.where(reachable, Status.OK.code, Status.UNREACHABLE.code)
+        return self._command(t, plant.pixel, firing * scale), status
 
-    def direction_command(self, plant: Code, direction: Tensor) -> Tensor:
-        """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``direction (B, n)``."""
-        edges = self.net.interneurons.leaving(plant.nodes)
-        d = edges.shape[1] // plant.nodes.shape[1]
+    def direction_command(self, plant: Tensor, direction: Tensor) -> Tensor:
+        """``Φ(q, v)`` with the planner off: control ``(B, m)`` for plants at ``plant (B, n)`` and
+        desired velocities ``direction (B, n)``."""
+        t = self._library(plant, direction)
+        code, direction = self._code(t, _in(t, plant)), _in(t, direction)
+        b, k = code.nodes.shape
         # x_ab = g_a · [⟨v, ê_ab⟩]₊   (pda.interneurons)
-        along = (_at(self.tables.directions, edges) * direction[:, None, :].to(plant.occupancy.dtype)).sum(2)
-        gate = plant.occupancy / plant.occupancy.sum(1, keepdim=True)
-        return self._command(gate.repeat_interleave(d, dim=1) * along.clamp_min(0), edges)
+        along_v = (t.directions[code.pixel] @ cast(direction, code.occupancy.dtype)[:, :, None])[:, :, 0]
+        gate = code.occupancy / code.occupancy.sum(1)[:, None]
+        firing = gate[:, :, None] * clamp(along_v.reshape(b, k, -1), 0)
+        return _out(self._command(t, code.pixel, firing.reshape(b, -1)))
 
-    def firing(self, plant: Code, goal: Code, prepared: Prepared) -> tuple[Tensor, Tensor]:
-        """The firing of movements from ``plant`` to ``goal`` (Hebbian learning, 1997 paper §5.1): the
-        local interneurons ``edges (B, S)`` (``E`` pads) and their ``firing (B, S)``, as the full
-        planner's map and gate give them (:meth:`pda.PDAController.experience`): the gate is the
-        plant's inflow ``s_plant``.
+    def firing(self, plant: Tensor, goal: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
+        """The firing of movements from ``plant`` to ``goal`` (``(B, n)`` positions; Hebbian learning,
+        1997 paper §5.1): the local interneurons ``edges (B, S)`` (``E`` pads) and their ``firing (B, S)``,
+        as the full planner's map and gate give them (:meth:`pda.PDAController.experience`): the gate
+        is the plant's inflow ``s_plant``.
 
         Raises:
             ValueError: a plant or goal occupies only blocked nodes.
         """
-        edges, firing, _ = self._firing(plant, goal, prepared)
-        return edges, firing
+        t = self._library(plant, goal)
+        code = self._code(t, _in(t, plant))
+        firing, _ = self._firing(t, code, self._code(t, _in(t, goal)), prepared)
+        return _out(t.edges[code.pixel]), _out(firing)
 
     def _firing(
-        self, plant: Code, goal: Code, prepared: Prepared, gate: Tensor | None = None
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """The local interneurons ``edges (B, S)``, their firing ``(B, S)`` along the prepared map from
-        ``plant`` to ``goal``, gated by ``gate (B, k)`` (None: the plant's inflow), and whether each
-        goal is reachable ``(B,)``.
+        self, t: LocalTables, plant: Code, goal: Code, prepared: Prepared, gate: Array | None = None
+    ) -> tuple[Array, Array]:
+        """The firing ``(B, S)`` of the local interneurons (:attr:`LocalTables.edges`) along the prepared
+        map from ``plant`` to ``goal``, gated by ``gate (B, k)`` (None: the plant's inflow), and whether
+        each goal is reachable ``(B,)``.
 
         ``φ = s A⁻¹`` is the sum of the ``2k`` rows of the prepared dense inverse at the plant's and
-        the goal's support, weighted by ``s`` (one fused gather-and-sum, ``2k K`` products per row
-        instead of the ``K²`` of a dense product).
+        the goal's support, weighted by ``s`` (in torch one fused gather-and-sum, ``2k K`` products per
+        row instead of the ``K²`` of a dense product).
         """
-        f = prepared.factorisation
-        assert isinstance(f.solver, DenseInverse), "prepared by PDAController.prepare: a direct, dense planner"
-        free = None if prepared.unblocked else (~f.blocked[plant.nodes], ~f.blocked[goal.nodes])
-        labels = None if f.connected else (f.labels[plant.nodes], f.labels[goal.nodes])
+        xp, p = namespace(t.centres), _planning(t, prepared)
+        free = None if prepared.unblocked else (~p.blocked[plant.nodes], ~p.blocked[goal.nodes])
+        labels = None if prepared.factorisation.connected else (p.labels[plant.nodes], p.labels[goal.nodes])
         source, sink, reachable = Occupancies.of(plant.occupancy, goal.occupancy).restricted(free, labels).normalised()
-        inverse = f.solver.inverse
-        inflow = torch.zeros_like(source) if self.net.planner.leak else source * reachable[:, None]
+        inflow = xp.zeros_like(source) if self.net.planner.leak else source * reachable[:, None]
         # φ = Σ_i s_i A⁻¹_i over the support nodes i, s = s_plant − s_goal (sink is 0 when unreachable);
         # A⁻¹ is symmetric: its rows are its columns, whichever layout it has
-        rows = inverse.T if inverse.T.is_contiguous() else inverse
-        potential = torch.nn.functional.embedding_bag(
-            torch.cat([plant.nodes, goal.nodes], 1), rows,
-            per_sample_weights=torch.cat([inflow, -sink], 1).to(inverse.dtype), mode="sum",
-        )  # fmt: skip
-        edges = self.net.interneurons.leaving(plant.nodes)  # (B, S): D per support node
-        d = edges.shape[1] // plant.nodes.shape[1]
-        t = self.tables
-        drop = potential.gather(1, plant.nodes).repeat_interleave(d, dim=1) - potential.gather(1, _at(t.heads, edges))
+        nodes = xp.concatenate([plant.nodes, goal.nodes], 1)
+        weights = cast(xp.concatenate([inflow, -sink], 1), p.rows.dtype)
+        if xp is torch:
+            potential = torch.nn.functional.embedding_bag(nodes, p.rows, per_sample_weights=weights, mode="sum")
+        else:
+            potential = (weights[:, None, :] @ p.rows[nodes])[:, 0]
+        b, k = plant.nodes.shape
+        heads = along(potential, t.heads[plant.pixel]).reshape(b, k, -1)  # φ_b, D per support node
         gate = source if gate is None else gate
         # x_ab = g_a · [φ_a − φ_b]₊ / ℓ_ab   (pda.interneurons)
-        firing = gate.repeat_interleave(d, dim=1) * drop.clamp_min(0) * _at(t.inverse_lengths, edges)
-        return edges, firing, reachable
+        drop = along(potential, plant.nodes)[:, :, None] - heads
+        firing = (gate[:, :, None] * clamp(drop, 0)).reshape(b, -1) * t.inverse_lengths[plant.pixel]
+        return firing, reachable
 
-    def _command(self, firing: Tensor, edges: Tensor) -> Tensor:
-        """``u = Σ_e x_e c_e (B, m)`` over the local interneurons (``pda.control``); ``x`` is 0 at the padding."""
-        commands = self.net.control.commands
-        picked = _at(commands, edges.clamp_max(commands.shape[0] - 1))  # (B, S, m)
-        return (firing[:, :, None].to(commands.dtype) * picked).sum(1)
+    def _command(self, t: LocalTables, pixel: Array, firing: Array) -> Array:
+        """``u = Σ_e x_e c_e (B, m)`` over the local interneurons of plants on ``pixel (B,)``
+        (``pda.control``); ``x`` is 0 at the padding."""
+        commands = _in_library(firing, self.net.control.commands)
+        picked = commands[t.commanded[pixel]]  # (B, S, m)
+        return (cast(firing, commands.dtype)[:, None, :] @ picked)[:, 0]
 
 
-def _at(table: Tensor, index: Tensor) -> Tensor:
-    """``table (N, …)`` at ``index (B, S)``: ``(B, S, …)`` (``index_select``, faster than indexing)."""
-    return table.index_select(0, index.reshape(-1)).view(*index.shape, *table.shape[1:])
+def _planning(t: LocalTables, prepared: Prepared) -> Planning:
+    """What ``prepared`` gives a control step, in the library of the tables ``t``."""
+    return prepared.tensors if isinstance(t.centres, Tensor) else prepared.arrays
+
+
+def _in(t: LocalTables, x: Tensor) -> Array:
+    """``x`` in the library of the tables ``t``."""
+    return _in_library(t.centres, x)
+
+
+def _in_library(like: Array, x: Tensor) -> Array:
+    """``x`` in the library of ``like`` (a numpy view of a CPU tensor)."""
+    return x if isinstance(like, Tensor) else x.numpy()
+
+
+def _out(x: Array) -> Tensor:
+    """``x`` as a tensor (a numpy array wrapped without a copy)."""
+    return torch.from_numpy(np.ascontiguousarray(x)) if isinstance(x, np.ndarray) else x

@@ -50,6 +50,7 @@ import torch
 from torch import Tensor, nn
 
 from pda import checks
+from pda.arrays import Array, along, clamp, tiny
 from pda.graph import LateralGraph
 from pda.solvers import CsrLayout, DenseInverse, Factorisation, Solution, SparseCholesky, Spreading
 from pda.status import Status
@@ -446,23 +447,24 @@ class DiffusionPlanner(nn.Module):
 
 class Occupancies(NamedTuple):
     """Plant and goal occupancies ``(B, ·)`` and their totals ``(B,)``: on all ``K`` nodes, or
-    each on nodes of its own (the plant's and the goal's support, :mod:`pda.local`)."""
+    each on nodes of its own (the plant's and the goal's support, :mod:`pda.local`); tensors, or
+    numpy arrays (:mod:`pda.arrays`)."""
 
-    source: Tensor
-    sink: Tensor
-    plant: Tensor
-    goal: Tensor
+    source: Array
+    sink: Array
+    plant: Array
+    goal: Array
 
     @classmethod
-    def of(cls, source: Tensor, sink: Tensor) -> Occupancies:
+    def of(cls, source: Array, sink: Array) -> Occupancies:
         """The occupancies ``source, sink`` with their totals."""
         return cls(source, sink, source.sum(1), sink.sum(1))
 
-    def masked(self, source: Tensor, sink: Tensor) -> Occupancies:
+    def masked(self, source: Array, sink: Array) -> Occupancies:
         """The occupancies on the nodes kept by the bool masks ``source`` and ``sink`` only."""
         return Occupancies.of(self.source * source, self.sink * sink)
 
-    def restricted(self, free: tuple[Tensor, Tensor] | None, labels: tuple[Tensor, Tensor] | None) -> Occupancies:
+    def restricted(self, free: tuple[Array, Array] | None, labels: tuple[Array, Array] | None) -> Occupancies:
         """The occupancies on the free nodes of the plant's component (holding its most occupied free node).
 
         Args:
@@ -477,20 +479,20 @@ class Occupancies(NamedTuple):
             empty = total <= 0
             if bool(empty.any()):
                 raise ValueError(
-                    f"plan {int(empty.nonzero()[0])}: the {name} occupies only blocked nodes "
+                    f"plan {int(empty.nonzero()[0][0])}: the {name} occupies only blocked nodes "
                     "(it lies inside an obstacle)"
                 )
         if labels is None:
             return occupancy
-        plant = labels[0].gather(1, occupancy.source.argmax(1, keepdim=True))
+        plant = along(labels[0], occupancy.source.argmax(1)[:, None])
         return occupancy.masked(labels[0] == plant, labels[1] == plant)
 
-    def normalised(self) -> tuple[Tensor, Tensor, Tensor]:
+    def normalised(self) -> tuple[Array, Array, Array]:
         """Unit plant inflow and unit goal outflow ``(B, ·)`` (zero when the goal is off the plant's
         component), and whether each goal is reachable ``(B,)``."""
         reachable = self.goal > 0
         source = self.source * (1 / self.plant)[:, None]  # a product with the reciprocal is faster than a quotient
-        sink = self.sink * (1 / self.goal.clamp_min(torch.finfo(self.sink.dtype).tiny))[:, None]
+        sink = self.sink * (1 / clamp(self.goal, tiny(self.sink.dtype)))[:, None]
         return source, sink, reachable
 
 

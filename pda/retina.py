@@ -28,6 +28,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from pda import checks
+from pda.arrays import Array, cast, clamp, namespace
 
 
 class Retina(nn.Module):
@@ -96,7 +97,7 @@ class Retina(nn.Module):
         # pixel axis j: index ⌊sign_j (x[axes_j] − origin_j) / h⌋ (derived, not saved)
         self.register_buffer("_pixel_axes", torch.tensor(self._axes), persistent=False)
         self.register_buffer("_strides", self.size ** torch.arange(dim - 1, -1, -1), persistent=False)
-        self._frames: dict[tuple, Tensor] = {}  # (origin, sign) (2, n) per dtype and device, made when first used
+        self._frames: dict[tuple, tuple] = {}  # per library, dtype and device; made when first used
 
     @property
     def num_pixels(self) -> int:
@@ -105,18 +106,37 @@ class Retina(nn.Module):
 
     def _index(self, positions: Tensor) -> Tensor:
         """``(B, n)`` multi-index (pixel axes, C order) of the pixel nearest to each of ``positions (B, n)``."""
-        # (x − low) / h, or (high − x) / h = −(x − high) / h on a flipped axis: the same rounding either way
-        key = (positions.dtype, positions.device)
-        if key not in self._frames:
-            frame = [[self.high if f else self.low for f in self._flipped], [-1.0 if f else 1.0 for f in self._flipped]]
-            self._frames[key] = torch.tensor(frame, dtype=positions.dtype, device=positions.device)
-        origin, sign = self._frames[key]
-        x = (positions.index_select(1, self._pixel_axes) - origin) * sign
-        return (x / self.spacing).floor().long().clamp(0, self.size - 1)
+        return self._along_state_axes(positions)[:, self._pixel_axes]
 
-    def nearest(self, positions: Tensor) -> Tensor:
-        """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)``."""
-        return self._flat(self._index(positions))
+    def _along_state_axes(self, positions: Array) -> Array:
+        """``(B, n)`` the nearest pixel's index along the pixel axis that reads each state coordinate
+        of ``positions (B, n)`` (a tensor, or a numpy array)."""
+        xp, (origin, sign, _) = namespace(positions), self._frame(positions)
+        # (x − low) / h, or (high − x) / h = −(x − high) / h on a flipped axis: the same rounding either way
+        x = (positions - origin) * sign
+        return clamp(cast(xp.floor(x / self.spacing), xp.int64), 0, self.size - 1)
+
+    def _frame(self, positions: Array) -> tuple[Array, Array, Array]:
+        """For every state axis, the origin ``(n,)`` and sign ``(n,)`` of the pixel axis that reads it
+        and that axis's stride ``(n,)``, in ``positions``' library, dtype and device."""
+        device = positions.device if isinstance(positions, Tensor) else None
+        key = (type(positions), positions.dtype, device)
+        if key not in self._frames:
+            by_state = torch.argsort(self._pixel_axes.cpu())  # state axis i is read by pixel axis by_state[i]
+            origin = torch.tensor([self.high if f else self.low for f in self._flipped], dtype=torch.float64)
+            sign = torch.tensor([-1.0 if f else 1.0 for f in self._flipped], dtype=torch.float64)
+            origin, sign, strides = origin[by_state], sign[by_state], self._strides.cpu()[by_state]
+            if device is None:
+                dtype = positions.dtype
+                self._frames[key] = (origin.numpy().astype(dtype), sign.numpy().astype(dtype), strides.numpy())
+            else:
+                origin, sign = origin.to(device, positions.dtype), sign.to(device, positions.dtype)
+                self._frames[key] = (origin, sign, strides.to(device))
+        return self._frames[key]
+
+    def nearest(self, positions: Array) -> Array:
+        """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)`` (a tensor, or a numpy array)."""
+        return (self._along_state_axes(positions) * self._frame(positions)[2]).sum(-1)
 
     def _flat(self, index: Tensor) -> Tensor:
         return (index * self._strides).sum(-1)

@@ -12,14 +12,17 @@ import json
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 from tqdm import tqdm
 
 from pda import Status, checks
+from pda.arrays import NUMPY_DTYPES, Array, along, cast, clamp, namespace
 from pda.threads import threads_for
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
+from sensorimotor.plants.base import needs_grad
 from sensorimotor.sds import Controller, SDSState
 from sensorimotor.tasks import Reach, Schedule, Task
 
@@ -249,13 +252,31 @@ class _Noise:
     actuator: float
 
 
+#: a CPU batch of at most this many plants keeps the loop's own arrays (states, statuses, end
+#: times) in numpy between the controller's and the plant's calls, where nothing needs gradients:
+#: a few dozen operations every control period, each a fraction of torch's cost on a few numbers.
+#: On 2 cores a step of the analytic-model loop (Fig. 4c) took 701 µs against 918 µs in torch for
+#: one plant, 877 against 1,091 for 256 and 3,384 against 3,649 for 4,096
+NUMPY_ROWS = 4096
+
+
+def _in_numpy(plant: Plant, task: Task | Schedule, q: Tensor) -> bool:
+    """Whether :func:`simulate` keeps its arrays in numpy for the checked states ``q (B, n)``."""
+    return (
+        len(q) <= NUMPY_ROWS and q.device.type == "cpu" and q.dtype in NUMPY_DTYPES and not q.requires_grad
+        and plant.low.device.type == "cpu" and not needs_grad(plant.params)
+        and all(phase.takes_arrays for _, phase in task.phases)
+    )  # fmt: skip
+
+
 def _run(
     plant: Plant, controller: Controller, task: Task | Schedule, q: Tensor, *, duration: float, period: float,
     substeps: int, noise: _Noise, seed: int, progress: bool, desc: str, integrator: str | None,
 ) -> Run:  # fmt: skip
-    """:func:`simulate` from the checked initial states ``q (B, n)``."""
+    """:func:`simulate` from the checked initial states ``q (B, n)``: the loop's arrays are tensors,
+    or numpy arrays for a small batch (:data:`NUMPY_ROWS`); the controller and the plant get tensors."""
     low, high = plant.low.to(q), plant.high.to(q)
-    generator = torch.Generator(device=q.device).manual_seed(seed)
+    dtype, generator = q.dtype, torch.Generator(device=q.device).manual_seed(seed)
     steps, dt = math.ceil(duration / period - 1e-9), period / substeps
     status = torch.full((q.shape[0],), _RUNNING, dtype=torch.long, device=q.device)
     length = torch.zeros_like(status)
@@ -263,61 +284,91 @@ def _run(
     state = controller.start(q.shape[0])
     u = w = q.new_zeros(q.shape[0], plant.control_dim)
     plan_status = torch.full_like(status, Status.OK.code)
+    arrays: list[Array] = [q, low, high, status, length, end, u, w, plan_status]
+    if _in_numpy(plant, task, q):
+        arrays = [x.numpy() for x in arrays]
+    q, low, high, status, length, end, u, w, plan_status = arrays
+    xp = namespace(q)
     reading = q  # the last accepted reading of each plant
-    rows: list[tuple[Tensor, ...]] = []
+    rows: list[tuple] = []
 
-    def draw(std: float, width: int) -> Tensor:
-        return std * torch.randn((q.shape[0], width), generator=generator, device=q.device, dtype=q.dtype)
+    def draw(std: float, width: int) -> Array:
+        z = std * torch.randn((q.shape[0], width), generator=generator, device=generator.device, dtype=dtype)
+        return z if xp is torch else z.numpy()
 
     for k in tqdm(range(steps + 1), desc=desc, unit="step", disable=not progress, leave=False):
         t = k * period
         active = task.at(t)
-        status = torch.where((status == _RUNNING) & active.reached(q), _REACHED, status)
+        status = xp.where((status == _RUNNING) & active.reached(q), _REACHED, status)
         running = status == _RUNNING
         if bool(running.any()):
             sensed = q
             if noise.sensor:
-                sensed = torch.minimum(torch.maximum(q + draw(noise.sensor, q.shape[1]), low), high)
+                sensed = xp.minimum(xp.maximum(q + draw(noise.sensor, q.shape[1]), low), high)
             accept = running & ~active.collides(sensed, low, high) if active.has_obstacles else running
-            reading = torch.where(accept[:, None], sensed, reading)
+            reading = xp.where(accept[:, None], sensed, reading)
             disturbance = draw(noise.integrator, plant.control_dim) if noise.integrator else None
-            out = controller(reading, period, active, state, disturbance=disturbance)
+            out = controller(_tensor(reading), period, active, state, disturbance=_tensor(disturbance))
             state = out.state
+            planned, integrated, planned_status = _like(q, out.u), _like(q, out.w), _like(q, out.status)
             # the planner's UNREACHABLE or NOT_CONVERGED end a plant; the others go on, or run out of time
-            failed = running & ((out.status == _UNREACHABLE) | (out.status == _NOT_CONVERGED))
-            status = torch.where(failed, out.status, status)
+            failed = running & ((planned_status == _UNREACHABLE) | (planned_status == _NOT_CONVERGED))
+            status = xp.where(failed, planned_status, status)
             if k == steps:
-                status = torch.where(status == _RUNNING, _OUT_OF_TIME, status)
-            w = torch.where(running[:, None], out.w, w)  # updated at a plant's last sample too
-            plan_status = torch.where(running, out.status, plan_status)
+                status = xp.where(status == _RUNNING, _OUT_OF_TIME, status)
+            w = xp.where(running[:, None], integrated, w)  # updated at a plant's last sample too
+            plan_status = xp.where(running, planned_status, plan_status)
             running = status == _RUNNING
-            u = torch.where(running[:, None], out.u, 0.0)
+            u = xp.where(running[:, None], planned, 0.0)
+            checks.as_batch("the controller's controls u", _tensor(u), plant.control_dim)
         else:
-            u = torch.zeros_like(u)
+            u = xp.zeros_like(u)
         ended = (status != _RUNNING) & (length == 0)
-        end = torch.where(ended & end.isnan(), t, end)  # ended at this control instant
-        length = torch.where(ended, k + 1, length)
+        end = xp.where(ended & xp.isnan(end), t, end)  # ended at this control instant
+        length = xp.where(ended, k + 1, length)
         rows.append((q, u, w, plan_status))
         if not bool(running.any()):
             break
         applied = u + draw(noise.actuator, plant.control_dim) if noise.actuator else u
         q, running, status, end = _period(
-            plant, active, q, applied, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator
-        )
-    q_s, u_s, w_s, p_s = (torch.stack(x) for x in zip(*rows))
+            plant, active, q, applied, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator,
+            low=low, high=high,
+        )  # fmt: skip
+    q_s, u_s, w_s, p_s = (_tensor(xp.stack(x)) for x in zip(*rows))
     return Run(
-        t=torch.arange(len(rows), dtype=q.dtype, device=q.device) * period,
+        t=torch.arange(len(rows), dtype=q_s.dtype, device=q_s.device) * period,
         q=q_s,
         u=u_s,
         w=w_s,
         plan_status=p_s,
-        status=Status.decode(status),
-        length=length,
-        end=end,
-        low=low,
-        high=high,
+        status=Status.decode(_tensor(status)),
+        length=_tensor(length),
+        end=_tensor(end),
+        low=_tensor(low),
+        high=_tensor(high),
         controller_state=state,
     )
+
+
+def _tensor(x):
+    """``x`` as a tensor (a numpy array wrapped without a copy; None stays None)."""
+    return torch.from_numpy(x) if isinstance(x, np.ndarray) else x
+
+
+def _like(like, x: Tensor):
+    """The tensor ``x`` in the library of ``like`` (a numpy view where ``like`` is a numpy array).
+
+    Raises:
+        ValueError: ``x`` needs gradients but the loop runs in numpy.
+    """
+    if isinstance(like, Tensor):
+        return x
+    if x.requires_grad:
+        raise ValueError(
+            "the controller's outputs need gradients: give initial states that need them too "
+            "(q0.requires_grad_()), so the closed loop keeps its states as tensors"
+        )
+    return x.numpy()
 
 
 def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
@@ -336,47 +387,45 @@ def _initial_state(plant: Plant, task: Task | Schedule, q0: Tensor) -> Tensor:
 
 
 def _period(
-    plant: Plant, task: Task, q: Tensor, u: Tensor, running: Tensor, status: Tensor, end: Tensor, *,
-    t: float, dt: float, substeps: int, method: str | None,
-) -> tuple[Tensor, Tensor, Tensor, Tensor]:  # fmt: skip
-    """The control period from ``t``: ``substeps`` integration steps of the running plants at ``q (B, n)``.
+    plant: Plant, task: Task, q, u, running, status, end, *,
+    t: float, dt: float, substeps: int, method: str | None, low, high,
+) -> tuple:  # fmt: skip
+    """The control period from ``t``: ``substeps`` integration steps of the running plants at ``q (B, n)``
+    (the loop's arrays: tensors, or numpy arrays; the plant integrates tensors).
 
     A plant whose path reaches the goal stops where it does, at the time it does; one that leaves
     the state space or hits an obstacle ends there (the first of these events in the period counts;
     the steps after it are not used). Returns the new states, which plants still run, their
     statuses ``(B,)`` and end times ``(B,)``.
     """
-    checks.as_batch("the controller's controls u", u, plant.control_dim)  # once: the substeps need not again
-    stopped = None if bool(running.all()) else ~running[:, None]  # the plants that stay where they are
-    path = plant.hold(t, q, u, dt=dt, steps=substeps, method=method, stopped=stopped)  # (substeps + 1, B, n)
+    xp = namespace(q)
+    stopped = None if bool(running.all()) else _tensor(~running[:, None])  # the plants that stay where they are
+    path = plant.hold(t, _tensor(q), _tensor(u), dt=dt, steps=substeps, method=method, stopped=stopped)
+    path = _like(q, path)  # (substeps + 1, B, n)
     b, n = q.shape
     before, after = path[:-1].reshape(-1, n), path[1:].reshape(-1, n)  # every step's segment, (substeps · B, n)
     arrival = task.arrival(before, after).reshape(substeps, b)
     reached = arrival <= 1
     left = ~plant.contains(after).reshape(substeps, b)
-    hit = task.collides(after, plant.low, plant.high).reshape(substeps, b) if task.has_obstacles else None
+    hit = task.collides(after, low, high).reshape(substeps, b) if task.has_obstacles else None
     event = reached | left if hit is None else reached | left | hit
     if stopped is not None:
         event &= running
     if not bool(event.any()):
         return path[-1], running, status, end
     left &= ~reached  # the first of them counts: the goal, then leaving, then a collision
-    hit = torch.zeros_like(left) if hit is None else hit & ~reached & ~left
+    hit = xp.zeros_like(left) if hit is None else hit & ~reached & ~left
     ended = event.any(0)
-    steps = torch.arange(substeps, device=q.device)[:, None]
-    first = torch.where(event, steps, substeps).amin(0).clamp_max(substeps - 1)  # the step of each plant's event
+    steps = xp.arange(substeps)[:, None] if xp is np else torch.arange(substeps, device=q.device)[:, None]
+    first = clamp(xp.amin(xp.where(event, steps, substeps), 0), high=substeps - 1)  # the step of each plant's event
     at = first[None, :]
-    reached, left, hit = (x.gather(0, at)[0] & ended for x in (reached, left, hit))
-    fraction = arrival.gather(0, at)[0].clamp(max=1)
-    start, stop = (
-        path.gather(0, at[:, :, None].expand(1, b, n))[0],
-        path.gather(0, at[:, :, None].expand(1, b, n) + 1)[0],
-    )
-    q = torch.where(
-        ended[:, None], torch.where(reached[:, None], start + fraction[:, None] * (stop - start), stop), path[-1]
-    )
-    status = torch.where(reached, _REACHED, torch.where(left, _LEFT, torch.where(hit, _COLLISION, status)))
-    first = first.to(end.dtype)
-    end = torch.where(reached, t + (first + fraction) * dt, end)
-    end = torch.where(left | hit, t + (first + 1) * dt, end)
+    reached, left, hit = (along(x, at, axis=0)[0] & ended for x in (reached, left, hit))
+    fraction = clamp(along(arrival, at, axis=0)[0], high=1)
+    rows = xp.broadcast_to(at[:, :, None], (1, b, n))
+    start, stop = along(path, rows, axis=0)[0], along(path, rows + 1, axis=0)[0]
+    q = xp.where(ended[:, None], xp.where(reached[:, None], start + fraction[:, None] * (stop - start), stop), path[-1])
+    status = xp.where(reached, _REACHED, xp.where(left, _LEFT, xp.where(hit, _COLLISION, status)))
+    first = cast(first, end.dtype)
+    end = xp.where(reached, t + (first + fraction) * dt, end)
+    end = xp.where(left | hit, t + (first + 1) * dt, end)
     return q, running & ~ended, status, end

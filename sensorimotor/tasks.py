@@ -32,6 +32,7 @@ import torch
 from torch import Tensor
 
 from pda import checks
+from pda.arrays import Array, cast, clamp, namespace, tiny
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,13 +101,23 @@ class Task:
         raise NotImplementedError
 
     def reached(self, q: Tensor) -> Tensor:
-        """``(B,)`` True where ``q (B, n)`` has reached the goal: never, but for a :class:`Reach` task."""
-        return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
+        """``(B,)`` True where ``q (B, n)`` has reached the goal: never, but for a :class:`Reach` task.
+
+        This, :meth:`arrival` and :meth:`collides` take numpy arrays too (the closed loop's small
+        batches, :mod:`pda.arrays`)."""
+        return namespace(q).zeros_like(q[:, 0], dtype=bool)
 
     def arrival(self, before: Tensor, after: Tensor) -> Tensor:
         """``(B,)`` fraction of the segment ``before → after (B, n)`` at which it reaches the goal:
         ``inf`` (never), but for a :class:`Reach` task."""
-        return torch.full((before.shape[0],), math.inf, dtype=before.dtype, device=before.device)
+        return namespace(before).full_like(before[:, 0], math.inf)
+
+    @property
+    def takes_arrays(self) -> bool:
+        """Whether :meth:`reached`, :meth:`arrival` and :meth:`collides` are the library's own, which
+        take numpy arrays too (a subclass that overrides one may not)."""
+        own = {getattr(kind, name) for kind in (Task, Reach) for name in ("reached", "arrival", "collides")}
+        return all(getattr(type(self), name) in own for name in ("reached", "arrival", "collides"))
 
     @property
     def has_obstacles(self) -> bool:
@@ -117,16 +128,20 @@ class Task:
     def collides(self, q: Tensor, low: Tensor, high: Tensor) -> Tensor:
         """``(B,)`` True where ``q (B, n)`` is in collision: the task's ``collision`` test, or
         (``n = 2``) an obstacle cell of the image over ``[low, high]``."""
-        if self.collision is not None:
-            return self.collision(q)
+        if self.collision is not None:  # a test written for tensors
+            return self.collision(q) if isinstance(q, Tensor) else self.collision(torch.from_numpy(q)).numpy()
+        xp = namespace(q)
         if self.obstacles is None:
-            return torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        image = self.obstacles[0].to(q.device)
+            return xp.zeros_like(q[:, 0], dtype=bool)
+        image: Array = self.obstacles[0]
+        if xp is torch:
+            image, low, high = image.to(q.device), low.to(q), high.to(q)
+        else:
+            image = image.numpy()
         h, w = image.shape
-        low, high = low.to(q), high.to(q)
         frac = (q - low) / (high - low)
-        col = (frac[:, 0] * w).long().clamp(0, w - 1)
-        row = ((1 - frac[:, 1]) * h).long().clamp(0, h - 1)  # row 0 is the top, as on the retina
+        col = clamp(cast(frac[:, 0] * w, xp.int64), 0, w - 1)
+        row = clamp(cast((1 - frac[:, 1]) * h, xp.int64), 0, h - 1)  # row 0 is the top, as on the retina
         return image[row, col] >= 0.5
 
 
@@ -210,12 +225,12 @@ class Reach(Task):
     def goal_state(self, q: Tensor) -> Tensor:
         """``(n,)`` the goal in state space: the goal, or ``(θ_d, 0)`` for a second-order task (made
         once per dtype and device of ``q``)."""
-        key = (q.dtype, q.device)
+        key = (type(q), q.dtype, q.device if isinstance(q, Tensor) else None)
         goal = self._goal_states.get(key)
         if goal is None:
-            goal = self.goal.to(q)
+            goal = self.goal.to(q) if isinstance(q, Tensor) else self.goal.numpy().astype(q.dtype)
             if self.order == 2:
-                goal = torch.cat([goal, torch.zeros_like(goal)])
+                goal = namespace(q).concatenate([goal, namespace(q).zeros_like(goal)])
             self._goal_states[key] = goal
         if goal.shape[0] != q.shape[1]:
             raise ValueError(f"the task's goal state has {goal.shape[0]} components, the states have {q.shape[1]}")
@@ -242,7 +257,8 @@ class Reach(Task):
         """``(B,)`` True where ``q (B, n)`` is within ``tolerance`` of the goal state (never for a set point)."""
         if self.tolerance is None:
             return super().reached(q)
-        return (q - self.goal_state(q)).norm(dim=1) <= self.tolerance
+        d = q - self.goal_state(q)
+        return namespace(q).sqrt((d * d).sum(1)) <= self.tolerance
 
     def arrival(self, before: Tensor, after: Tensor) -> Tensor:
         """``(B,)`` fraction ``s ∈ [0, 1]`` of the straight segment ``before → after (B, n)`` at which
@@ -252,15 +268,16 @@ class Reach(Task):
         if self.tolerance is None:
             return never
         # |d + s·δ|² = tol²  with  d = before − goal, δ = after − before: the smaller root
+        xp = namespace(before)
         d, step = before - self.goal_state(before), after - before
         a, dd = (step * step).sum(1), (d * d).sum(1)
-        if not bool((dd <= (self.tolerance + a.sqrt()) ** 2).any()):  # |d| − |δ| > tol: no segment comes near
+        if not bool((dd <= (self.tolerance + xp.sqrt(a)) ** 2).any()):  # |d| − |δ| > tol: no segment comes near
             return never
         b, c = 2 * (d * step).sum(1), dd - self.tolerance**2
         disc = b * b - 4 * a * c
-        root = (-b - disc.clamp_min(0).sqrt()) / (2 * a).clamp_min(torch.finfo(d.dtype).tiny)
-        s = torch.where(c <= 0, 0.0, root)
-        return torch.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
+        root = (-b - xp.sqrt(clamp(disc, 0))) / clamp(2 * a, tiny(d.dtype))
+        s = xp.where(c <= 0, 0.0, root)
+        return xp.where((c <= 0) | ((disc >= 0) & (s >= 0) & (s <= 1) & (a > 0)), s, never)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """The local pathway (``pda.local``) against the full pathway: whole maps, all ``E`` interneurons."""
 
+import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from pda import DiffusionPlanner, GeometryLayer, PDAController, Status, default_dtype
@@ -140,3 +141,64 @@ def test_the_local_pathway_runs_on_cuda(net):
     torch.testing.assert_close(u.cpu(), cpu_u)
     assert torch.equal(status.cpu(), cpu_status)
     torch.testing.assert_close(gpu.direction_command(plant.cuda(), v.cuda()).cpu(), net.direction_command(plant, v))
+
+
+@pytest.fixture(scope="module")
+def nets():
+    return {dtype: PDAController.prewired(12, dtype=dtype) for dtype in (torch.float32, torch.float64)}
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([1, 5, 32]), wall=st.booleans(),
+    dtype=st.sampled_from([torch.float32, torch.float64]),
+)  # fmt: skip
+def test_numpy_and_torch_work_out_the_same_commands(nets, seed, batch, wall, dtype):
+    """The local pathway of a small CPU batch in numpy (:data:`pda.local.NUMPY_ROWS`) against the same
+    calls in torch: the planned, experienced and preset commands, statuses and the learning firing."""
+    import pda.local
+
+    net, g = nets[dtype], torch.Generator().manual_seed(seed)
+    image = torch.zeros(1, 12, 12)
+    if wall:
+        image[0, :, 6] = 1  # goals beyond it are unreachable
+    plant, goal = (random_positions(g, batch) * 0.9).to(dtype), (random_positions(g, 1)[0] * 0.9).to(dtype)
+    solid = net.blocked(image)[0]
+    nearest = net.geometry.graph.nearest_node
+    plant = plant[~solid[nearest(plant)]]
+    assume(len(plant) > 0 and not bool(solid[nearest(goal[None])]))
+    velocity = torch.randn(len(plant), 2, generator=g, dtype=torch.float64).to(dtype)
+    speed = torch.rand(len(plant), 1, generator=g, dtype=torch.float64).to(dtype) + 0.1
+    prepared = net.prepare(goal, image)
+
+    def calls():
+        return (
+            *net.steer(plant, speed, prepared), net.displacement_command(plant, velocity, 0.05),
+            net.direction_command(plant, velocity), *net.experience(plant, (plant + 0.05 * velocity).clamp(-1, 1)),
+        )  # fmt: skip
+
+    seen = set()
+    code = pda.local.LocalPathway._code
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(pda.local.LocalPathway, "_code", lambda self, t, x: seen.add(type(x)) or code(self, t, x))
+        fast = calls()
+        assert seen == {np.ndarray}
+        patch.setattr(pda.local, "NUMPY_ROWS", 0)
+        slow = calls()
+        assert seen == {np.ndarray, torch.Tensor}
+    # float32: φ_a − φ_b is a small difference of the map's values, which each library rounds its own way
+    tol = 1e-12 if dtype == torch.float64 else 1e-4
+    for a, b in zip(fast, slow):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        torch.testing.assert_close(a, b, rtol=0, atol=tol * max(1.0, float(b.abs().max())))
+
+
+def test_what_needs_gradients_is_worked_out_in_torch(net):
+    """Speeds or directions that need gradients keep the local pathway in torch: they flow."""
+    plant = torch.tensor([[0.1, -0.3]])
+    speed = torch.ones(1, 1, requires_grad=True)
+    u, _ = net.steer(plant, speed, net.prepare(torch.tensor([0.8, 0.8])))
+    (grad,) = torch.autograd.grad(u.sum(), speed)
+    direction = torch.tensor([[1.0, 0.5]], requires_grad=True)
+    (along,) = torch.autograd.grad(net.direction_command(plant, direction).sum(), direction)
+    assert float(grad.abs()) > 0 and bool((along != 0).any())

@@ -240,3 +240,69 @@ def test_field_error_is_the_mean_velocity_less_the_field_in_force():
         v = 2.0 * (np.array([0.5, 0.2]) - q[k]) if t[k] < 0.3 - 1e-9 else np.array([0.0, -0.4])
         expected[k] = (q[k + 1] - q[k]) / 0.05 - v
     np.testing.assert_allclose(run.field_error(task).numpy(), expected, rtol=1e-9, atol=1e-12)
+
+
+def _all_in_torch(monkeypatch):
+    """Every small-batch numpy path off: the loop's arrays, the plants' substeps, the local pathway."""
+    import pda.local
+    import sensorimotor.loop
+    import sensorimotor.plants.base
+
+    for module in (sensorimotor.loop, sensorimotor.plants.base, pda.local):
+        monkeypatch.setattr(module, "NUMPY_ROWS", 0)
+
+
+def _scenarios(net):
+    wall = torch.zeros(20, 20)
+    wall[:14, 9:11] = 1.0
+    around = Task.reach([0.6, 0.6], speed=1.0, obstacles=wall, clearance=1)
+    drift = PointPlant(Additive(torch.tensor([[1.5, 0.0], [0.0, 0.0], [0.0, -2.5]])))  # into the wall; out of the box
+    q0 = torch.tensor([[-0.6, 0.6], [-0.6, 0.6], [-0.2, -0.7]])
+    noisy = dict(sensor_noise=0.01, actuator_noise=0.05, integrator_noise=0.02, seed=3)
+    schedule = Schedule(((0.0, Task.reach([0.5, 0.5], speed=3.0)), (0.3, Task.track([-0.4, 0.1]))))
+    return [
+        (drift, SDS(PDAModel(net), 2.0), around, q0, dict(duration=3.0, substeps=2, **noisy)),
+        (PointPlant(Rotation(0.4)), analytic(), schedule, q0, dict(duration=1.0, period=0.1, substeps=3)),
+    ]
+
+
+def test_the_loop_keeps_small_batches_in_numpy_with_the_same_run(net, monkeypatch):
+    """A small batch's loop (its arrays in numpy, :data:`sensorimotor.loop.NUMPY_ROWS`) against the
+    same runs all in torch: collisions, leaving, arrivals within a period, noise, a schedule."""
+    runs = [simulate(*case[:4], **case[4]) for case in _scenarios(net)]
+    assert {s for run in runs for s in run.status} >= {"collision", "reached goal", "left the state space"}
+    _all_in_torch(monkeypatch)
+    for run, case in zip(runs, _scenarios(net)):
+        slow = simulate(*case[:4], **case[4])
+        assert run.status == slow.status and torch.equal(run.length, slow.length)
+        for name in ("t", "q", "u", "w", "end"):
+            torch.testing.assert_close(getattr(run, name), getattr(slow, name), rtol=1e-9, atol=1e-12, equal_nan=True)
+        assert torch.equal(run.plan_status, slow.plan_status)
+
+
+def test_tasks_of_their_own_and_controls_that_need_gradients_keep_the_loop_in_torch():
+    """A task whose tests are its own (they may take tensors only) runs the loop in torch; controls
+    that need gradients are refused with what to do, and run where the states need them too."""
+
+    class Late(type(Task.reach([0.0, 0.0]))):
+        def reached(self, q):
+            assert isinstance(q, torch.Tensor)
+            return super().reached(q)
+
+    late = Late(goal=torch.tensor([0.5, 0.0]), speed=1.0)
+    assert not late.takes_arrays and Task.reach([0.5, 0.0]).takes_arrays
+    run = simulate(PointPlant(), analytic(), late, torch.tensor([[-0.5, 0.0]]), duration=2.0)
+    assert run.status == ["reached goal"]
+
+    class Learnt(AnalyticModel):
+        def planned(self, q, task, memory=None):
+            u, status, memory = super().planned(q, task, memory)
+            return u * weight, status, memory
+
+    weight = torch.tensor(1.0, dtype=torch.float64, requires_grad=True)
+    sds, task = SDS(Learnt(PointPlant()), 2.0), Task.reach([0.5, 0.0])
+    with pytest.raises(ValueError, match="need gradients: give initial states that need them too"):
+        simulate(PointPlant(), sds, task, torch.tensor([[-0.5, 0.0]]), duration=0.1)
+    q0 = torch.tensor([[-0.5, 0.0]], requires_grad=True)
+    (grad,) = torch.autograd.grad(simulate(PointPlant(), sds, task, q0, duration=0.1).q[-1].sum(), weight)
+    assert float(grad) != 0

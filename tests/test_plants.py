@@ -150,13 +150,22 @@ def test_a_small_batch_integrates_in_numpy_as_torch_does(seed, method, dtype):
         Bioreactor(BioreactorParams(gamma=torch.rand(b, generator=g, dtype=torch.float64) * 0.2 + 0.4)),
         Arm(ArmParams.stack([PERTURBED if i % 2 else ArmParams() for i in range(b)])),
         Arm(PERTURBED, inertia_form="printed"),
+        PointPlant(  # every perturbation, each given per plant
+            Additive(torch.randn(b, 2, generator=g, dtype=torch.float64) * 0.2),
+            Rotation(torch.rand(b, generator=g, dtype=torch.float64) * 2 - 1),
+            RadialRotation(peak=torch.rand(b, generator=g, dtype=torch.float64), radius=0.8, centre=(0.1, -0.2)),
+        ),
+        PointPlant(RadialRotation(), Rotation(0.3)),  # shared: numbers, not arrays
     ]
     stopped = torch.rand(b, 1, generator=g) < 0.3
     for plant in plants:
         low, high = plant.low.to(dtype), plant.high.to(dtype)
         q = low + (high - low) * (0.25 + 0.5 * torch.rand(b, plant.state_dim, generator=g, dtype=dtype))
         u = torch.randn(b, plant.control_dim, generator=g, dtype=dtype) * 0.1
+        rates, seen = plant.rates, set()
+        plant.rates = lambda t, q, u, params=None, rates=rates, seen=seen: seen.add(type(q)) or rates(t, q, u, params)
         fast = plant.hold(0.0, q, u, dt=0.01, steps=7, method=method, stopped=stopped)
+        assert seen == {np.ndarray}, f"{plant} did not integrate in numpy"
         kept, base.NUMPY_ROWS = base.NUMPY_ROWS, 0
         try:
             slow = plant.hold(0.0, q, u, dt=0.01, steps=7, method=method, stopped=stopped)
@@ -189,5 +198,14 @@ def test_what_needs_gradients_is_integrated_in_torch():
         (g,) = torch.autograd.grad(arm.hold(0.0, x, torch.ones(2, 3, dtype=torch.float64), dt=0.01, steps=2,
                                             method="rk4")[-1].sum(), masses)  # fmt: skip
         assert torch.isfinite(g).all()
+    for turn in (
+        Rotation(torch.tensor(0.3, requires_grad=True)),
+        RadialRotation(torch.tensor([1.0, 1.5], requires_grad=True)),
+    ):
+        point = PointPlant(turn)
+        for _ in range(2):  # a cast of a constant that needs gradients is not kept either
+            path = point.hold(0.0, torch.full((2, 2), 0.2, dtype=torch.float64), u, dt=0.01, steps=2, method="rk4")
+            (g,) = torch.autograd.grad(path[-1].sum(), turn.alpha if isinstance(turn, Rotation) else turn.peak)
+            assert bool((g != 0).all())
     speed = torch.zeros(2, 6, dtype=torch.float64, requires_grad=True)
     assert Arm().hold(0.0, speed, torch.ones(2, 3, dtype=torch.float64), dt=0.01, steps=1, method="euler").requires_grad

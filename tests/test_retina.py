@@ -93,3 +93,21 @@ def test_sparse_code_matches_the_dense_image_at_borders_and_corners():
     assert bool((cols.diff(dim=1) > 0).all())  # CSR: distinct, increasing pixels in every row
     with pytest.raises(ValueError, match="at least 3"):
         Retina(2)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(-20, 20), st.floats(-1, 1)), min_size=1, max_size=6),
+    st.sampled_from([2, 3]), st.sampled_from([np.float32, np.float64]),
+)  # fmt: skip
+def test_the_nearest_pixel_of_numpy_arrays_is_the_tensors_own(rows, dim, dtype):
+    """``nearest`` on numpy arrays (the local pathway's small batches) against tensors and against
+    the brute-force nearest centre, pixel boundaries (multiples of the spacing) included."""
+    retina = Retina(10, dim=dim)
+    on_edges = [[k / 10 if i % 2 else x for i in range(dim)] for k, x in rows]  # k h exactly, or anywhere
+    x = np.clip(np.array(on_edges, dtype=dtype), -1, 1)
+    flat = retina.nearest(x)
+    assert flat.dtype == np.int64 and np.array_equal(flat, retina.nearest(torch.from_numpy(x)).numpy())
+    centres = retina.centres.numpy()
+    d = np.abs(centres[None] - x[:, None].astype(np.float64)).max(-1)  # the nearest centre in the max norm
+    assert np.all(d[np.arange(len(x)), flat] <= d.min(1) + 1e-6)

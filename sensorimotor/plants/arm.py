@@ -48,7 +48,8 @@ import torch
 from torch import Tensor
 
 from pda import checks
-from sensorimotor.plants.base import Plant, constant, namespace, needs_grad
+from pda.arrays import namespace
+from sensorimotor.plants.base import Plant, constant, needs_grad
 
 
 class _Derived(NamedTuple):

@@ -19,19 +19,12 @@ import torch
 from torch import Tensor
 
 from pda import checks
+from pda.arrays import NUMPY_DTYPES, namespace
 
 #: a CPU batch of at most this many plants that can (:attr:`Plant.numpy_rates`) integrates in numpy:
 #: on 2 cores a bioreactor's Euler step took 17–560 µs against torch's 64–730 µs from 10 to 16,000
 #: plants, an arm's RK4 step 0.4–15 ms against 0.9–19 ms; larger batches were not measured
 NUMPY_ROWS = 16_384
-#: the floating dtypes the numpy path keeps (torch's others have no numpy twin)
-_NUMPY_DTYPES = (torch.float32, torch.float64)
-
-
-def namespace(x: Tensor | np.ndarray) -> Any:
-    """The array library of ``x``, ``torch`` or ``numpy``: the functions (``exp``, ``stack``, ``where``, …)
-    that rates written for both call."""
-    return torch if isinstance(x, Tensor) else np
 
 
 def constant(name: str, value, zero: bool = False) -> float | Tensor:
@@ -51,7 +44,10 @@ def constants_like(params, like: Tensor | np.ndarray):
     """``params`` (a dataclass of constants) with its per-plant tensors on ``like``'s device and
     dtype (numpy arrays of its dtype for a numpy ``like``), after checking that they have one value
     per row of ``like (B, ·)``; ``params`` itself when nothing needs moving (the integrator's stages
-    call this on every evaluation)."""
+    call this on every evaluation), or when it is no dataclass (the point plant's perturbations,
+    which cast their own: :meth:`sensorimotor.plants.point.Additive.value`)."""
+    if not is_dataclass(params):
+        return params
     moved = params
     for name in _field_names(type(params)):
         value = getattr(params, name)
@@ -77,8 +73,10 @@ def _same_device(value: Tensor | np.ndarray, like: Tensor | np.ndarray) -> bool:
 
 
 def needs_grad(params) -> bool:
-    """Whether any constant of ``params`` (a dataclass of constants, or anything else: no) is a tensor
-    that needs gradients."""
+    """Whether any constant of ``params`` (a dataclass of constants or a tuple of them; anything else:
+    no) is a tensor that needs gradients."""
+    if isinstance(params, tuple):
+        return any(needs_grad(p) for p in params)
     names = _field_names(type(params)) if is_dataclass(params) else ()
     return any(isinstance(v := getattr(params, name), Tensor) and v.requires_grad for name in names)
 
@@ -112,7 +110,7 @@ class Plant(ABC):
     high: Tensor
     params: Any
     joint_names: tuple[str, ...] | None = None
-    #: :meth:`rates` takes numpy arrays too (written with :func:`namespace`, its constants a dataclass):
+    #: :meth:`rates` takes numpy arrays too (written with :func:`pda.arrays.namespace`, its constants a dataclass):
     #: :meth:`hold` integrates a small CPU batch in numpy, where an operation on a few numbers costs a
     #: fifth of torch's. A subclass whose ``rates`` is torch's alone sets it back to False.
     numpy_rates: bool = False
@@ -135,9 +133,12 @@ class Plant(ABC):
         return constants_like(self.params if params is None else params, like)
 
     def contains(self, q: Tensor) -> Tensor:
-        """``(B,)`` True where ``q (B, n)`` lies in the state space."""
-        low, high = self.low.to(q), self.high.to(q)
-        return ((q >= low) & (q <= high)).all(dim=1)
+        """``(B,)`` True where ``q (B, n)`` (a tensor, or a numpy array) lies in the state space."""
+        if isinstance(q, Tensor):
+            low, high = self.low.to(q), self.high.to(q)
+        else:
+            low, high = self.low.numpy().astype(q.dtype), self.high.numpy().astype(q.dtype)
+        return ((q >= low) & (q <= high)).all(1)
 
     def check_state(self, name: str, q: Tensor) -> Tensor:
         """Validate states ``(B, n)``: shape, finiteness, inside the state space."""
@@ -201,7 +202,7 @@ class Plant(ABC):
     def _in_numpy(self, q: Tensor, u: Tensor) -> bool:
         """Whether :meth:`hold` integrates ``q (B, n)`` under ``u`` in numpy."""
         return (
-            self.numpy_rates and type(self).step is Plant.step and q.device.type == "cpu" and q.dtype in _NUMPY_DTYPES
+            self.numpy_rates and type(self).step is Plant.step and q.device.type == "cpu" and q.dtype in NUMPY_DTYPES
             and u.dtype == q.dtype and len(q) <= NUMPY_ROWS and not (q.requires_grad or u.requires_grad)
             and not needs_grad(self.params)
         )  # fmt: skip

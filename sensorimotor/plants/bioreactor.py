@@ -33,7 +33,8 @@ from scipy.optimize import brentq
 from torch import Tensor
 
 from pda import checks
-from sensorimotor.plants.base import Plant, constant, namespace
+from pda.arrays import namespace
+from sensorimotor.plants.base import Plant, constant
 
 
 @dataclass(frozen=True)

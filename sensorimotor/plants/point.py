@@ -19,6 +19,7 @@ Example:
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,14 +28,15 @@ import torch
 from torch import Tensor
 
 from pda import checks
+from pda.arrays import Array, as_complex, as_real, clamp, namespace
 from sensorimotor.plants.base import Plant
 
 
-def rotate(v: Tensor, alpha: Tensor | float) -> Tensor:
-    """``F(α) v`` for vectors ``v (B, 2)`` and angles ``alpha`` (scalar or ``(B,)``)."""
-    alpha = torch.as_tensor(alpha, dtype=v.dtype, device=v.device)
-    turn = torch.polar(torch.ones_like(alpha), alpha)  # cos α + i sin α
-    return torch.view_as_real(torch.view_as_complex(v.contiguous()) * turn)  # (x + i y)(cos α + i sin α)
+def rotate(v: Array, alpha: Array | float) -> Array:
+    """``F(α) v`` for vectors ``v (B, 2)`` and angles ``alpha`` (scalar or ``(B,)``); tensors, or
+    numpy arrays (both ``v`` and ``alpha``)."""
+    turn = cmath.exp(1j * alpha) if isinstance(alpha, float | int) else namespace(v).exp(1j * alpha)  # cos α + i sin α
+    return as_real(as_complex(v) * turn)  # (x + i y)(cos α + i sin α)
 
 
 class _PerPlant:
@@ -43,11 +45,30 @@ class _PerPlant:
     _param: str
     _shared_ndim: int
 
+    def __post_init__(self):
+        object.__setattr__(self, "_cast", {})
+
     @property
     def batch(self) -> int | None:
         """The number of plants the parameter is given for (None: shared by all)."""
         value = getattr(self, self._param)
         return value.shape[0] if value.ndim > self._shared_ndim else None
+
+    def value(self, like: Array) -> Array | float:
+        """The parameter in ``like``'s library, dtype and device (a float where it is one number),
+        cast once per kind of ``like``."""
+        value, cast = getattr(self, self._param), self.__dict__["_cast"]  # a float64 tensor since __post_init__
+        if value.requires_grad:
+            return value.to(like)  # a new graph node each time
+        key = (type(like), like.dtype, like.device if isinstance(like, Tensor) else None)
+        if key not in cast:
+            if value.ndim == 0:
+                cast[key] = float(value)
+            elif isinstance(like, Tensor):
+                cast[key] = value.to(like)
+            else:
+                cast[key] = value.numpy().astype(like.dtype)
+        return cast[key]
 
 
 @dataclass(frozen=True)
@@ -62,14 +83,15 @@ class Additive(_PerPlant):
         if b.shape[-1:] != (2,) or b.ndim > 2 or not bool(torch.isfinite(b).all()):
             raise ValueError(f"b must be a finite vector (2,) or (B, 2), got {tuple(b.shape)}")
         object.__setattr__(self, "b", b)
+        super().__post_init__()
 
-    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+    def apply(self, q: Array, v: Array) -> Array:
         """``v + b``, ``(B, 2)``."""
-        return v + self.b.to(v)
+        return v + self.value(v)
 
-    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+    def invert(self, q: Array, qdot: Array) -> Array:
         """``q̇ − b``, ``(B, 2)``."""
-        return qdot - self.b.to(qdot)
+        return qdot - self.value(qdot)
 
 
 @dataclass(frozen=True)
@@ -87,14 +109,15 @@ class Rotation(_PerPlant):
         if alpha.ndim > 1 or not bool(torch.isfinite(alpha).all()):
             raise ValueError(f"alpha must be a finite scalar or (B,) tensor of radians, got {alpha}")
         object.__setattr__(self, "alpha", alpha)
+        super().__post_init__()
 
-    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+    def apply(self, q: Array, v: Array) -> Array:
         """``F(α) v``, ``(B, 2)``."""
-        return rotate(v, self.alpha)
+        return rotate(v, self.value(v))
 
-    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+    def invert(self, q: Array, qdot: Array) -> Array:
         """``F(−α) q̇``, ``(B, 2)``."""
-        return rotate(qdot, -self.alpha)
+        return rotate(qdot, -self.value(qdot))
 
 
 @dataclass(frozen=True)
@@ -119,27 +142,18 @@ class RadialRotation(_PerPlant):
                 f"got {self.peak}, {self.radius}, {self.centre}"
             )
         object.__setattr__(self, "peak", peak)
-        object.__setattr__(self, "_constants", {})
+        super().__post_init__()
 
-    def angle(self, q: Tensor) -> Tensor:
+    def angle(self, q: Array) -> Array:
         """``α(q)``, ``(B,)`` radians."""
-        constants = self.__dict__["_constants"]  # the centre and the peak per dtype and device
-        key = (q.dtype, q.device)
-        if key not in constants:
-            peak = torch.as_tensor(self.peak)  # a tensor since __post_init__
-            shared = peak.ndim == 0  # a number: no tensor op per call
-            constants[key] = (
-                torch.tensor(self.centre, dtype=q.dtype, device=q.device),
-                float(peak) if shared else peak.to(q),
-            )
-        centre, peak = constants[key]
-        return (1 - (q - centre).norm(dim=1) / self.radius).clamp_min(0) * peak
+        xp, (x, y) = namespace(q), self.centre
+        return clamp(1 - xp.hypot(q[:, 0] - x, q[:, 1] - y) / self.radius, 0) * self.value(q)
 
-    def apply(self, q: Tensor, v: Tensor) -> Tensor:
+    def apply(self, q: Array, v: Array) -> Array:
         """``F(α(q)) v``, ``(B, 2)``."""
         return rotate(v, self.angle(q))
 
-    def invert(self, q: Tensor, qdot: Tensor) -> Tensor:
+    def invert(self, q: Array, qdot: Array) -> Array:
         """``F(−α(q)) q̇``, ``(B, 2)``."""
         return rotate(qdot, -self.angle(q))
 
@@ -161,6 +175,7 @@ class PointPlant(Plant):
 
     state_dim = 2
     control_dim = 2
+    numpy_rates = True
 
     def __init__(self, *perturbations: Perturbation, low: float = -1.0, high: float = 1.0):
         if not low < high:
@@ -189,8 +204,8 @@ class PointPlant(Plant):
         """``q̇ (B, 2)`` for states ``q (B, 2)`` and controls ``u (B, 2)``."""
         return self.rates(t, q, u, self._params(params, q, u, "control u"))
 
-    def rates(self, t: float, q: Tensor, u: Tensor, params: Sequence[Perturbation] | None = None) -> Tensor:
-        """:meth:`dynamics` for inputs already checked."""
+    def rates(self, t: float, q: Array, u: Array, params: Sequence[Perturbation] | None = None) -> Array:
+        """:meth:`dynamics` for inputs already checked, tensors or numpy arrays."""
         v = u
         for p in self.params if params is None else params:
             v = p.apply(q, v)

@@ -18,6 +18,8 @@ Three loops run in the same process on the same plant:
 
 Times are CPU seconds (best of 3), steadier than wall time on a shared machine; ``PDA_THREADS``
 forces each thread count (the library itself picks one thread for these batch sizes, ``pda.threads``).
+Batches of up to 32 plants run the network's local pathway in numpy, the loop's bookkeeping and
+the plant's substeps too (``pda.arrays``); the larger ones run the network in torch.
 
 Run: ``python tests/benchmarks/bench_closed_loop.py [--steps N] [--threads 1 2]``.
 """
@@ -54,40 +56,39 @@ class Essential:
         t, r = net.pathway.tables, net.retina
         self.centres, self.near = t.centres.double().numpy(), t.near.double().numpy()
         self.filters, self.support = t.filters.double().numpy(), t.support.numpy()
-        self.out, self.heads = net.geometry.graph.out_edges.numpy(), t.heads.numpy()
+        self.heads, self.commanded = t.heads.numpy(), t.commanded.numpy()  # per pixel, (P, S)
         self.inverse_lengths, self.basis = t.inverse_lengths.double().numpy(), t.basis.double().numpy()
-        commands = net.control.commands.detach().double()
-        self.commands = torch.cat([commands, commands.new_zeros(1, commands.shape[1])]).numpy()
+        self.commands = net.control.commands.detach().double().numpy()
         prepared = net.prepare()
         assert prepared is not None
         self.inverse = prepared.factorisation.solver.inverse.double().numpy()  # type: ignore[attr-defined]
         self.low, self.high, self.h, self.size = r.low, r.high, r.spacing, r.size
         self.rho = r.radius * r.spacing
 
-    def code(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Support nodes and their occupancy for a plant at ``p (2,)``."""
+    def code(self, p: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """Nearest pixel, support nodes and their occupancy for a plant at ``p (2,)``."""
         row = min(max(math.floor((self.high - p[1]) / self.h), 0), self.size - 1)  # pixel row 0 at the top
         col = min(max(math.floor((p[0] - self.low) / self.h), 0), self.size - 1)
         pixel = row * self.size + col
         d = np.sqrt(((self.centres[pixel] - p) ** 2).sum(1))
         values = self.rho / np.maximum(d, self.rho) * self.near[pixel]
-        return self.support[pixel], self.filters[pixel] @ values
+        return pixel, self.support[pixel], self.filters[pixel] @ values
 
     def command(self, a: np.ndarray, b: np.ndarray, speed: float) -> np.ndarray:
         """The command planned from ``a`` to ``b`` at ``speed``."""
-        nodes_a, occ_a = self.code(a)
-        nodes_b, occ_b = self.code(b)
+        pixel, nodes_a, occ_a = self.code(a)
+        _, nodes_b, occ_b = self.code(b)
         source, sink = occ_a / occ_a.sum(), occ_b / occ_b.sum()
         rhs = np.zeros(len(self.inverse))
         np.add.at(rhs, nodes_a, source)
         np.add.at(rhs, nodes_b, -sink)
         phi = rhs @ self.inverse
-        edges = self.out[nodes_a].ravel()
-        per = len(edges) // len(nodes_a)
-        drop = np.repeat(phi[nodes_a], per) - phi[self.heads[edges]]
-        x = np.repeat(source, per) * np.maximum(drop, 0) * self.inverse_lengths[edges]
-        encoded = math.sqrt(((x @ self.basis[edges]) ** 2).sum())
-        return (x * (speed / encoded if encoded > 0 else 0.0)) @ self.commands[edges]
+        heads = self.heads[pixel]
+        per = len(heads) // len(nodes_a)
+        drop = np.repeat(phi[nodes_a], per) - phi[heads]
+        x = np.repeat(source, per) * np.maximum(drop, 0) * self.inverse_lengths[pixel]
+        encoded = math.sqrt(((x @ self.basis[pixel]) ** 2).sum())
+        return (x * (speed / encoded if encoded > 0 else 0.0)) @ self.commands[self.commanded[pixel]]
 
     def run(self, q0: np.ndarray, steps: int) -> np.ndarray:
         """States ``(S, 2)`` of ``steps`` control periods from ``q0``."""
