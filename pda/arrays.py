@@ -34,7 +34,7 @@ def numpy_fits(*tensors: Tensor) -> bool:
     """Whether ``tensors`` can be worked on as numpy arrays: on the CPU, float32/float64 or integer,
     none needing gradients."""
     for t in tensors:
-        if t.device.type != "cpu" or t.requires_grad or (t.is_floating_point() and t.dtype not in NUMPY_DTYPES):
+        if not t.is_cpu or t.requires_grad or (t.is_floating_point() and t.dtype not in NUMPY_DTYPES):
             return False
     return True
 

@@ -329,6 +329,9 @@ class PDAController(nn.Module):
         Raises:
             ValueError: a goal outside the state space or inside an obstacle, a bad image.
         """
+        if goal is None and obstacles is None and self._open is not None and self._open.clearance == clearance:
+            if self.planner.factor(self._open.solid) is self._open.factorisation:  # the experienced use's, every step
+                return self._open
         if self.planner.method != "direct" or not self.planner.dense:
             return None
         k, device = self.geometry.num_nodes, self.geometry.graph.positions.device
@@ -347,9 +350,8 @@ class PDAController(nn.Module):
             code = self.pathway.code(goal)
         factorisation = self.planner.factor(blocked)
         assert isinstance(factorisation.solver, DenseInverse)  # a direct, dense planner
-        if goal is None and obstacles is None:  # the experienced use's, every control step: made once
-            if self._open is None or self._open.factorisation is not factorisation or self._open.clearance != clearance:
-                self._open = Prepared(None, clearance, solid, factorisation, unblocked=True)
+        if goal is None and obstacles is None:
+            self._open = Prepared(None, clearance, solid, factorisation, unblocked=True)
             return self._open
         unblocked = obstacles is None or not bool(blocked.any())
         return Prepared(obstacles, clearance, solid, factorisation, unblocked=unblocked, goal=code)

@@ -85,7 +85,8 @@ class LateralGraph(nn.Module):
     def state(self) -> tuple:
         """A key that changes whenever the positions, edges or conductances change (replaced or
         written in place, as ``load_state_dict`` does): for caches of what is derived from them."""
-        return versions(self.positions, self.edges, self.conductance)
+        buffers = self._buffers  # read directly: an nn.Module attribute lookup costs about a microsecond
+        return versions(buffers["positions"], buffers["edges"], buffers["conductance"])  # type: ignore[arg-type]
 
     @staticmethod
     def _rebuild_out_edges(module: LateralGraph, incompatible_keys) -> None:

@@ -148,8 +148,8 @@ class LocalTables:
     key: tuple
 
     @classmethod
-    def of(cls, net: PDAController) -> LocalTables:
-        """Build the tables of ``net`` (its pre-wired or learnt filters and graph)."""
+    def of(cls, net: PDAController, key: tuple) -> LocalTables:
+        """Build the tables of ``net`` (its pre-wired or learnt filters and graph) under ``key``."""
         retina = net.retina
         pixels, values = retina.code(retina.centres)  # (P, c): a plant on each pixel's centre
         support = net.support_nodes(retina.centres)  # (P, k)
@@ -176,7 +176,7 @@ class LocalTables:
             inverse_lengths=at_edges(cells.inverse_lengths),
             directions=at_edges(cells.directions),
             basis=at_edges(cells.basis()),
-            key=_key(net),
+            key=key,
         )
 
     def tensors(self) -> tuple[Tensor, ...]:
@@ -189,12 +189,6 @@ class LocalTables:
 
 
 _TABLES = tuple(name for name in LocalTables.__dataclass_fields__ if name != "key")
-
-
-def _key(net: PDAController) -> tuple:
-    """What the tables depend on: the filters, the graph and the readout (replaced or written in place)."""
-    cells = net.interneurons
-    return cells.graph.state() + versions(net.geometry.filters, cells.readout_matrix)
 
 
 class LocalPathway:
@@ -214,21 +208,32 @@ class LocalPathway:
         self._tables: LocalTables | None = None
         self._arrays: LocalTables | None = None  # the tables' numpy views, where they can have them
 
+    def _key(self) -> tuple:
+        """What the tables depend on: the filters, the graph and the readout (replaced or written in place;
+        the network's parts may be replaced too)."""
+        net = self.net
+        cells = net.interneurons
+        return cells.graph.state() + versions(net.geometry.filters, cells.readout_matrix)
+
+    @property
+    def commands(self) -> Tensor:
+        """``(E, m)`` the control layer's commands, as they are now."""
+        return self.net.control.commands
+
     @property
     def tables(self) -> LocalTables:
         """The tables of the network as it is now."""
-        if self._tables is None or self._tables.key != _key(self.net):
-            self._tables = LocalTables.of(self.net)
+        key = self._key()
+        if self._tables is None or self._tables.key != key:
+            self._tables = LocalTables.of(self.net, key)
             self._arrays = self._tables.numpy() if numpy_fits(*self._tables.tensors()) else None
         return self._tables
 
-    def _library(self, *inputs: Tensor, extra: tuple[Tensor, ...] = ()) -> LocalTables:
+    def _library(self, *inputs: Tensor) -> LocalTables:
         """The tables to work with on ``inputs`` (``(B, ·)`` tensors): their numpy views for a CPU batch
-        of up to :data:`NUMPY_ROWS` rows where nothing (``extra`` tensors included) needs gradients."""
+        of up to :data:`NUMPY_ROWS` rows where nothing needs gradients."""
         tables = self.tables
-        small = len(inputs[0]) <= NUMPY_ROWS and self._arrays is not None
-        if small and numpy_fits(*inputs, *extra, self.net.control.commands):
-            assert self._arrays is not None
+        if len(inputs[0]) <= NUMPY_ROWS and self._arrays is not None and numpy_fits(*inputs, self.commands):
             return self._arrays
         return tables
 
@@ -348,7 +353,7 @@ class LocalPathway:
     def _command(self, t: LocalTables, pixel: Array, firing: Array) -> Array:
         """``u = Σ_e x_e c_e (B, m)`` over the local interneurons of plants on ``pixel (B,)``
         (``pda.control``); ``x`` is 0 at the padding."""
-        commands = _in_library(firing, self.net.control.commands)
+        commands = _in_library(firing, self.commands)
         picked = commands[t.commanded[pixel]]  # (B, S, m)
         return (cast(firing, commands.dtype)[:, None, :] @ picked)[:, 0]
 

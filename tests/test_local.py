@@ -6,7 +6,7 @@ import torch
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from pda import DiffusionPlanner, GeometryLayer, PDAController, Status, default_dtype
+from pda import ControlLayer, DiffusionPlanner, GeometryLayer, PDAController, Status, default_dtype
 
 pytestmark = pytest.mark.usefixtures("float64")
 
@@ -107,6 +107,8 @@ def test_tables_follow_learnt_filters_and_commands(net):
     before = copy.direction_command(plant, v)
     copy.control.commands.mul_(2)  # commands are read at every call
     torch.testing.assert_close(copy.direction_command(plant, v), 2 * before)
+    copy.control = ControlLayer(copy.control.commands * 3)  # a new layer (training replaces it) is read too
+    torch.testing.assert_close(copy.direction_command(plant, v), 6 * before)
     copy.geometry.filters.mul_(torch.rand(copy.geometry.filters.shape, generator=torch.Generator().manual_seed(0)))
     oracle = copy.control(copy.interneurons.from_direction(v, copy.gate(plant)))  # new filters: new tables
     torch.testing.assert_close(copy.direction_command(plant, v), oracle, atol=1e-12, rtol=1e-9)

@@ -146,8 +146,8 @@ class RadialRotation(_PerPlant):
 
     def angle(self, q: Array) -> Array:
         """``α(q)``, ``(B,)`` radians."""
-        xp, (x, y) = namespace(q), self.centre
-        return clamp(1 - xp.hypot(q[:, 0] - x, q[:, 1] - y) / self.radius, 0) * self.value(q)
+        distance = namespace(q).abs(as_complex(q) - complex(*self.centre))  # ‖q − centre‖
+        return clamp(1 - distance / self.radius, 0) * self.value(q)
 
     def apply(self, q: Array, v: Array) -> Array:
         """``F(α(q)) v``, ``(B, 2)``."""
