@@ -140,8 +140,9 @@ class PDAController(nn.Module):
 
     # ----------------------------------------------------------------------- sensing
     def _positions(self, name: str, x: Tensor) -> Tensor:
-        checks.in_box(name, x, self.retina.low, self.retina.high, self.retina.dim)
-        return x.to(self.retina.centres.dtype)
+        r = self.retina
+        checks.in_box(name, x, r.low, r.high, r.dim)
+        return x.to(r.centres.dtype)
 
     @property
     def dim(self) -> int:

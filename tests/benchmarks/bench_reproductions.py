@@ -4,8 +4,10 @@ the pictures), against the same runs with every substep in torch and the bioreac
 Printed side by side, in CPU seconds (best of ``--repeat``, steadier than wall time on a shared machine):
 
 * the library: ``run_fig4``, ``run_bioreactor`` and ``run_arm`` with their default settings, which
-  integrate a small CPU batch in numpy (:data:`sensorimotor.plants.base.NUMPY_ROWS`);
-* the same with every substep in torch (``NUMPY_ROWS = 0``), the library before that path;
+  keep a small CPU batch in numpy: the plants' substeps (:data:`sensorimotor.plants.base.NUMPY_ROWS`),
+  the closed loop's arrays (:data:`sensorimotor.loop.NUMPY_ROWS`) and the network's local pathway
+  (:data:`pda.local.NUMPY_ROWS`);
+* the same all in torch (every ``NUMPY_ROWS = 0``), the library before those paths;
 * for the bioreactor, the **essential work** in numpy: its three batches (the runs of Figs. 5–6,
   the λ sweep and the open loop) as plain vectorised loops, Euler substeps, SDS around the
   written-out inverse, the set-point fields, nothing else (no checks, no statuses, no records
@@ -23,6 +25,8 @@ import time
 import numpy as np
 import torch
 
+import pda.local
+import sensorimotor.loop
 from sensorimotor.experiments.arm import ArmConfig, run_arm
 from sensorimotor.experiments.bioreactor import BioreactorConfig, feedback_runs, run_bioreactor, run_open_loop
 from sensorimotor.experiments.fig4 import Fig4Config, run_fig4
@@ -30,6 +34,9 @@ from sensorimotor.plants import base
 from sensorimotor.plants.bioreactor import Bioreactor, BioreactorParams
 
 BETA, GAMMA = float(BioreactorParams().beta), float(BioreactorParams().gamma)  # S = 1
+
+#: the modules whose small-batch numpy paths the all-torch timing switches off
+NUMPY_PATHS = (base, sensorimotor.loop, pda.local)
 
 
 def cpu_seconds(fn, repeat: int) -> float:
@@ -117,14 +124,17 @@ def main() -> None:
         ("arm", run_arm, ArmConfig),
     ):
         library = cpu_seconds(lambda: run(make()), args.repeat)
-        kept, base.NUMPY_ROWS = base.NUMPY_ROWS, 0
+        kept = [module.NUMPY_ROWS for module in NUMPY_PATHS]
+        for module in NUMPY_PATHS:
+            module.NUMPY_ROWS = 0
         try:
             torch_only = cpu_seconds(lambda: run(make()), args.repeat)
         finally:
-            base.NUMPY_ROWS = kept
+            for module, rows in zip(NUMPY_PATHS, kept):
+                module.NUMPY_ROWS = rows
         reference = f"{cpu_seconds(lambda: essential(config), args.repeat):9.2f}s" if name == "bioreactor" else "–"
         print(f"{name:>12s} {library:8.2f}s {torch_only:9.2f}s {reference:>10s}")
-    print("   fig4's point plant has no numpy rates (its runs stay in torch); the goal is 3 s each")
+    print("   the goal is 3 s each")
 
 
 if __name__ == "__main__":
