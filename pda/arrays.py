@@ -75,8 +75,8 @@ _COMPLEX = {"f": np.complex64, "d": np.complex128}  # the complex dtype of a pai
 
 def as_complex(v: Array) -> Array:
     """``(B,)`` complex numbers ``x + i y`` of the real pairs ``v (B, 2)`` (a view where ``v`` is contiguous)."""
-    if isinstance(v, Tensor):
-        return torch.view_as_complex(v.contiguous())
+    if isinstance(v, Tensor):  # a complex view needs its pairs at even offsets in memory
+        return torch.view_as_complex(v.contiguous() if v.storage_offset() % 2 == 0 else v.clone())
     return np.ascontiguousarray(v).view(_COMPLEX[v.dtype.char])[:, 0]
 
 

@@ -330,11 +330,11 @@ class PDAController(nn.Module):
         Raises:
             ValueError: a goal outside the state space or inside an obstacle, a bad image.
         """
+        if self.planner.method != "direct" or not self.planner.dense:
+            return None
         if goal is None and obstacles is None and self._open is not None and self._open.clearance == clearance:
             if self.planner.factor(self._open.solid) is self._open.factorisation:  # the experienced use's, every step
                 return self._open
-        if self.planner.method != "direct" or not self.planner.dense:
-            return None
         k, device = self.geometry.num_nodes, self.geometry.graph.positions.device
         if obstacles is None:
             solid = blocked = torch.zeros(k, dtype=torch.bool, device=device)

@@ -109,6 +109,12 @@ class Prepared:
         return Planning(self.goal, inverse.T if inverse.T.is_contiguous() else inverse, f.blocked, f.labels)
 
     @functools.cached_property
+    def numpy_fits(self) -> bool:
+        """Whether :attr:`tensors` can be numpy arrays (on the CPU, none needing gradients)."""
+        t = self.tensors
+        return numpy_fits(t.rows, t.blocked, t.labels, *(() if t.goal is None else t.goal))
+
+    @functools.cached_property
     def arrays(self) -> Planning:
         """:attr:`tensors` as numpy arrays (views of CPU tensors)."""
         t = self.tensors
@@ -132,7 +138,7 @@ class LocalTables:
         inverse_lengths: ``(P, S)`` ``1 / ℓ_ab`` (0 for the padding).
         directions: ``(P, S, n)`` the unit vectors ``ê_ab`` (0 for the padding).
         basis: ``(P, S, n)`` the readout's ``B_a ê_ab`` (0 for the padding).
-        key: the filters' readers table and graph state the tables were built from.
+        key: the versions of the filters, the graph and the readout the tables were built from.
     """
 
     centres: Array
@@ -213,7 +219,9 @@ class LocalPathway:
         the network's parts may be replaced too)."""
         net = self.net
         cells = net.interneurons
-        return cells.graph.state() + versions(net.geometry.filters, cells.readout_matrix)
+        key = cells.graph.state() + versions(net.geometry.filters, cells.readout_matrix)
+        # an inference tensor has no version counter to show it was written: then no key matches another
+        return (object(),) if any(version == -1 for _, version in key) else key
 
     @property
     def commands(self) -> Tensor:
@@ -237,6 +245,10 @@ class LocalPathway:
             return self._arrays
         return tables
 
+    def _library_for(self, prepared: Prepared, *inputs: Tensor) -> LocalTables:
+        """:meth:`_library` for work with ``prepared`` (whose goal may need gradients)."""
+        return self._library(*inputs) if prepared.numpy_fits else self.tables
+
     def code(self, positions: Tensor) -> Code:
         """The code of point objects at ``positions (B, n)`` on their support nodes (tensors)."""
         return self._code(self.tables, positions)
@@ -256,7 +268,7 @@ class LocalPathway:
     def steer(self, plant: Tensor, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
         """``Φ(q, v)`` with the planner on towards the prepared goal: control ``(B, m)`` for plants at
         ``plant (B, n)`` at ``speed (B, 1)``, and the status ``(B,)`` (``OK`` or ``UNREACHABLE``)."""
-        t = self._library(plant, speed)
+        t = self._library_for(prepared, plant, speed)
         goal = _planning(t, prepared).goal
         assert goal is not None, "steer needs a prepared goal"
         u, status = self._plan_command(t, self._code(t, _in(t, plant)), goal.rows(len(plant)), _in(t, speed), prepared)
@@ -266,7 +278,7 @@ class LocalPathway:
         """``Φ(q, q̇)`` (:meth:`pda.PDAController.displacement_command`): control ``(B, m)`` planned from
         plants at ``plant (B, n)`` to ``q + q̇ Δt`` (clipped to the box) for ``velocity (B, n)``, at the
         speed ``‖q̇‖``, with the prepared obstacles."""
-        t, r = self._library(plant, velocity), self.net.retina
+        t, r = self._library_for(prepared, plant, velocity), self.net.retina
         x, v = _in(t, plant), _in(t, cast(velocity, plant.dtype))
         xp = namespace(x)
         goal = clamp(x + v * dt, r.low, r.high)
@@ -276,7 +288,7 @@ class LocalPathway:
     def _plan_command(
         self, t: LocalTables, plant: Code, goal: Code, speed: Array, prepared: Prepared
     ) -> tuple[Array, Array]:
-        """:meth:`plan_command` on codes, in the tables' library.
+        """:meth:`steer` and :meth:`displacement_command` on codes, in the tables' library.
 
         The gate is the plant's whole occupancy, as :meth:`pda.PDAController.plan_command` gates.
 
@@ -313,7 +325,7 @@ class LocalPathway:
         Raises:
             ValueError: a plant or goal occupies only blocked nodes.
         """
-        t = self._library(plant, goal)
+        t = self._library_for(prepared, plant, goal)
         code = self._code(t, _in(t, plant))
         firing, _ = self._firing(t, code, self._code(t, _in(t, goal)), prepared)
         return _out(t.edges[code.pixel]), _out(firing)

@@ -22,7 +22,7 @@ from pda.arrays import NUMPY_DTYPES, Array, along, cast, clamp, namespace
 from pda.threads import threads_for
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
-from sensorimotor.plants.base import needs_grad
+from sensorimotor.plants.base import Scheduled, needs_grad
 from sensorimotor.sds import Controller, SDSState
 from sensorimotor.tasks import Reach, Schedule, Task
 
@@ -261,11 +261,13 @@ NUMPY_ROWS = 4096
 
 
 def _in_numpy(plant: Plant, task: Task | Schedule, q: Tensor) -> bool:
-    """Whether :func:`simulate` keeps its arrays in numpy for the checked states ``q (B, n)``."""
+    """Whether :func:`simulate` keeps its arrays in numpy for the checked states ``q (B, n)``: a small
+    CPU batch, nothing that needs gradients, the library's own state-space and task tests."""
+    params = [p for _, p in plant.phases] if isinstance(plant, Scheduled) else [plant.params]
     return (
         len(q) <= NUMPY_ROWS and q.device.type == "cpu" and q.dtype in NUMPY_DTYPES and not q.requires_grad
-        and plant.low.device.type == "cpu" and not needs_grad(plant.params)
-        and all(phase.takes_arrays for _, phase in task.phases)
+        and plant.low.device.type == "cpu" and not any(needs_grad(p) for p in params)
+        and type(plant).contains is Plant.contains and all(phase.takes_arrays for _, phase in task.phases)
     )  # fmt: skip
 
 
@@ -310,6 +312,10 @@ def _run(
             disturbance = draw(noise.integrator, plant.control_dim) if noise.integrator else None
             out = controller(_tensor(reading), period, active, state, disturbance=_tensor(disturbance))
             state = out.state
+            if xp is np and (out.u.requires_grad or out.w.requires_grad):  # gradients from here on: tensors
+                kept = (q, low, high, status, running, reading, length, end, u, w, plan_status)
+                xp, (q, low, high, status, running, reading, length, end, u, w, plan_status) = torch, _tensors(kept)
+                rows = [_tensors(row) for row in rows]
             planned, integrated, planned_status = _like(q, out.u), _like(q, out.w), _like(q, out.status)
             # the planner's UNREACHABLE or NOT_CONVERGED end a plant; the others go on, or run out of time
             failed = running & ((planned_status == _UNREACHABLE) | (planned_status == _NOT_CONVERGED))
@@ -334,7 +340,7 @@ def _run(
             plant, active, q, applied, running, status, end, t=t, dt=dt, substeps=substeps, method=integrator,
             low=low, high=high,
         )  # fmt: skip
-    q_s, u_s, w_s, p_s = (_tensor(xp.stack(x)) for x in zip(*rows))
+    q_s, u_s, w_s, p_s = _tensors(tuple(xp.stack(x) for x in zip(*rows)))
     return Run(
         t=torch.arange(len(rows), dtype=q_s.dtype, device=q_s.device) * period,
         q=q_s,
@@ -355,17 +361,23 @@ def _tensor(x):
     return torch.from_numpy(x) if isinstance(x, np.ndarray) else x
 
 
+def _tensors(arrays: tuple) -> tuple:
+    """``arrays`` as tensors (numpy arrays wrapped without a copy)."""
+    return tuple(_tensor(x) for x in arrays)
+
+
 def _like(like, x: Tensor):
     """The tensor ``x`` in the library of ``like`` (a numpy view where ``like`` is a numpy array).
 
     Raises:
-        ValueError: ``x`` needs gradients but the loop runs in numpy.
+        ValueError: ``x`` needs gradients but the loop runs in numpy (a plant of one's own whose
+            states need gradients although its initial states and parameters do not).
     """
     if isinstance(like, Tensor):
         return x
     if x.requires_grad:
         raise ValueError(
-            "the controller's outputs need gradients: give initial states that need them too "
+            "the plant's states need gradients: give initial states that need them too "
             "(q0.requires_grad_()), so the closed loop keeps its states as tensors"
         )
     return x.numpy()
@@ -404,10 +416,11 @@ def _period(
     path = _like(q, path)  # (substeps + 1, B, n)
     b, n = q.shape
     before, after = path[:-1].reshape(-1, n), path[1:].reshape(-1, n)  # every step's segment, (substeps · B, n)
-    arrival = task.arrival(before, after).reshape(substeps, b)
+    with np.errstate(all="ignore"):  # as torch's: a plant that diverged meets inf − inf and casts of NaN
+        arrival = task.arrival(before, after).reshape(substeps, b)
+        hit = task.collides(after, low, high).reshape(substeps, b) if task.has_obstacles else None
     reached = arrival <= 1
     left = ~plant.contains(after).reshape(substeps, b)
-    hit = task.collides(after, low, high).reshape(substeps, b) if task.has_obstacles else None
     event = reached | left if hit is None else reached | left | hit
     if stopped is not None:
         event &= running

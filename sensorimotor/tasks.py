@@ -114,10 +114,11 @@ class Task:
 
     @property
     def takes_arrays(self) -> bool:
-        """Whether :meth:`reached`, :meth:`arrival` and :meth:`collides` are the library's own, which
-        take numpy arrays too (a subclass that overrides one may not)."""
-        own = {getattr(kind, name) for kind in (Task, Reach) for name in ("reached", "arrival", "collides")}
-        return all(getattr(type(self), name) in own for name in ("reached", "arrival", "collides"))
+        """Whether :meth:`reached`, :meth:`arrival` and :meth:`collides` (and a goal's ``goal_state``)
+        are the library's own, which take numpy arrays too (a subclass that overrides one may not)."""
+        names = ("reached", "arrival", "collides", "goal_state")
+        own = {getattr(kind, name) for kind in (Task, Reach) for name in names if hasattr(kind, name)}
+        return all(getattr(type(self), name, None) in own | {None} for name in names)
 
     @property
     def has_obstacles(self) -> bool:

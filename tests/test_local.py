@@ -204,3 +204,21 @@ def test_what_needs_gradients_is_worked_out_in_torch(net):
     direction = torch.tensor([[1.0, 0.5]], requires_grad=True)
     (along,) = torch.autograd.grad(net.direction_command(plant, direction).sum(), direction)
     assert float(grad.abs()) > 0 and bool((along != 0).any())
+
+
+def test_inference_filters_written_in_place_and_goals_that_need_gradients():
+    """Filters made in inference mode have no version to show an in-place write: the tables are made
+    again; a goal that needs gradients keeps the pathway in torch, and they flow to it."""
+    g = torch.Generator().manual_seed(0)
+    plant, v = torch.tensor([[0.1, -0.3]], dtype=torch.float64), torch.tensor([[1.0, 0.5]], dtype=torch.float64)
+    with torch.inference_mode():
+        net = PDAController.prewired(10, dtype=torch.float64)
+        net.direction_command(plant, v)  # the tables, made
+        net.geometry.filters.mul_(torch.rand(net.geometry.filters.shape, generator=g, dtype=torch.float64))
+        oracle = net.control(net.interneurons.from_direction(v, net.gate(plant)))
+        torch.testing.assert_close(net.direction_command(plant, v), oracle, atol=1e-12, rtol=1e-9)
+    fresh = PDAController.prewired(10, dtype=torch.float64)
+    goal = torch.tensor([0.6, 0.5], dtype=torch.float64, requires_grad=True)
+    u, _ = fresh.steer(plant, torch.ones(1, 1, dtype=torch.float64), fresh.prepare(goal))
+    (towards,) = torch.autograd.grad(u.sum(), goal)
+    assert bool(torch.isfinite(towards).all()) and bool((towards != 0).any())

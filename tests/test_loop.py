@@ -9,7 +9,7 @@ import torch
 from pda import PDAController
 from sensorimotor.loop import Run, simulate
 from sensorimotor.models import AnalyticModel, PDAModel
-from sensorimotor.plants import Additive, PointPlant, Rotation
+from sensorimotor.plants import Additive, PointPlant, Rotation, Scheduled
 from sensorimotor.sds import SDS
 from sensorimotor.tasks import Schedule, Task
 
@@ -280,17 +280,23 @@ def test_the_loop_keeps_small_batches_in_numpy_with_the_same_run(net, monkeypatc
         assert torch.equal(run.plan_status, slow.plan_status)
 
 
-def test_tasks_of_their_own_and_controls_that_need_gradients_keep_the_loop_in_torch():
-    """A task whose tests are its own (they may take tensors only) runs the loop in torch; controls
-    that need gradients are refused with what to do, and run where the states need them too."""
+def test_tasks_of_their_own_and_what_needs_gradients_keep_the_loop_in_torch():
+    """A task whose tests are its own (they may take tensors only) runs the loop in torch; so do a
+    plant whose later parameters need gradients, and the rest of a run whose controls come to need
+    them: the gradients flow as in an all-torch run."""
 
     class Late(type(Task.reach([0.0, 0.0]))):
         def reached(self, q):
             assert isinstance(q, torch.Tensor)
             return super().reached(q)
 
+    class Moved(type(Task.reach([0.0, 0.0]))):
+        def goal_state(self, q):
+            return super().goal_state(q) + 0
+
     late = Late(goal=torch.tensor([0.5, 0.0]), speed=1.0)
-    assert not late.takes_arrays and Task.reach([0.5, 0.0]).takes_arrays
+    assert not late.takes_arrays and not Moved(goal=torch.zeros(2)).takes_arrays
+    assert Task.reach([0.5, 0.0]).takes_arrays and Task.track([0.1, 0.0]).takes_arrays
     run = simulate(PointPlant(), analytic(), late, torch.tensor([[-0.5, 0.0]]), duration=2.0)
     assert run.status == ["reached goal"]
 
@@ -300,9 +306,13 @@ def test_tasks_of_their_own_and_controls_that_need_gradients_keep_the_loop_in_to
             return u * weight, status, memory
 
     weight = torch.tensor(1.0, dtype=torch.float64, requires_grad=True)
-    sds, task = SDS(Learnt(PointPlant()), 2.0), Task.reach([0.5, 0.0])
-    with pytest.raises(ValueError, match="need gradients: give initial states that need them too"):
-        simulate(PointPlant(), sds, task, torch.tensor([[-0.5, 0.0]]), duration=0.1)
-    q0 = torch.tensor([[-0.5, 0.0]], requires_grad=True)
-    (grad,) = torch.autograd.grad(simulate(PointPlant(), sds, task, q0, duration=0.1).q[-1].sum(), weight)
-    assert float(grad) != 0
+    sds, task, q0 = SDS(Learnt(PointPlant()), 2.0), Task.reach([0.5, 0.0]), torch.tensor([[-0.5, 0.0]])
+    grads = []
+    for start in (q0, q0.clone().requires_grad_()):  # the loop in numpy until the controls need gradients; in torch
+        (grad,) = torch.autograd.grad(simulate(PointPlant(), sds, task, start, duration=0.1).q[-1].sum(), weight)
+        grads.append(grad)
+    assert float(grads[0]) != 0 and torch.equal(grads[0], grads[1])
+    drift = torch.tensor([0.0, 0.3], dtype=torch.float64, requires_grad=True)
+    later = Scheduled(PointPlant(), ((0.0, ()), (0.05, (Additive(drift),))))
+    (along,) = torch.autograd.grad(simulate(later, analytic(0.0), task, q0, duration=0.1).q[-1].sum(), drift)
+    assert float(along[1]) > 0

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from sensorimotor.plants import ARM_XML, Additive, MujocoPlant, PointPlant, RadialRotation, Rotation
+from sensorimotor.plants import ARM_XML, Additive, MujocoPlant, PointPlant, RadialRotation, Rotation, rotate
 from sensorimotor.plants.arm import PERTURBED, Arm
 from sensorimotor.plants.bioreactor import Bioreactor
 
@@ -207,5 +207,13 @@ def test_what_needs_gradients_is_integrated_in_torch():
             path = point.hold(0.0, torch.full((2, 2), 0.2, dtype=torch.float64), u, dt=0.01, steps=2, method="rk4")
             (g,) = torch.autograd.grad(path[-1].sum(), turn.alpha if isinstance(turn, Rotation) else turn.peak)
             assert bool((g != 0).all())
+    drift = torch.tensor([1.0, 0.0], dtype=torch.float64)
+    pushed = PointPlant(Additive(drift))
+    still = torch.zeros(1, 2, dtype=torch.float32)
+    assert pushed.dynamics(0.0, still, still).tolist() == [[1.0, 0.0]]
+    pushed.params[0].b.fill_(5)  # written in place after a float32 cast: cast again
+    assert pushed.dynamics(0.0, still, still).tolist() == [[5.0, 5.0]]
+    odd = torch.zeros(5, dtype=torch.float64)[1:].view(2, 2)  # pairs at odd offsets: no complex view
+    torch.testing.assert_close(PointPlant(RadialRotation()).dynamics(0.0, odd, odd + 1), rotate(odd + 1, math.pi / 2))
     speed = torch.zeros(2, 6, dtype=torch.float64, requires_grad=True)
     assert Arm().hold(0.0, speed, torch.ones(2, 3, dtype=torch.float64), dt=0.01, steps=1, method="euler").requires_grad

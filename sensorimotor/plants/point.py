@@ -60,7 +60,8 @@ class _PerPlant:
         value, cast = getattr(self, self._param), self.__dict__["_cast"]  # a float64 tensor since __post_init__
         if value.requires_grad:
             return value.to(like)  # a new graph node each time
-        key = (type(like), like.dtype, like.device if isinstance(like, Tensor) else None)
+        version = -1 if value.is_inference() else value._version  # written in place: cast again
+        key = (type(like), like.dtype, like.device if isinstance(like, Tensor) else None, version)
         if key not in cast:
             if value.ndim == 0:
                 cast[key] = float(value)
