@@ -59,7 +59,7 @@ class Code(NamedTuple):
 
     def numpy(self) -> Code:
         """The same code as numpy arrays (views of CPU tensors)."""
-        return Code(*(x if isinstance(x, np.ndarray) else x.numpy() for x in self))
+        return Code(*(x.numpy() for x in self))
 
     def rows(self, b: int) -> Code:
         """A one-row code repeated for ``b`` rows (views)."""
@@ -237,17 +237,13 @@ class LocalPathway:
             self._arrays = self._tables.numpy() if numpy_fits(*self._tables.tensors()) else None
         return self._tables
 
-    def _library(self, *inputs: Tensor) -> LocalTables:
-        """The tables to work with on ``inputs`` (``(B, ·)`` tensors): their numpy views for a CPU batch
-        of up to :data:`NUMPY_ROWS` rows where nothing needs gradients."""
-        tables = self.tables
-        if len(inputs[0]) <= NUMPY_ROWS and self._arrays is not None and numpy_fits(*inputs, self.commands):
-            return self._arrays
-        return tables
-
-    def _library_for(self, prepared: Prepared, *inputs: Tensor) -> LocalTables:
-        """:meth:`_library` for work with ``prepared`` (whose goal may need gradients)."""
-        return self._library(*inputs) if prepared.numpy_fits else self.tables
+    def _library(self, *inputs: Tensor, prepared: Prepared | None = None) -> LocalTables:
+        """The tables to work with on ``inputs`` (``(B, ·)`` tensors) and ``prepared``: their numpy views
+        for a CPU batch of up to :data:`NUMPY_ROWS` rows where nothing needs gradients."""
+        tables, arrays = self.tables, self._arrays
+        if arrays is None or len(inputs[0]) > NUMPY_ROWS or (prepared is not None and not prepared.numpy_fits):
+            return tables
+        return arrays if numpy_fits(*inputs, self.commands) else tables
 
     def code(self, positions: Tensor) -> Code:
         """The code of point objects at ``positions (B, n)`` on their support nodes (tensors)."""
@@ -268,7 +264,7 @@ class LocalPathway:
     def steer(self, plant: Tensor, speed: Tensor, prepared: Prepared) -> tuple[Tensor, Tensor]:
         """``Φ(q, v)`` with the planner on towards the prepared goal: control ``(B, m)`` for plants at
         ``plant (B, n)`` at ``speed (B, 1)``, and the status ``(B,)`` (``OK`` or ``UNREACHABLE``)."""
-        t = self._library_for(prepared, plant, speed)
+        t = self._library(plant, speed, prepared=prepared)
         goal = _planning(t, prepared).goal
         assert goal is not None, "steer needs a prepared goal"
         u, status = self._plan_command(t, self._code(t, _in(t, plant)), goal.rows(len(plant)), _in(t, speed), prepared)
@@ -278,7 +274,7 @@ class LocalPathway:
         """``Φ(q, q̇)`` (:meth:`pda.PDAController.displacement_command`): control ``(B, m)`` planned from
         plants at ``plant (B, n)`` to ``q + q̇ Δt`` (clipped to the box) for ``velocity (B, n)``, at the
         speed ``‖q̇‖``, with the prepared obstacles."""
-        t, r = self._library_for(prepared, plant, velocity), self.net.retina
+        t, r = self._library(plant, velocity, prepared=prepared), self.net.retina
         x, v = _in(t, plant), _in(t, cast(velocity, plant.dtype))
         xp = namespace(x)
         goal = clamp(x + v * dt, r.low, r.high)
@@ -325,7 +321,7 @@ class LocalPathway:
         Raises:
             ValueError: a plant or goal occupies only blocked nodes.
         """
-        t = self._library_for(prepared, plant, goal)
+        t = self._library(plant, goal, prepared=prepared)
         code = self._code(t, _in(t, plant))
         firing, _ = self._firing(t, code, self._code(t, _in(t, goal)), prepared)
         return _out(t.edges[code.pixel]), _out(firing)

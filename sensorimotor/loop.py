@@ -18,7 +18,7 @@ from torch import Tensor
 from tqdm import tqdm
 
 from pda import Status, checks
-from pda.arrays import NUMPY_DTYPES, Array, along, cast, clamp, namespace
+from pda.arrays import Array, along, cast, clamp, namespace, numpy_fits
 from pda.threads import threads_for
 from sensorimotor.io import write_json
 from sensorimotor.plants import Plant
@@ -265,8 +265,7 @@ def _in_numpy(plant: Plant, task: Task | Schedule, q: Tensor) -> bool:
     CPU batch, nothing that needs gradients, the library's own state-space and task tests."""
     params = [p for _, p in plant.phases] if isinstance(plant, Scheduled) else [plant.params]
     return (
-        len(q) <= NUMPY_ROWS and q.device.type == "cpu" and q.dtype in NUMPY_DTYPES and not q.requires_grad
-        and plant.low.device.type == "cpu" and not any(needs_grad(p) for p in params)
+        len(q) <= NUMPY_ROWS and numpy_fits(q, plant.low) and not any(needs_grad(p) for p in params)
         and type(plant).contains is Plant.contains and all(phase.takes_arrays for _, phase in task.phases)
     )  # fmt: skip
 

@@ -19,7 +19,7 @@ import torch
 from torch import Tensor
 
 from pda import checks
-from pda.arrays import NUMPY_DTYPES, namespace
+from pda.arrays import namespace, numpy_fits
 
 #: a CPU batch of at most this many plants that can (:attr:`Plant.numpy_rates`) integrates in numpy:
 #: on 2 cores a bioreactor's Euler step took 17–560 µs against torch's 64–730 µs from 10 to 16,000
@@ -202,9 +202,8 @@ class Plant(ABC):
     def _in_numpy(self, q: Tensor, u: Tensor) -> bool:
         """Whether :meth:`hold` integrates ``q (B, n)`` under ``u`` in numpy."""
         return (
-            self.numpy_rates and type(self).step is Plant.step and q.device.type == "cpu" and q.dtype in NUMPY_DTYPES
-            and u.dtype == q.dtype and len(q) <= NUMPY_ROWS and not (q.requires_grad or u.requires_grad)
-            and not needs_grad(self.params)
+            self.numpy_rates and type(self).step is Plant.step and u.dtype == q.dtype and len(q) <= NUMPY_ROWS
+            and numpy_fits(q, u) and not needs_grad(self.params)
         )  # fmt: skip
 
     def _held(

@@ -56,20 +56,20 @@ class _PerPlant:
 
     def value(self, like: Array) -> Array | float:
         """The parameter in ``like``'s library, dtype and device (a float where it is one number),
-        cast once per kind of ``like``."""
+        cast once per kind of ``like`` and again after the parameter is written in place."""
         value, cast = getattr(self, self._param), self.__dict__["_cast"]  # a float64 tensor since __post_init__
         if value.requires_grad:
             return value.to(like)  # a new graph node each time
-        version = -1 if value.is_inference() else value._version  # written in place: cast again
-        key = (type(like), like.dtype, like.device if isinstance(like, Tensor) else None, version)
-        if key not in cast:
+        version = -1 if value.is_inference() else value._version
+        key = (type(like), like.dtype, like.device if isinstance(like, Tensor) else None)
+        if cast.get(key, (None,))[0] != version:
             if value.ndim == 0:
-                cast[key] = float(value)
+                cast[key] = version, float(value)
             elif isinstance(like, Tensor):
-                cast[key] = value.to(like)
+                cast[key] = version, value.to(like)
             else:
-                cast[key] = value.numpy().astype(like.dtype)
-        return cast[key]
+                cast[key] = version, value.numpy().astype(like.dtype)
+        return cast[key][1]
 
 
 @dataclass(frozen=True)
