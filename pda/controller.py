@@ -378,6 +378,52 @@ class PDAController(nn.Module):
         with threads_for(len(plant)):
             return self.pathway.steer(plant, speed, prepared)
 
+    def control_step(
+        self, plant: Tensor, speed: Tensor, prepared: Prepared, before: Tensor, dt: float
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """SDS's two uses of ``Φ`` in one control step (chapter §2): :meth:`steer` at ``plant`` and the
+        experienced ``Φ(q⁻, q̇)`` of the movement from ``q⁻ = before`` to ``plant`` seen over ``dt``,
+        ``q̇ = (plant − before) / dt`` (:meth:`displacement_command`, its goal the sensed ``plant``).
+
+        The two are worked out as one batch on the local nodes (:meth:`pda.local.LocalPathway.control_step`),
+        the plant's code serving both, the experienced use in the open space: on 2 cores about half the
+        time of the two calls for one plant, the same to rounding. They are the two calls where the
+        planner is no longer direct and dense, and where obstacles are prepared on a graph whose open
+        space falls into pieces.
+
+        Args:
+            plant: ``(B, n)`` the plant positions now.
+            speed: ``(B, 1)`` the speeds the steering commands encode.
+            prepared: from :meth:`prepare`, with a goal.
+            before: ``(B, n)`` the positions one control period earlier.
+            dt: the control period ``Δt``.
+
+        Returns:
+            The steering controls ``(B, m)``, their status ``(B,)`` (:attr:`pda.Status.code`) and the
+            experienced controls ``(B, m)``.
+
+        Raises:
+            ValueError: positions outside the state space or inside an obstacle, bad shapes, no goal,
+                ``dt <= 0``.
+        """
+        if prepared.goal is None:
+            raise ValueError("control_step needs a goal: prepare(goal, ...)")
+        plant = self._positions("plant position", plant)
+        before = self._positions("previous plant position", before)
+        if before.shape != plant.shape:
+            raise ValueError(f"plant {tuple(plant.shape)} and previous positions {tuple(before.shape)} differ in shape")
+        if not dt > 0:
+            raise ValueError(f"dt must be positive, got {dt}")
+        open_space = prepared if prepared.unblocked else self.prepare()  # where the experienced use plans
+        if open_space is None or (open_space is not prepared and not open_space.factorisation.connected):
+            # a planner no longer direct and dense, or an open space in pieces (a learnt graph): the two calls
+            u, status = self.steer(plant, speed, prepared)
+            return u, status, self.displacement_command(before, (plant - before) / dt, dt)
+        if not prepared.unblocked:
+            self._refuse_inside(prepared.solid[None], plant=plant)
+        with threads_for(2 * len(plant)):
+            return self.pathway.control_step(plant, speed, prepared, before, dt, open_space)
+
     # ----------------------------------------------------------------- the two uses of Φ
     def direction_command(self, plant: Tensor, velocity: Tensor) -> Tensor:
         """``Φ(q, v)`` with the planner off: control ``(B, m)`` for desired velocities ``(B, n)``."""

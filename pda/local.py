@@ -68,6 +68,15 @@ class Code(NamedTuple):
         xp = namespace(self.nodes)
         return Code(*(xp.broadcast_to(x, (b, *x.shape[1:])) for x in self))
 
+    def head(self, b: int) -> Code:
+        """The first ``b`` rows (views)."""
+        return Code(*(x[:b] for x in self))
+
+    def then(self, other: Code) -> Code:
+        """This code's rows followed by ``other``'s (one library)."""
+        xp = namespace(self.nodes)
+        return Code(*(xp.concatenate([x, y]) for x, y in zip(self, other)))
+
 
 class Planning(NamedTuple):
     """What a prepared goal gives a control step, in one library: the goal's code (None: no goal),
@@ -281,10 +290,33 @@ class LocalPathway:
         u, _ = self._plan_command(t, self._code(t, x), self._code(t, goal), xp.sqrt((v * v).sum(1))[:, None], prepared)
         return _out(u)
 
+    def control_step(
+        self, plant: Tensor, speed: Tensor, prepared: Prepared, before: Tensor, dt: float, open_space: Prepared
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`steer` at ``plant (B, n)`` and the experienced use of the movement ``before (B, n) → plant``
+        seen over ``dt`` in the open space (``open_space``, :meth:`pda.PDAController.prepare` of nothing:
+        ``prepared`` itself where that blocks nothing, else one connected component), as one batch of
+        ``2B`` rows (:meth:`pda.PDAController.control_step`): the plant's code is the plant of the first
+        ``B`` and the goal of the last ``B``. Returns the controls ``(B, m)``, the status ``(B,)`` and the
+        experienced controls ``(B, m)``."""
+        t = self._library(plant, speed, before, prepared=prepared)
+        goal = _planning(t, prepared).goal
+        assert goal is not None, "control_step needs a prepared goal"
+        x, b, n = _in(t, plant), _in(t, cast(before, plant.dtype)), len(plant)
+        xp = namespace(x)
+        plants = self._code(t, xp.concatenate([x, b]))  # the plant now, then where it was
+        moved = (x - b) / dt
+        speeds = xp.concatenate([_in(t, speed), xp.sqrt((moved * moved).sum(1))[:, None]])
+        opened = None if open_space.factorisation is prepared.factorisation else (open_space, n)
+        u, status = self._plan_command(t, plants, goal.rows(n).then(plants.head(n)), speeds, prepared, opened)
+        return _out(u[:n]), _out(status[:n]), _out(u[n:])
+
     def _plan_command(
-        self, t: LocalTables, plant: Code, goal: Code, speed: Array, prepared: Prepared
-    ) -> tuple[Array, Array]:
-        """:meth:`steer` and :meth:`displacement_command` on codes, in the tables' library.
+        self, t: LocalTables, plant: Code, goal: Code, speed: Array, prepared: Prepared,
+        opened: tuple[Prepared, int] | None = None,
+    ) -> tuple[Array, Array]:  # fmt: skip
+        """:meth:`steer` and :meth:`displacement_command` on codes, in the tables' library (``opened``:
+        as :meth:`_firing`).
 
         The gate is the plant's whole occupancy, as :meth:`pda.PDAController.plan_command` gates.
 
@@ -293,10 +325,13 @@ class LocalPathway:
         """
         xp = namespace(t.centres)
         occupancy = plant.occupancy
-        firing, reachable = self._firing(t, plant, goal, prepared, gate=occupancy / occupancy.sum(1)[:, None])
+        gate = occupancy / occupancy.sum(1)[:, None]
+        firing, reachable = self._firing(t, plant, goal, prepared, gate=gate, opened=opened)
         readout = (firing[:, None, :] @ t.basis[plant.pixel])[:, 0]
         encoded = xp.sqrt((readout * readout).sum(1))[:, None]  # the readout's speed
-        scale = xp.where(encoded > 0, cast(speed, firing.dtype) / clamp(encoded, tiny(firing.dtype)), 0.0)
+        fires = encoded > 0  # where nothing fires the command is 0 (and no speed / tiny overflows)
+        encoded = clamp(xp.where(fires, encoded, 1.0), tiny(firing.dtype))
+        scale = xp.where(fires, cast(speed, firing.dtype) / encoded, 0.0)
         status = xp.where(reachable, Status.OK.code, Status.UNREACHABLE.code)
         return self._command(t, plant.pixel, firing * scale), status
 
@@ -327,11 +362,14 @@ class LocalPathway:
         return _out(t.edges[code.pixel]), _out(firing)
 
     def _firing(
-        self, t: LocalTables, plant: Code, goal: Code, prepared: Prepared, gate: Array | None = None
-    ) -> tuple[Array, Array]:
+        self, t: LocalTables, plant: Code, goal: Code, prepared: Prepared, gate: Array | None = None,
+        opened: tuple[Prepared, int] | None = None,
+    ) -> tuple[Array, Array]:  # fmt: skip
         """The firing ``(B, S)`` of the local interneurons (:attr:`LocalTables.edges`) along the prepared
         map from ``plant`` to ``goal``, gated by ``gate (B, k)`` (None: the plant's inflow), and whether
-        each goal is reachable ``(B,)``.
+        each goal is reachable ``(B,)``. ``opened = (open_space, r)``: the last ``r`` rows plan in the
+        open space instead, one connected component (:meth:`control_step`'s experienced use, where
+        ``prepared`` has obstacles).
 
         ``φ = s A⁻¹`` is the sum of the ``2k`` rows of the prepared dense inverse at the plant's and
         the goal's support, weighted by ``s`` (in torch one fused gather-and-sum, ``2k K`` products per
@@ -340,16 +378,21 @@ class LocalPathway:
         xp, p = namespace(t.centres), _planning(t, prepared)
         free = None if prepared.unblocked else (~p.blocked[plant.nodes], ~p.blocked[goal.nodes])
         labels = None if prepared.factorisation.connected else (p.labels[plant.nodes], p.labels[goal.nodes])
+        if opened is not None:  # the open space's rows: nothing blocked, one component
+            for mask in (free or ()) + (labels or ()):
+                mask[-opened[1] :] = 1  # True, or the one label 1
         source, sink, reachable = Occupancies.of(plant.occupancy, goal.occupancy).restricted(free, labels).normalised()
         inflow = xp.zeros_like(source) if self.net.planner.leak else source * reachable[:, None]
         # φ = Σ_i s_i A⁻¹_i over the support nodes i, s = s_plant − s_goal (sink is 0 when unreachable);
         # A⁻¹ is symmetric: its rows are its columns, whichever layout it has
         nodes = xp.concatenate([plant.nodes, goal.nodes], 1)
         weights = cast(xp.concatenate([inflow, -sink], 1), p.rows.dtype)
-        if xp is torch:
-            potential = torch.nn.functional.embedding_bag(nodes, p.rows, per_sample_weights=weights, mode="sum")
+        if opened is None:
+            potential = _potential(nodes, weights, p.rows)
         else:
-            potential = (weights[:, None, :] @ p.rows[nodes])[:, 0]
+            cut, rows = len(nodes) - opened[1], _planning(t, opened[0]).rows
+            first, last = _potential(nodes[:cut], weights[:cut], p.rows), _potential(nodes[cut:], weights[cut:], rows)
+            potential = xp.concatenate([first, last])
         b, k = plant.nodes.shape
         heads = along(potential, t.heads[plant.pixel]).reshape(b, k, -1)  # φ_b, D per support node
         gate = source if gate is None else gate
@@ -364,6 +407,13 @@ class LocalPathway:
         commands = _in_library(firing, self.commands)
         picked = commands[t.commanded[pixel]]  # (B, S, m)
         return (cast(firing, commands.dtype)[:, None, :] @ picked)[:, 0]
+
+
+def _potential(nodes: Array, weights: Array, rows: Array) -> Array:
+    """``φ (B, K)``: the sums of the rows ``rows (K, K)`` at ``nodes (B, j)`` weighted by ``weights (B, j)``."""
+    if isinstance(rows, Tensor):
+        return torch.nn.functional.embedding_bag(nodes, rows, per_sample_weights=weights, mode="sum")
+    return (weights[:, None, :] @ rows[nodes])[:, 0]
 
 
 def _planning(t: LocalTables, prepared: Prepared) -> Planning:

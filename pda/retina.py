@@ -108,10 +108,10 @@ class Retina(nn.Module):
         """``(B, n)`` multi-index (pixel axes, C order) of the pixel nearest to each of ``positions (B, n)``."""
         return self._along_state_axes(positions)[:, self._pixel_axes]
 
-    def _along_state_axes(self, positions: Array) -> Array:
+    def _along_state_axes(self, positions: Array, frame: tuple[Array, Array, Array] | None = None) -> Array:
         """``(B, n)`` the nearest pixel's index along the pixel axis that reads each state coordinate
-        of ``positions (B, n)`` (a tensor, or a numpy array)."""
-        xp, (origin, sign, _) = namespace(positions), self._frame(positions)
+        of ``positions (B, n)`` (a tensor, or a numpy array; ``frame``: their :meth:`_frame`, if known)."""
+        xp, (origin, sign, _) = namespace(positions), self._frame(positions) if frame is None else frame
         # (x − low) / h, or (high − x) / h = −(x − high) / h on a flipped axis: the same rounding either way
         x = (positions - origin) * sign
         return clamp(cast(xp.floor(x / self.spacing), xp.int64), 0, self.size - 1)
@@ -136,7 +136,8 @@ class Retina(nn.Module):
 
     def nearest(self, positions: Array) -> Array:
         """``(B,)`` flat index of the pixel nearest to each of ``positions (B, n)`` (a tensor, or a numpy array)."""
-        return (self._along_state_axes(positions) * self._frame(positions)[2]).sum(-1)
+        frame = self._frame(positions)
+        return (self._along_state_axes(positions, frame) * frame[2]).sum(-1)
 
     def _flat(self, index: Tensor) -> Tensor:
         return (index * self._strides).sum(-1)

@@ -10,6 +10,9 @@ Any object with the two methods of :class:`InverseModel` works. Three are provid
   control period, and plans from the first image to the second (the pathway of 1997 paper §5.1).
 * :class:`JointMapModel` — the PDA network over a robot's configuration space, ``Φ(θ, a) ≈ M(θ) a``.
 
+A model may also work out a control step's two uses at once (:class:`BothUsesModel`), which SDS
+then asks for: the PDA model's are one batch of the network.
+
 A model keeps no run-time state of its own: what it carries from one control step to the next
 (the PDA model's last activity map, to warm-start spreading) is the ``memory`` that ``start``
 makes and ``planned`` takes and returns; SDS threads it in its :class:`~sensorimotor.sds.SDSState`.
@@ -47,6 +50,20 @@ class InverseModel(Protocol):
 
 
 @runtime_checkable
+class BothUsesModel(InverseModel, Protocol):
+    """An inverse model that can also work out a control step's two uses at once (faster than one
+    after the other; the same to rounding): SDS calls it where it needs both."""
+
+    def both_uses(
+        self, q: Tensor, task: Task, memory: Any, before: Tensor, period: float
+    ) -> tuple[Tensor, Tensor, Any, Tensor]:
+        """:meth:`planned` at ``q (B, n)`` and :meth:`experienced` for ``before (B, n) → q``: the planned
+        controls ``(B, m)``, their status ``(B,)``, the memory for the next step and the experienced
+        controls ``(B, m)``."""
+        ...
+
+
+@runtime_checkable
 class LearningModel(InverseModel, Protocol):
     """An inverse model that also learns while it controls (SDS's ``learning_rate``)."""
 
@@ -61,6 +78,11 @@ class Stateless:
     def start(self, batch: int) -> None:
         """No memory."""
         return None
+
+
+def _speed(q: Tensor, task: Reach) -> Tensor:
+    """``(B, 1)`` the task's speed for states ``q (B, n)``."""
+    return torch.full((len(q), 1), task.speed, dtype=q.dtype, device=q.device)
 
 
 def _ok(q: Tensor) -> Tensor:
@@ -142,11 +164,9 @@ class PDAModel:
         """The planner's command towards the task's goal (or the preset field), ``(B, m)``."""
         if not isinstance(task, Reach) or not self.plan:
             return self.net.direction_command(q, task.velocity(q)).to(q.dtype), _ok(q), memory
-        if memory.task is not task:  # a new task (or the first): its goal and obstacles, prepared once
-            memory = replace(memory, task=task, prepared=self.net.prepare(task.goal, task.obstacles, task.clearance))
+        memory = self._prepared(task, memory)
         if memory.prepared is not None:  # the local pathway
-            speed = torch.full((len(q), 1), task.speed, dtype=q.dtype, device=q.device)
-            u, status = self.net.steer(q, speed, memory.prepared)
+            u, status = self.net.steer(q, _speed(q, task), memory.prepared)
             return u.to(q.dtype), status, replace(memory, plans=memory.plans + len(q))
         goal = task.goal.to(q).expand_as(q)
         obstacles = None if task.obstacles is None else task.obstacles.to(q.device)
@@ -156,6 +176,24 @@ class PDAModel:
     def experienced(self, before: Tensor, after: Tensor, period: float) -> Tensor:
         """The network's command for the movement ``before → after`` seen through the retina, ``(B, m)``."""
         return self.net.displacement_command(before, (after - before) / period, period).to(before.dtype)
+
+    def both_uses(
+        self, q: Tensor, task: Task, memory: PlanMemory, before: Tensor, period: float
+    ) -> tuple[Tensor, Tensor, PlanMemory, Tensor]:
+        """:meth:`planned` at ``q`` and :meth:`experienced` for ``before → q``: with the planner on a
+        goal and the local pathway, one call of the network (:meth:`pda.PDAController.control_step`)."""
+        if isinstance(task, Reach) and self.plan:
+            memory = self._prepared(task, memory)
+            if memory.prepared is not None:
+                u, status, felt = self.net.control_step(q, _speed(q, task), memory.prepared, before, period)
+                return u.to(q.dtype), status, replace(memory, plans=memory.plans + len(q)), felt.to(q.dtype)
+        return (*self.planned(q, task, memory), self.experienced(before, q, period))
+
+    def _prepared(self, task: Reach, memory: PlanMemory) -> PlanMemory:
+        """``memory`` with the task's goal and obstacles prepared (once per task)."""
+        if memory.task is task:
+            return memory
+        return replace(memory, task=task, prepared=self.net.prepare(task.goal, task.obstacles, task.clearance))
 
     def learn(self, before: Tensor, after: Tensor, command: Tensor, rate: float) -> None:
         """Associate ``command (B, m)`` with the movement ``before → after (B, 2)`` (constant rate)."""

@@ -259,7 +259,13 @@ class SDS:
         if self.learning_rate is not None and previous is not None:
             assert isinstance(self.model, LearningModel)  # checked in __init__
             self.model.learn(previous.q, q, previous.applied, self.learning_rate)  # the total control, its movement
-        planned_here, status, memory = self.model.planned(q, task, state.memory)
+        before = previous.q if self.feedback and previous is not None else None  # D needs Φ(q⁻, q̇), q⁻ = before
+        both_uses = getattr(self.model, "both_uses", None)  # a BothUsesModel's (an isinstance check is slow)
+        if before is not None and both_uses is not None:  # the two uses of this step at once
+            planned_here, status, memory, experienced = both_uses(q, task, state.memory, before, period)
+        else:
+            planned_here, status, memory = self.model.planned(q, task, state.memory)
+            experienced = None if before is None else self.model.experienced(before, q, period)
         if disturbance is not None and disturbance.shape != planned_here.shape:
             raise ValueError(
                 f"the disturbance before the integrator must be (B, m) = {tuple(planned_here.shape)}, like the "
@@ -268,9 +274,9 @@ class SDS:
         w = torch.zeros_like(planned_here) if state.w is None else state.w
         difference = torch.zeros_like(planned_here)  # D is 0 before the first period was sensed
         gain = None
-        if self.feedback and previous is not None:
-            # D = Φ(q, v(q)) − Φ(q, q̇) over the last period; ẇ = λ D − σ w, held over the period
-            difference = previous.planned - self.model.experienced(previous.q, q, period)
+        if previous is not None and experienced is not None:
+            # D = Φ(q⁻, v(q⁻)) − Φ(q⁻, q̇) over the last period; ẇ = λ D − σ w, held over the period
+            difference = previous.planned - experienced
             gain = self.gain(difference) if isinstance(self.gain, ErrorGain) else self.gain.to(q).expand(len(q))
             driven = difference if disturbance is None else difference + disturbance
             change = step * gain[:, None] * driven

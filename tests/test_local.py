@@ -6,7 +6,7 @@ import torch
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from pda import ControlLayer, DiffusionPlanner, GeometryLayer, PDAController, Status, default_dtype
+from pda import ControlLayer, DiffusionPlanner, GeometryLayer, LateralGraph, PDAController, Status, default_dtype
 
 pytestmark = pytest.mark.usefixtures("float64")
 
@@ -83,6 +83,94 @@ def test_displacement_and_direction_commands_match_the_full_pathway(net, seed):
     torch.testing.assert_close(net.direction_command(plant, velocity), oracle, atol=1e-12, rtol=1e-9)
 
 
+@pytest.fixture(scope="module")
+def statuses():
+    """The planner statuses :func:`test_control_step_is_steer_and_the_experienced_use_of_the_full_pathway` saw."""
+    seen: set = set()
+    yield seen
+    assert seen == {Status.OK, Status.UNREACHABLE}, seen  # goals reached and goals beyond the wall
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), wall=st.booleans(), batch=st.sampled_from([1, 7]))
+def test_control_step_is_steer_and_the_experienced_use_of_the_full_pathway(net, statuses, seed, wall, batch):
+    """Both uses of a control step against the whole map, in one batch: the steering around a wall, the
+    experienced use in the open space with its goal at the sensed plant."""
+    import pda.local
+
+    g = torch.Generator().manual_seed(seed)
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    if wall:
+        image[0, :, 8] = 1  # a wall from top to bottom: the goal is beyond it for some plants
+    plant = random_positions(g, batch) * 0.5 + 0.3
+    plant = plant[~net.blocked(image)[0][net.geometry.graph.nearest_node(plant)]]
+    assume(len(plant) > 0)
+    batch = len(plant)
+    before = (plant + 0.05 * torch.randn(batch, 2, generator=g, dtype=torch.float64)).clamp(-1, 1)
+    goal, dt = torch.tensor([-0.7, 0.8], dtype=torch.float64), 0.05
+    speed = torch.rand(batch, 1, generator=g, dtype=torch.float64) + 0.1
+    prepared = net.prepare(goal, image)
+    calls = []
+    fused = pda.local.LocalPathway.control_step
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(pda.local.LocalPathway, "control_step", lambda *a: calls.append(1) or fused(*a))
+        u, status, felt = net.control_step(plant, speed, prepared, before, dt)
+    assert len(calls) == 1
+    expected, expected_status = full_command(net, plant, goal.expand(batch, 2), speed, image)
+    torch.testing.assert_close(u, expected, atol=1e-12, rtol=1e-9)
+    assert torch.equal(status, expected_status)
+    statuses.update(Status.decode(status))
+    experienced, _ = full_command(net, before, plant, (plant - before).norm(dim=1, keepdim=True) / dt)
+    torch.testing.assert_close(felt, experienced, atol=1e-9, rtol=1e-7)  # the two calls' goal: before + q̇ Δt
+
+
+def test_control_step_on_a_graph_in_pieces_is_the_two_calls():
+    """A graph cut in two halves with obstacles: the open space is not one component, so the two uses
+    are the two calls (the experienced use on the open space's components), which the whole map gives."""
+    import pda.local
+
+    with default_dtype(torch.float64):
+        whole = PDAController.prewired(12)
+        graph = whole.geometry.graph
+        x = graph.positions[:, 0]
+        pairs = graph.edges[: len(graph.edges) // 2]
+        pairs = pairs[(x[pairs[:, 0]] < 0) == (x[pairs[:, 1]] < 0)]  # no connection across x = 0
+        split = LateralGraph(graph.positions, pairs)
+        net = PDAController.from_geometry(whole.retina, GeometryLayer(whole.geometry.filters, split))
+        net.control.commands.copy_(torch.randn(net.control.commands.shape, generator=torch.Generator().manual_seed(0)))
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    image[0, 10:, 10:] = 1  # bottom right
+    plant = torch.tensor([[-0.5, 0.3], [0.4, 0.2]], dtype=torch.float64)
+    before = torch.tensor([[-0.45, 0.25], [-0.1, 0.1]], dtype=torch.float64)  # the second moved across the cut
+    goal, speed, dt = torch.tensor([-0.6, -0.6], dtype=torch.float64), torch.ones(2, 1, dtype=torch.float64), 0.05
+    calls = []
+    fused = pda.local.LocalPathway.control_step
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(pda.local.LocalPathway, "control_step", lambda *a: calls.append(1) or fused(*a))
+        u, status, felt = net.control_step(plant, speed, net.prepare(goal, image), before, dt)
+        assert not calls
+        net.control_step(plant, speed, net.prepare(goal), before, dt)  # nothing blocked: one batch again
+        assert calls
+    expected, expected_status = full_command(net, plant, goal.expand(2, 2), speed, image)
+    torch.testing.assert_close(u, expected, atol=1e-12, rtol=1e-9)
+    assert Status.decode(status) == [Status.OK, Status.UNREACHABLE] and torch.equal(status, expected_status)
+    experienced, _ = full_command(net, before, plant, (plant - before).norm(dim=1, keepdim=True) / dt)
+    torch.testing.assert_close(felt, experienced, atol=1e-9, rtol=1e-7)
+    assert bool((felt[1] == 0).all()) and bool((felt[0] != 0).any())  # across the cut nothing fires
+
+
+def test_control_step_refuses_bad_input(net):
+    prepared, plant = net.prepare(torch.tensor([0.9, 0.9])), torch.tensor([[0.1, 0.2]])
+    with pytest.raises(ValueError, match="needs a goal"):
+        net.control_step(plant, torch.ones(1, 1), net.prepare(), plant, 0.1)
+    with pytest.raises(ValueError, match="previous plant position .* outside the state space"):
+        net.control_step(plant, torch.ones(1, 1), prepared, torch.tensor([[1.5, 0.0]]), 0.1)
+    with pytest.raises(ValueError, match="differ in shape"):
+        net.control_step(plant, torch.ones(1, 1), prepared, torch.zeros(2, 2), 0.1)
+    with pytest.raises(ValueError, match="dt must be positive"):
+        net.control_step(plant, torch.ones(1, 1), prepared, plant, 0.0)
+
+
 def test_sparse_filters_and_three_dimensions_match_the_full_pathway():
     g = torch.Generator().manual_seed(3)
     with default_dtype(torch.float64):
@@ -143,6 +231,15 @@ def test_the_local_pathway_runs_on_cuda(net):
     torch.testing.assert_close(u.cpu(), cpu_u)
     assert torch.equal(status.cpu(), cpu_status)
     torch.testing.assert_close(gpu.direction_command(plant.cuda(), v.cuda()).cpu(), net.direction_command(plant, v))
+    image = torch.zeros(1, 12, 12, dtype=torch.float64)
+    image[0, 10:, :2] = 1  # the experienced rows plan on the open space's inverse
+    before, goal = plant + 0.05 * v, torch.tensor([0.8, 0.8])
+    cpu = net.control_step(plant, torch.ones(2, 1), net.prepare(goal, image), before, 0.1)
+    both = gpu.control_step(plant.cuda(), torch.ones(2, 1, device="cuda"), gpu.prepare(goal.cuda(), image.cuda()),
+                            before.cuda(), 0.1)  # fmt: skip
+    for a, b in zip(both, cpu):
+        assert a.device.type == "cuda"
+        torch.testing.assert_close(a.cpu(), b)
 
 
 @pytest.fixture(scope="module")
@@ -177,6 +274,7 @@ def test_numpy_and_torch_work_out_the_same_commands(nets, seed, batch, wall, dty
         return (
             *net.steer(plant, speed, prepared), net.displacement_command(plant, velocity, 0.05),
             net.direction_command(plant, velocity), *net.experience(plant, (plant + 0.05 * velocity).clamp(-1, 1)),
+            *net.control_step(plant, speed, prepared, (plant + 0.05 * velocity).clamp(-1, 1), 0.05),
         )  # fmt: skip
 
     seen = set()

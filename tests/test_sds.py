@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from pda import PDAController
+from pda import PDAController, Status
 from sensorimotor.loop import simulate
 from sensorimotor.models import AnalyticModel, PDAModel
 from sensorimotor.plants import Additive, PointPlant, Rotation
@@ -134,3 +134,31 @@ def test_the_state_is_explicit_and_the_controller_keeps_none():
     expected = 0.05 * 3.0 * (torch.tensor([V]) - (moved - q) / 0.05)
     torch.testing.assert_close(a.w, expected)
     assert not hasattr(sds, "w") and vars(sds).keys() == vars(SDS(sds.model, gain=3.0)).keys()
+
+
+class _OneUseAtATime:
+    """The PDA model without ``both_uses``: SDS calls ``planned`` and ``experienced`` one after the other."""
+
+    def __init__(self, model: PDAModel):
+        self.start, self.planned, self.experienced = model.start, model.planned, model.experienced
+
+
+@pytest.mark.parametrize("obstacle", [False, True])
+def test_both_uses_at_once_run_as_one_use_at_a_time(obstacle):
+    """SDS asks a model with ``both_uses`` for a control step's two uses at once: the same run to
+    rounding as the two uses one after the other, with obstacles (two calls inside) and without (one batch)."""
+    net = PDAController.prewired(12)
+    image = torch.zeros(1, 12, 12)
+    if obstacle:
+        image[0, 2:6, 6] = 1
+    task = Task.reach([0.7, 0.6], speed=0.5, tolerance=0.05, obstacles=image if obstacle else None, clearance=1)
+    plant, q0 = PointPlant(Rotation(0.6)), torch.tensor([[-0.7, -0.5], [-0.6, 0.7]])
+    model, calls = PDAModel(net), []
+    both = model.both_uses
+    model.both_uses = lambda *a: calls.append(1) or both(*a)  # type: ignore[method-assign]
+    run = simulate(plant, SDS(model, 3.0), task, q0, duration=8.0, substeps=2)
+    alone = simulate(plant, SDS(_OneUseAtATime(PDAModel(net)), 3.0), task, q0, duration=8.0, substeps=2)
+    assert len(calls) == len(run.t) - 2 > 50  # every step after the first but the last, which has no plant running
+    assert run.status == alone.status == [Status.REACHED] * 2
+    torch.testing.assert_close(run.q, alone.q, atol=1e-9, rtol=0)
+    torch.testing.assert_close(run.w, alone.w, atol=1e-7, rtol=0)

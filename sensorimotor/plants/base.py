@@ -197,7 +197,7 @@ class Plant(ABC):
                 t, array, u.numpy(), dt=dt, steps=steps, method=method,
                 stopped=None if stopped is None else stopped.numpy(), params=constants_like(self.params, array),
             )  # fmt: skip
-        return torch.from_numpy(np.stack(states))
+        return torch.from_numpy(np.array(states))  # np.stack's checks cost 4× np.array's copy on a few numbers
 
     def _in_numpy(self, q: Tensor, u: Tensor) -> bool:
         """Whether :meth:`hold` integrates ``q (B, n)`` under ``u`` in numpy."""

@@ -3,8 +3,9 @@
 Task: Fig. 4c, the inhomogeneous rotation ``q̇ = F(α(q)) u``, from the lower-left corner towards
 the upper-right one, planner on, SDS with ``λ = 2``, period 0.01 s, two Runge–Kutta substeps.
 Each control step senses the plant through the retina, plans twice (the planned use towards
-the goal, and the experienced use over the last period), fires the interneurons, reads out the
-commands, updates SDS and integrates the plant.
+the goal, and the experienced use over the last period: the library works the two out as one batch,
+``PDAController.control_step``), fires the interneurons, reads out the commands, updates SDS and
+integrates the plant.
 
 Three loops run in the same process on the same plant:
 
