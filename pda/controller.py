@@ -393,7 +393,7 @@ class PDAController(nn.Module):
 
         Args:
             plant: ``(B, n)`` the plant positions now.
-            speed: ``(B, 1)`` the speeds the steering commands encode.
+            speed: ``(B, 1)`` the speeds the steering commands encode (or ``(1, 1)``, one for all).
             prepared: from :meth:`prepare`, with a goal.
             before: ``(B, n)`` the positions one control period earlier.
             dt: the control period ``Δt``.
@@ -412,6 +412,10 @@ class PDAController(nn.Module):
         before = self._positions("previous plant position", before)
         if before.shape != plant.shape:
             raise ValueError(f"plant {tuple(plant.shape)} and previous positions {tuple(before.shape)} differ in shape")
+        if speed.shape != (len(plant), 1):
+            if speed.shape != (1, 1):
+                raise ValueError(f"speed must be ({len(plant)}, 1) or (1, 1), got {tuple(speed.shape)}")
+            speed = speed.expand(len(plant), 1)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
         open_space = prepared if prepared.unblocked else self.prepare()  # where the experienced use plans

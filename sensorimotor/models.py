@@ -181,13 +181,22 @@ class PDAModel:
         self, q: Tensor, task: Task, memory: PlanMemory, before: Tensor, period: float
     ) -> tuple[Tensor, Tensor, PlanMemory, Tensor]:
         """:meth:`planned` at ``q`` and :meth:`experienced` for ``before → q``: with the planner on a
-        goal and the local pathway, one call of the network (:meth:`pda.PDAController.control_step`)."""
-        if isinstance(task, Reach) and self.plan:
+        goal and the local pathway, one call of the network (:meth:`pda.PDAController.control_step`);
+        one after the other where a subclass (the path follower) or the instance has uses of its own."""
+        if isinstance(task, Reach) and self.plan and self._own_uses():
             memory = self._prepared(task, memory)
             if memory.prepared is not None:
                 u, status, felt = self.net.control_step(q, _speed(q, task), memory.prepared, before, period)
                 return u.to(q.dtype), status, replace(memory, plans=memory.plans + len(q)), felt.to(q.dtype)
         return (*self.planned(q, task, memory), self.experienced(before, q, period))
+
+    def _own_uses(self) -> bool:
+        """Whether :meth:`planned` and :meth:`experienced` are this class's, neither replaced."""
+        kind = type(self)
+        return (
+            kind.planned is PDAModel.planned and kind.experienced is PDAModel.experienced
+            and "planned" not in vars(self) and "experienced" not in vars(self)
+        )  # fmt: skip
 
     def _prepared(self, task: Reach, memory: PlanMemory) -> PlanMemory:
         """``memory`` with the task's goal and obstacles prepared (once per task)."""

@@ -169,6 +169,12 @@ def test_control_step_refuses_bad_input(net):
         net.control_step(plant, torch.ones(1, 1), prepared, torch.zeros(2, 2), 0.1)
     with pytest.raises(ValueError, match="dt must be positive"):
         net.control_step(plant, torch.ones(1, 1), prepared, plant, 0.0)
+    two = torch.tensor([[0.1, 0.2], [-0.3, 0.4]])
+    with pytest.raises(ValueError, match=r"speed must be \(2, 1\) or \(1, 1\)"):
+        net.control_step(two, torch.ones(3, 1), prepared, two, 0.1)
+    one_for_all = net.control_step(two, torch.full((1, 1), 0.7), prepared, two + 0.01, 0.1)
+    for a, b in zip(one_for_all, net.control_step(two, torch.full((2, 1), 0.7), prepared, two + 0.01, 0.1)):
+        assert torch.equal(a, b)
 
 
 def test_sparse_filters_and_three_dimensions_match_the_full_pathway():

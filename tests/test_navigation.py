@@ -52,6 +52,16 @@ def test_the_committed_path_passes_a_symmetric_wall_without_revisiting_a_node(ne
     assert float(np.linalg.norm(np.diff(run.q[:, 0].numpy(), axis=0), axis=1).sum()) < 2.2
 
 
+def test_sds_feedback_keeps_the_path_follower_planning(net):
+    """With SDS's feedback on the follower's own planned use still runs at every step (``both_uses`` is
+    ``PDAModel``'s one batch only for its own uses): it passes the wall, as without feedback."""
+    q0, task = wall_task(1)
+    model = PathFollowingModel(net)
+    run = simulate(PointPlant(), SDS(model, gain=2.0), task, q0, duration=8.0, period=0.02, substeps=1)
+    assert run.status[0] == "reached goal"
+    assert len(run.controller_state.memory.visits) == len(run.t) - 1  # one committed node a step
+
+
 def test_the_map_frame_maps_cells_to_states_and_back():
     grid = GridMap(np.ones((6, 9), bool))
     frame = MapFrame(grid, 20)

@@ -146,7 +146,8 @@ class _OneUseAtATime:
 @pytest.mark.parametrize("obstacle", [False, True])
 def test_both_uses_at_once_run_as_one_use_at_a_time(obstacle):
     """SDS asks a model with ``both_uses`` for a control step's two uses at once: the same run to
-    rounding as the two uses one after the other, with obstacles (two calls inside) and without (one batch)."""
+    rounding as the two uses one after the other, with an obstacle (the experienced rows on the open
+    space's inverse) and without."""
     net = PDAController.prewired(12)
     image = torch.zeros(1, 12, 12)
     if obstacle:
