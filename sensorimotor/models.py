@@ -49,7 +49,6 @@ class InverseModel(Protocol):
         ...
 
 
-@runtime_checkable
 class BothUsesModel(InverseModel, Protocol):
     """An inverse model that can also work out a control step's two uses at once (faster than one
     after the other; the same to rounding): SDS calls it where it needs both."""

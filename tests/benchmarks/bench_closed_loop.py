@@ -5,7 +5,8 @@ the upper-right one, planner on, SDS with ``λ = 2``, period 0.01 s, two Runge�
 Each control step senses the plant through the retina, plans twice (the planned use towards
 the goal, and the experienced use over the last period: the library works the two out as one batch,
 ``PDAController.control_step``), fires the interneurons, reads out the commands, updates SDS and
-integrates the plant.
+integrates the plant. One more run puts a wall beside the path (the experienced use then plans
+on the open space's inverse in the same batch).
 
 Three loops run in the same process on the same plant:
 
@@ -122,9 +123,18 @@ def _rotated(q: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.array([c * u[0] - s * u[1], s * u[0] + c * u[1]])
 
 
-def library(model, q0: torch.Tensor, steps: int):
-    plant, task = PointPlant(RadialRotation()), Task.reach(list(GOAL), speed=SPEED, tolerance=1e-3)
+def library(model, q0: torch.Tensor, steps: int, obstacles: torch.Tensor | None = None):
+    plant = PointPlant(RadialRotation())
+    clearance = 0 if obstacles is None else 1
+    task = Task.reach(list(GOAL), speed=SPEED, tolerance=1e-3, obstacles=obstacles, clearance=clearance)
     return simulate(plant, SDS(model, GAIN), task, q0, duration=steps * PERIOD, period=PERIOD, substeps=SUBSTEPS)
+
+
+def wall() -> torch.Tensor:
+    """A short wall on the 20×20 retina beside the path (the plant ends at it, a collision, after ~300 steps)."""
+    image = torch.zeros(1, 20, 20)
+    image[0, 3:9, 13] = 1
+    return image
 
 
 def rate(fn, steps: int, repeat: int = 3) -> float:
@@ -164,6 +174,9 @@ def main() -> None:
             f"{threads} thread(s), batch 1: library {ours_rate:7.0f} steps/s, essential work {ref_rate:7.0f} steps/s "
             f"(library {ref_rate / ours_rate:4.2f}× its time), analytic-model loop {exact:7.0f} steps/s"
         )
+        n = len(library(PDAModel(net), start, args.steps, wall()).t) - 1
+        r = rate(lambda: library(PDAModel(net), start, args.steps, wall()), n)
+        print(f"    batch     1 with a wall (clearance 1): library {r:7.0f} steps/s")
         for batch in (16, 256, 1024):
             q = starts(batch, torch.float32)
             r = rate(lambda q=q: library(PDAModel(net), q, 50), 50)
